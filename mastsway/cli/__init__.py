@@ -1,0 +1,49 @@
+"""The ``mastsway`` command line.
+
+Each group of commands lives in its own module and is registered here; heavy
+imports happen inside the commands so that ``mastsway --help`` stays fast.
+Every :class:`mastsway.errors.MastswayInputError` becomes one line on stderr
+and exit code 2 (no traceback).
+"""
+from __future__ import annotations
+
+import sys
+
+import click
+
+from mastsway.errors import MastswayInputError
+
+
+class _Group(click.Group):
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except MastswayInputError as exc:
+            click.echo(f"mastsway: error: {exc}", err=True)
+            ctx.exit(2)
+
+
+@click.group(cls=_Group)
+@click.version_option(package_name="mastsway")
+def main() -> None:
+    """Simulate forklift mast sway and identify mast stiffness and damping."""
+
+
+def _register() -> None:
+    import importlib
+
+    for name in ("sim_cmds", "measure_cmds", "fit_cmds", "campaign_cmds"):
+        try:
+            module = importlib.import_module(f"mastsway.cli.{name}")
+        except ModuleNotFoundError as exc:  # a command group not written yet
+            if exc.name != f"mastsway.cli.{name}":
+                raise
+            continue
+        for command in module.COMMANDS:
+            main.add_command(command)
+
+
+_register()
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""mastsway.model"""
