@@ -1,0 +1,4 @@
+"""python -m mastsway"""
+from mastsway.cli import main
+
+main()

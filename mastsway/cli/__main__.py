@@ -1,0 +1,4 @@
+"""python -m mastsway.cli"""
+from mastsway.cli import main
+
+main()

@@ -1,0 +1,134 @@
+"""``mastsway simulate``, ``static`` and ``modes``: the core simulator on the command line."""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import click
+
+from mastsway.cli.options import with_mast_options
+
+
+def _setup(height, load, model_file, sets, params):
+    from mastsway.model.loader import load_model
+    from mastsway.model.parameters import resolve_parameters
+    from mastsway.model.system import build_system
+
+    model = load_model(model_file, sets)
+    system = build_system(model, height, load)
+    return system, resolve_parameters(model, params, height, load)
+
+
+def _writable(path: str | None, option: str) -> None:
+    if path and not Path(path).resolve().parent.is_dir():
+        from mastsway.errors import MastswayInputError
+
+        raise MastswayInputError(f"{option} {path}: folder {Path(path).parent} does not exist")
+
+
+@click.command()
+@with_mast_options
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
+              help="Sway CSV: time,mast_frame,middle_guide,inner_guide (s, mm).")
+@click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None, help="PNG plot of the sway.")
+@click.option("--full", "full", type=click.Path(dir_okay=False), default=None,
+              help="CSV of every output of the whole script (angles, torques, tensions, bodies).")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+def simulate(height, load, model_file, sets, params, out, plot, full, as_json):
+    """Run the sway-test script and write the sway after release (60 Hz, 10 s)."""
+    from mastsway.simulation.simulate import Simulation
+
+    for path, opt in ((out, "--out"), (plot, "--plot"), (full, "--full")):
+        _writable(path, opt)
+    start = time.perf_counter()
+    system, parameters = _setup(height, load, model_file, sets, params)
+    result = Simulation(system, parameters).run()
+    trace = result.sway()
+    trace.to_csv(out)
+    if full:
+        result.to_csv(full)
+    if plot:
+        from mastsway.plotting import plot_sway
+
+        plot_sway(trace, plot, f"Sway after release, h = {height / 1000:g} m, load = {load:g} kg")
+    summary = {"height": height, "load": load, "parameters": parameters.as_dict(),
+               "out": out, "plot": plot, "wall_time_s": round(time.perf_counter() - start, 3),
+               "markers": _characteristics(trace, result.full_pull_deflection())}
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+        return
+    click.echo(f"sway test h = {height:g} mm, load = {load:g} kg -> {out}" + (f", {plot}" if plot else ""))
+    click.echo(f"{'marker':<14}{'frequency [Hz]':>16}{'damping ratio':>15}{'deflection [mm]':>17}")
+    for m, c in summary["markers"].items():
+        click.echo(f"{m:<14}{_fmt(c['frequency']):>16}{_fmt(c['damping_ratio']):>15}{c['deflection']:>17.2f}")
+
+
+def _fmt(x) -> str:
+    return "-" if x is None else f"{x:.4g}"
+
+
+def _characteristics(trace, deflection: dict) -> dict:
+    """Per marker: frequency (Hz), damping ratio (-), deflection before release (mm)."""
+    from mastsway.measurements.characteristics import characterize_marker
+
+    out = {}
+    for m in trace.markers:
+        c = characterize_marker(trace.time, trace.deflection[m], deflection.get(m), m)
+        out[m] = {"frequency": c.frequency, "damping_ratio": c.damping_ratio, "deflection": c.deflection,
+                  "settling_time": c.settling_time}
+    return out
+
+
+@click.command()
+@with_mast_options
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def static(height, load, model_file, sets, params, as_json):
+    """Equilibria before the pull and under the full pull (SIMULATE/STATIC)."""
+    from mastsway.model.system import MM
+    from mastsway.physics import kernel as K
+    from mastsway.simulation.sway_test import SwayTest
+
+    system, parameters = _setup(height, load, model_file, sets, params)
+    test = SwayTest(system)
+    pre, pulled = test.equilibria(parameters)
+    _, sw = test._raised
+    slides = K.motion_values(test.t_unlock, system.km, sw)
+    x_pre = K.point_positions(pre[:K.NDOF], slides, system.km)
+    x_pull = K.point_positions(pulled[:K.NDOF], slides, system.km)
+    out = {"height": height, "load": load, "parameters": parameters.as_dict(),
+           "markers": {m: {"x_pre_pull": x_pre[r, 0] / MM, "z_pre_pull": x_pre[r, 1] / MM,
+                           "deflection": (x_pull[r, 0] - x_pre[r, 0]) / MM}
+                       for m, r in system.markers.items()},
+           "joint_angles": {"pre_pull": [float(v) for v in pre[:4]],
+                            "full_pull": [float(v) for v in pulled[:4]]},
+           "fork_slide": {"pre_pull": pre[4] / MM, "full_pull": pulled[4] / MM}}
+    if as_json:
+        click.echo(json.dumps(out, indent=2))
+        return
+    click.echo(f"{'marker':<14}{'x pre-pull [mm]':>17}{'deflection [mm]':>17}")
+    for m, v in out["markers"].items():
+        click.echo(f"{m:<14}{v['x_pre_pull']:>17.3f}{v['deflection']:>17.3f}")
+    click.echo("joint angles [rad] pre-pull:  " + "  ".join(f"{a:.4e}" for a in out["joint_angles"]["pre_pull"]))
+    click.echo("joint angles [rad] full pull: " + "  ".join(f"{a:.4e}" for a in out["joint_angles"]["full_pull"]))
+
+
+@click.command()
+@with_mast_options
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def modes(height, load, model_file, sets, params, as_json):
+    """Natural frequencies and mode shapes about the pre-pull equilibrium (clearance zero)."""
+    from mastsway.solvers.linear import natural_modes
+
+    system, parameters = _setup(height, load, model_file, sets, params)
+    result = natural_modes(system, parameters)
+    if as_json:
+        click.echo(json.dumps(result.as_json(), indent=2))
+        return
+    click.echo(f"{'mode':<6}{'f [Hz]':>10}   marker x shape (mast_frame, middle_guide, inner_guide)")
+    for i, f in enumerate(result.frequencies):
+        shape = ", ".join(f"{v[i]:+.3f}" for v in result.marker_shapes.values())
+        click.echo(f"{i + 1:<6}{f:>10.4f}   {shape}")
+
+
+COMMANDS = [simulate, static, modes]

@@ -1,0 +1,173 @@
+"""Results of a scripted run: time series in thesis units (mm, N, N mm, s)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mastsway.errors import MastswayInputError
+from mastsway.model.parameters import Parameters
+from mastsway.model.system import MM, MastSystem
+from mastsway.physics import kernel as K
+from mastsway.trace import SwayTrace
+
+BODY_OUTPUT = ("mast_frame", "middle_guide", "inner_guide", "forks", "load")
+
+
+@dataclass
+class SimulationResult:
+    """Output of :meth:`Simulation.run`.
+
+    time: (N,) s script time of every output sample; step: (N,) script step index;
+    joint_angles: (N, 4) rad, theta1..4 (positive = upper body tilts forward);
+    fork_slide: (N,) mm, s4 along the inner guide; marker_positions: name ->
+    (N, 2) global [x, z] mm; reference: name -> [x, z] mm at the equilibrium
+    before the pull; joint_torques: (N, 4) N mm (BISTOP); chain_tensions:
+    name -> (N,) N; body_positions: name -> (N, 3) [x mm, z mm, angle rad] of
+    the centre of mass; pre_pull_time, release_time: s; statics: the
+    SIMULATE/STATIC results; stats: integrator counters.
+    """
+
+    system: MastSystem
+    parameters: Parameters
+    time: np.ndarray
+    step: np.ndarray
+    joint_angles: np.ndarray
+    fork_slide: np.ndarray
+    marker_positions: dict
+    reference: dict
+    joint_torques: np.ndarray
+    chain_tensions: dict
+    body_positions: dict
+    pre_pull_time: float | None
+    release_time: float | None
+    statics: list
+    stats: dict
+    pre_pull_q: np.ndarray | None = None
+    full_pull_q: np.ndarray | None = None
+
+    @classmethod
+    def from_raw(cls, system: MastSystem, parameters: Parameters, raw) -> "SimulationResult":
+        km = system.km
+        par = parameters.si()
+        time = np.concatenate(raw.time) if raw.time else np.zeros(0)
+        states = np.concatenate(raw.states) if raw.states else np.zeros((0, 2 * K.NDOF))
+        sws = np.concatenate([np.repeat(sw[None], len(t), 0) for sw, t in zip(raw.switches, raw.time)]) \
+            if raw.time else np.zeros((0, K.SW_CHAIN0 + len(system.chains)))
+        n = time.size
+        markers = {m: np.empty((n, 2)) for m in system.markers}
+        bodies = {b: np.empty((n, 3)) for b in BODY_OUTPUT if b in _body_rows(system)}
+        torques = np.empty((n, 4))
+        tensions = np.empty((n, len(system.chains)))
+        for i in range(n):
+            q, qd, sw = states[i, :K.NDOF], states[i, K.NDOF:], sws[i]
+            slides = K.motion_values(time[i], km, sw)
+            pos = K.point_positions(q, slides, km)
+            for m, row in system.markers.items():
+                markers[m][i] = pos[row] / MM
+            torques[i] = K.joint_torques(q, qd, slides, km, par) / MM
+            tensions[i] = K.chain_tensions(K.chain_lengths(pos, km), km, sw)
+            for b, (frame, cm) in _body_rows(system).items():
+                if b in bodies:
+                    bodies[b][i] = _body_pose(km, q, slides, frame, cm)
+        pre, full = _reference_statics(raw)
+        reference = {}
+        if pre is not None:
+            sw0 = raw.switches[0] if raw.switches else None
+            pos = K.point_positions(pre.q, K.motion_values(pre.time, km, _sw_at(raw, pre)), km)
+            reference = {m: pos[row] / MM for m, row in system.markers.items()}
+            del sw0
+        return cls(system, parameters, time, np.concatenate(raw.step_index) if raw.time else np.zeros(0, int),
+                   states[:, :4].copy(), states[:, 4] / MM, markers, reference, torques,
+                   {c: tensions[:, i] for i, c in enumerate(system.chains)}, bodies,
+                   pre.time if pre else None, raw.release_time, raw.statics, raw.stats,
+                   pre.q if pre else None, full.q if full else None)
+
+    def sway(self) -> SwayTrace:
+        """Marker x deflections (mm) from release on, time 0 at the release."""
+        if self.release_time is None or not self.reference:
+            raise MastswayInputError("the script has no release of the pull (DEACTIVATE/GFORCE, pull)")
+        last = self.step == self.step.max()
+        sel = last & (self.time >= self.release_time - 1e-9)
+        t = self.time[sel] - self.release_time
+        return SwayTrace(t, {m: self.marker_positions[m][sel, 0] - self.reference[m][0]
+                             for m in self.marker_positions}, source="simulation",
+                         meta={"height": self.system.height, "load": self.system.load,
+                               "parameters": self.parameters.as_dict()})
+
+    def full_pull_deflection(self) -> dict[str, float]:
+        """Marker x deflection (mm) at the full-pull equilibrium before release."""
+        from mastsway.simulation.simulate import initial_switches
+
+        if self.full_pull_q is None or not self.reference:
+            return {}
+        sw = initial_switches(self.system)
+        sw[:4] = 0.0
+        pos = K.point_positions(self.full_pull_q, K.motion_values(self.release_time, self.system.km, sw),
+                                self.system.km)
+        return {m: pos[r, 0] / MM - self.reference[m][0] for m, r in self.system.markers.items()}
+
+    def table(self) -> tuple[list[str], np.ndarray]:
+        """All time series as (column names, 2-D array) for CSV/Parquet."""
+        cols = ["time", "step"] + [f"theta{j + 1}" for j in range(4)] + ["fork_slide"]
+        data = [self.time, self.step, *self.joint_angles.T, self.fork_slide]
+        for m, xz in self.marker_positions.items():
+            cols += [f"{m}_x", f"{m}_z"]
+            data += [xz[:, 0], xz[:, 1]]
+        cols += [f"torque_j{j + 1}" for j in range(4)]
+        data += list(self.joint_torques.T)
+        for c, v in self.chain_tensions.items():
+            cols.append(f"tension_{c}")
+            data.append(v)
+        for b, v in self.body_positions.items():
+            cols += [f"{b}_cm_x", f"{b}_cm_z", f"{b}_angle"]
+            data += list(v.T)
+        return cols, np.column_stack(data)
+
+    def to_csv(self, path) -> None:
+        """Write :meth:`table` (units: s, rad, mm, N mm, N)."""
+        cols, data = self.table()
+        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.9g")
+
+
+def _body_rows(system: MastSystem) -> dict:
+    from mastsway.model.loader import BODY_FRAMES
+
+    bodies = system.model.data["bodies"]
+    return {b: (BODY_FRAMES[b], np.array([bodies[b]["cm"][0], bodies[b]["cm"][2]]) * MM)
+            for b in BODY_OUTPUT}
+
+
+def _body_pose(km, q, slides, frame, cm):
+    o = np.empty((K.NFRAME, 2))
+    phi = np.empty(K.NFRAME)
+    v = np.empty((K.NFRAME, 2))
+    w = np.empty(K.NFRAME)
+    a = np.empty((K.NFRAME, 2))
+    al = np.empty(K.NFRAME)
+    z = np.zeros(K.NDOF)
+    K.propagate(q, z, z, slides.copy(), km, o, phi, v, w, a, al)
+    dx, dz = K.point_offset(km, frame, cm[0], cm[1], phi)
+    return np.array([(o[frame, 0] + dx) / MM, (o[frame, 1] + dz) / MM, phi[frame]])
+
+
+def _reference_statics(raw):
+    """(pre-pull static, full-pull static) before the release, if any."""
+    before = [s for s in raw.statics if raw.release_time is None or s.time <= raw.release_time + 1e-9]
+    pre = None
+    for s in before:
+        if abs(s.pull) < 1e-9 and s.time > 0:
+            pre = s
+    if pre is None and before:
+        pre = before[0]
+    full = before[-1] if before else None
+    return pre, full
+
+
+def _sw_at(raw, static):
+    """Switch vector in force at a static step (motions only matter for slides)."""
+    sw = None
+    for block_sw, steps in zip(raw.switches, raw.step_index):
+        if steps[0] < static.step:
+            sw = block_sw
+    return sw if sw is not None else raw.switches[0]

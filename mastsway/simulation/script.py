@@ -1,0 +1,92 @@
+"""Test scripts: a list of Adams-style steps (thesis section 4.6).
+
+Steps are written as in SimXpert's script::
+
+    SIMULATE/STATIC
+    SIMULATE/DYNAMIC, DURATION=7, DTOUT=0.016666667
+    DEACTIVATE/MOTION, locks        (ACTIVATE/... turns an element back on)
+    DEACTIVATE/GFORCE, pull
+
+Elements: MOTION ``locks`` (all rotation locks of [motions].locks) or one
+joint's lock ``j1``..``j4``; GFORCE ``pull``; SFORCE a chain name.  The
+lift motions ``free_lift`` and ``main`` cannot be deactivated: their joints
+have nothing else to hold them.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from mastsway.errors import MastswayInputError
+
+_KV = re.compile(r"^\s*(\w+)\s*=\s*(\S+)\s*$")
+
+
+@dataclass(frozen=True)
+class Step:
+    """One script step: kind is "static", "dynamic", "activate" or "deactivate"."""
+
+    kind: str
+    duration: float = 0.0      # s, dynamic steps
+    dtout: float = 0.0         # s, dynamic steps
+    category: str = ""         # MOTION, GFORCE, SFORCE
+    element: str = ""
+
+    def __str__(self) -> str:
+        if self.kind == "static":
+            return "SIMULATE/STATIC"
+        if self.kind == "dynamic":
+            return f"SIMULATE/DYNAMIC, DURATION={self.duration:g}, DTOUT={self.dtout:.9g}"
+        return f"{self.kind.upper()}/{self.category}, {self.element}"
+
+
+def parse_step(text: str, where: str, model) -> Step:
+    """Parse one step string; ``where`` names the file and field for errors."""
+    def bad(reason: str):
+        raise MastswayInputError(f"{where} = {text!r}: {reason}")
+
+    if not isinstance(text, str):
+        bad("a step must be a string")
+    head, *rest = [p.strip() for p in text.split(",")]
+    head = head.upper()
+    if head == "SIMULATE/STATIC":
+        if rest:
+            bad("SIMULATE/STATIC takes no arguments")
+        return Step("static")
+    if head == "SIMULATE/DYNAMIC":
+        args = {}
+        for item in rest:
+            m = _KV.match(item)
+            if not m:
+                bad(f"cannot read {item!r}")
+            try:
+                args[m.group(1).upper()] = float(m.group(2))
+            except ValueError:
+                bad(f"{m.group(1)} is not a number")
+        if set(args) != {"DURATION", "DTOUT"}:
+            bad("SIMULATE/DYNAMIC needs DURATION=... and DTOUT=...")
+        if args["DURATION"] <= 0 or args["DTOUT"] <= 0 or args["DTOUT"] > args["DURATION"]:
+            bad("need DURATION > 0 and 0 < DTOUT <= DURATION")
+        return Step("dynamic", args["DURATION"], args["DTOUT"])
+    verb, _, category = head.partition("/")
+    if verb not in ("ACTIVATE", "DEACTIVATE") or len(rest) != 1:
+        bad("expected SIMULATE/STATIC, SIMULATE/DYNAMIC, ACTIVATE/... or DEACTIVATE/..., ELEMENT")
+    element = rest[0]
+    if element.upper().startswith("ID="):
+        bad("name the element (locks, j1..j4, pull, a chain) instead of an Adams ID")
+    known = {"MOTION": ["locks", "j1", "j2", "j3", "j4"], "GFORCE": ["pull"],
+             "SFORCE": list(model.data["chains"])}
+    if category not in known:
+        bad(f"unknown element type {category!r} (MOTION, GFORCE, SFORCE)")
+    if category == "MOTION" and element in ("free_lift", "main"):
+        bad("the lift motions cannot be deactivated (nothing else holds their joints)")
+    if element not in known[category]:
+        bad(f"unknown {category} {element!r} (known: {', '.join(known[category])})")
+    return Step(verb.lower(), category=category, element=element)
+
+
+def parse_script(steps, source: str, model) -> list[Step]:
+    """Parse a list of step strings (``[script].steps`` of a model or scenario file)."""
+    if not isinstance(steps, list) or not steps:
+        raise MastswayInputError(f"{source}: script.steps = {steps!r}: expected a non-empty list")
+    return [parse_step(s, f"{source}: script.steps[{i}]", model) for i, s in enumerate(steps)]

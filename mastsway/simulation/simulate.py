@@ -1,0 +1,140 @@
+"""Run a test script on a mast: the *simulation* of the PyBaMM-style split.
+
+``Simulation(system, parameters, steps).run()`` executes the steps in order,
+carrying time, state and the on/off switches of locks, pull and chains from
+one step to the next, like an Adams script.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mastsway.errors import MastswayInputError, NoEquilibriumError
+from mastsway.model.parameters import Parameters
+from mastsway.model.system import MM, MastSystem, initial_state
+from mastsway.physics import kernel as K
+from mastsway.simulation.script import Step, parse_script
+from mastsway.solvers.rosenbrock import integrate
+from mastsway.solvers.static import STATIC_TIPS_OVER, solve_static
+
+STATUS_TEXT = {1: "too many steps", 2: "step size too small", 3: "state not finite"}
+
+
+@dataclass
+class StaticPoint:
+    """One SIMULATE/STATIC result: script time (s), coordinates q (SI), pull force (N)."""
+
+    time: float
+    q: np.ndarray
+    pull: float
+    step: int
+
+
+@dataclass
+class RawRun:
+    """What a script run produced, in SI, before post-processing."""
+
+    time: list = field(default_factory=list)       # arrays of output times, s
+    states: list = field(default_factory=list)     # arrays (n, 10)
+    step_index: list = field(default_factory=list)
+    switches: list = field(default_factory=list)   # sw vector per dynamic block
+    statics: list = field(default_factory=list)
+    release_time: float | None = None
+    stats: dict = field(default_factory=lambda: {"steps": 0, "rejected": 0, "fev": 0})
+
+
+def initial_switches(system: MastSystem) -> np.ndarray:
+    """Locks of [motions].locks on, pull on, motions on, chains on."""
+    sw = np.ones(K.SW_CHAIN0 + len(system.chains))
+    locks = system.model.data["motions"]["locks"]
+    for j in range(4):
+        sw[K.SW_LOCK0 + j] = 1.0 if f"j{j + 1}" in locks else 0.0
+    return sw
+
+
+def mast_rhs_args(system: MastSystem, params: np.ndarray, sw: np.ndarray):
+    return (system.km, params, sw)
+
+
+class Simulation:
+    """A mast configuration, its parameters and a script of steps."""
+
+    def __init__(self, system: MastSystem, parameters: Parameters, steps: list[Step] | None = None,
+                 rtol: float | None = None):
+        self.system = system
+        self.parameters = parameters
+        self.steps = steps if steps is not None else parse_script(
+            system.model.data["script"]["steps"], system.model.source, system.model)
+        self.rtol = rtol if rtol is not None else system.solver["rtol"]
+
+    def static(self, t: float, y: np.ndarray, sw: np.ndarray) -> np.ndarray:
+        """SIMULATE/STATIC at time t from state y; returns the new state (qd = 0)."""
+        s = self.system
+        q, status, _, res = solve_static(t, y[:K.NDOF].copy(), s.km, self.parameters.si(), sw,
+                                         s.solver["static_tol"], 500)
+        if status != 0:
+            why = ("the mast tips over: the joint stiffness cannot carry this load"
+                   if status == STATIC_TIPS_OVER else f"Newton did not converge (residual {res:.3g})")
+            raise NoEquilibriumError(f"no static equilibrium at t={t:g} s for height={s.height:g} mm, "
+                                     f"load={s.load:g} kg: {why}")
+        return np.concatenate([q, np.zeros(K.NDOF)])
+
+    def dynamic(self, t: float, y: np.ndarray, sw: np.ndarray, duration: float, dtout: float,
+                h0: float = 0.0):
+        """Integrate for ``duration`` s with output every ``dtout`` s."""
+        s = self.system
+        n = max(1, int(round(duration / dtout)))
+        t_out = t + np.linspace(0.0, duration, n + 1)
+        Y, status, ns, nr, nf, h = integrate((s.km, self.parameters.si(), sw),
+                                             y, t, t_out, self.rtol, s.atol, h0,
+                                             s.solver["max_step"], 2_000_000)
+        if status != 0:
+            raise MastswayInputError(f"integration failed at height={s.height:g} mm, load={s.load:g} kg: "
+                                     f"{STATUS_TEXT.get(status, status)}")
+        return t_out, Y, (ns, nr, nf, h)
+
+    def run(self) -> "SimulationResult":
+        from mastsway.simulation.results import SimulationResult
+
+        sw = initial_switches(self.system)
+        t, y, h = 0.0, initial_state(), 0.0
+        raw = RawRun()
+        for i, step in enumerate(self.steps):
+            if step.kind == "static":
+                y = self.static(t, y, sw)
+                raw.statics.append(StaticPoint(t, y[:K.NDOF].copy(),
+                                               K.pull_force(t, self.system.km, sw), i))
+            elif step.kind == "dynamic":
+                t_out, Y, (ns, nr, nf, h) = self.dynamic(t, y, sw, step.duration, step.dtout, h)
+                raw.time.append(t_out)
+                raw.states.append(Y)
+                raw.step_index.append(np.full(t_out.size, i))
+                raw.switches.append(sw.copy())
+                raw.stats["steps"] += ns
+                raw.stats["rejected"] += nr
+                raw.stats["fev"] += nf
+                t, y = float(t_out[-1]), Y[-1].copy()
+            else:
+                _switch(self.system, sw, step)
+                if step.element == "pull" and step.kind == "deactivate":
+                    raw.release_time = t
+        return SimulationResult.from_raw(self.system, self.parameters, raw)
+
+
+def _switch(system: MastSystem, sw: np.ndarray, step: Step) -> None:
+    value = 1.0 if step.kind == "activate" else 0.0
+    if step.category == "MOTION":
+        joints = system.model.data["motions"]["locks"] if step.element == "locks" else [step.element]
+        for j in joints:
+            sw[K.SW_LOCK0 + int(j[1]) - 1] = value
+    elif step.category == "GFORCE":
+        sw[K.SW_PULL] = value
+    else:
+        sw[K.SW_CHAIN0 + system.chains.index(step.element)] = value
+
+
+def marker_x_mm(system: MastSystem, q: np.ndarray, t: float, sw: np.ndarray) -> dict[str, float]:
+    """Global x of each marker, mm, at coordinates q (SI)."""
+    pos = K.point_positions(q, K.motion_values(t, system.km, sw), system.km)
+    return {name: pos[i, 0] / MM for name, i in system.markers.items()}

@@ -1,0 +1,96 @@
+"""The sway test as a fit evaluates it: equilibria + free sway after release.
+
+A fit runs thousands of parameter sets on one configuration.  Everything
+before the rotation locks are released (the fork raise) does not depend on
+the 8 parameters (the locks hold theta = 0, where every torsion element is
+torque-free), so :class:`SwayTest` runs it once.  Per parameter set it then
+solves the pre-pull equilibrium (the reference), the full-pull equilibrium
+(the STATIC before release, which overwrites whatever the pull ramp left) and
+integrates the free sway.  ``tests/test_sway_test.py`` checks that this equals
+the full script.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mastsway.errors import MastswayInputError
+from mastsway.model.parameters import Parameters
+from mastsway.model.system import MM, MastSystem, initial_state
+from mastsway.physics import kernel as K
+from mastsway.simulation.script import Step, parse_script
+from mastsway.simulation.simulate import Simulation, _switch, initial_switches
+from mastsway.trace import SwayTrace
+
+
+class SwayTest:
+    """Shared raise of one configuration; :meth:`run` per parameter set."""
+
+    def __init__(self, system: MastSystem, steps: list[Step] | None = None, rtol: float | None = None):
+        self.system = system
+        self.steps = steps if steps is not None else parse_script(
+            system.model.data["script"]["steps"], system.model.source, system.model)
+        self.rtol = rtol
+        self._plan()
+        self._raised = None
+
+    def _plan(self) -> None:
+        kinds = [(s.kind, s.element) for s in self.steps]
+        try:
+            unlock = kinds.index(("deactivate", "locks"))
+            release = kinds.index(("deactivate", "pull"))
+        except ValueError:
+            raise MastswayInputError("the script needs DEACTIVATE/MOTION, locks and "
+                                     "DEACTIVATE/GFORCE, pull for a sway test") from None
+        tail = self.steps[release + 1:]
+        if not (release > unlock and len(tail) == 1 and tail[0].kind == "dynamic"
+                and self.steps[release - 1].kind == "static"):
+            raise MastswayInputError("the script must end STATIC, DEACTIVATE/GFORCE pull, DYNAMIC")
+        self.prefix = self.steps[:unlock]
+        self.t_unlock = sum(s.duration for s in self.prefix if s.kind == "dynamic")
+        self.t_release = sum(s.duration for s in self.steps[:release] if s.kind == "dynamic")
+        self.sway_duration = tail[0].duration
+        self.dtout = tail[0].dtout
+
+    def _raise(self, parameters: Parameters):
+        if self._raised is None:
+            sim = Simulation(self.system, parameters, self.prefix, rtol=self.rtol)
+            sw = initial_switches(self.system)
+            t, y = 0.0, initial_state()
+            for step in self.prefix:
+                if step.kind == "static":
+                    y = sim.static(t, y, sw)
+                elif step.kind == "dynamic":
+                    t_out, Y, _ = sim.dynamic(t, y, sw, step.duration, step.dtout)
+                    t, y = float(t_out[-1]), Y[-1].copy()
+                else:
+                    _switch(self.system, sw, step)
+            _switch(self.system, sw, Step("deactivate", category="MOTION", element="locks"))
+            self._raised = (y, sw)
+        return self._raised
+
+    def equilibria(self, parameters: Parameters) -> tuple[np.ndarray, np.ndarray]:
+        """(pre-pull, full-pull) equilibrium states [q, 0] in SI."""
+        y, sw = self._raise(parameters)
+        sim = Simulation(self.system, parameters, [], rtol=self.rtol)
+        pre = sim.static(self.t_unlock, y, sw)
+        pulled = sim.static(self.t_release, pre, sw)
+        return pre, pulled
+
+    def run(self, parameters: Parameters, duration: float | None = None) -> SwayTrace:
+        """Marker x deflections (mm) for ``duration`` s after release (default: the script's)."""
+        duration = self.sway_duration if duration is None else duration
+        pre, pulled = self.equilibria(parameters)
+        _, sw = self._raised
+        sw = sw.copy()
+        sim = Simulation(self.system, parameters, [], rtol=self.rtol)
+        ref = K.point_positions(pre[:K.NDOF], K.motion_values(self.t_unlock, self.system.km, sw), self.system.km)
+        sw[K.SW_PULL] = 0.0
+        t_out, Y, stats = sim.dynamic(self.t_release, pulled, sw, duration, self.dtout)
+        slides = K.motion_values(self.t_release, self.system.km, sw)
+        rows = np.array(list(self.system.markers.values()))
+        x = np.array([K.point_positions(y[:K.NDOF], slides, self.system.km)[rows, 0] for y in Y])
+        x = (x - ref[rows, 0]) / MM
+        return SwayTrace(t_out - self.t_release, {m: x[:, i] for i, m in enumerate(self.system.markers)},
+                         source="simulation",
+                         meta={"height": self.system.height, "load": self.system.load,
+                               "parameters": parameters.as_dict(), "steps": int(stats[0])})

@@ -1,0 +1,254 @@
+"""Physics that must hold: energy, linear statics, frequencies, convergence, kinematics."""
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.optimize
+
+from conftest import mast
+from mastsway.model.system import MM, clearance_angle, roller_overlap
+from mastsway.physics import kernel as K
+from mastsway.simulation.simulate import Simulation, initial_switches
+from mastsway.simulation.sway_test import SwayTest
+from mastsway.solvers.linear import linearize, marker_jacobian, natural_modes, without_clearance
+
+UNDAMPED = ["c1=0", "c2=0", "c3=0", "c4=0", "clearance.alpha=0"]
+
+
+def _free_sway_start(system, parameters, kick):
+    """Pre-pull equilibrium at the raised height, pull off, with velocity kick (SI)."""
+    test = SwayTest(system)
+    pre, _ = test.equilibria(parameters)
+    _, sw = test._raised
+    sw = sw.copy()
+    sw[K.SW_PULL] = 0.0
+    y0 = pre.copy()
+    y0[K.NDOF:] = kick
+    return test, y0, sw
+
+
+def test_body_accelerations_match_second_differences_of_positions(mast_11m, rng):
+    """The propagated accelerations (moving pivots, Coriolis, prescribed slides) equal
+    the second time derivative of the position-level kinematics."""
+    system, _ = mast_11m
+    km = system.km
+    sw = initial_switches(system)
+    sw[:4] = 0.0
+    for t in (1.7, 4.9):        # free lift running, then mast extension running
+        q, qd, qdd = rng.normal(0, 0.01, 5), rng.normal(0, 0.2, 5), rng.normal(0, 1.0, 5)
+        q[4] += 2.0
+        def pos(tau):
+            return K.point_positions(q + qd * tau + 0.5 * qdd * tau**2, K.motion_values(t + tau, km, sw), km)
+        h = 1e-4
+        acc_fd = (pos(h) - 2 * pos(0.0) + pos(-h)) / h**2
+        o, phi = np.empty((6, 2)), np.empty(6)
+        v, w, a, al = np.empty((6, 2)), np.empty(6), np.empty((6, 2)), np.empty(6)
+        K.propagate(q, qd, qdd, K.motion_values(t, km, sw), km, o, phi, v, w, a, al)
+        for i in range(km.p_frame.size):
+            f = km.p_frame[i]
+            dx, dz = K.point_offset(km, f, km.p_xyz[i, 0], km.p_xyz[i, 2], phi)
+            acc = a[f] + al[f] * np.array([dz, -dx]) - w[f] ** 2 * np.array([dx, dz])
+            assert np.allclose(acc, acc_fd[i], rtol=1e-4, atol=1e-5), (t, i)
+
+
+def test_energy_conserved_without_damping_clearance_and_pull():
+    system, parameters = mast(UNDAMPED)
+    test, y0, sw = _free_sway_start(system, parameters, [0.002, -0.003, 0.004, 0.001, 0.0])
+    sim = Simulation(system, parameters, [], rtol=1e-9)
+    t_out, Y, _ = sim.dynamic(test.t_unlock, y0, sw, 10.0, 1 / 60)
+    par = parameters.si()
+    e = np.array([K.energy(t, y, system.km, par, sw) for t, y in zip(t_out, Y)])
+    kinetic0 = 0.5 * y0[5:] @ linearize(system, parameters, y0[:5], test.t_unlock, sw)[0] @ y0[5:]
+    assert np.ptp(Y[:, 0]) > 1e-4                      # it really swings
+    assert np.max(np.abs(e - e[0])) / abs(e[0]) < 1e-6
+    assert np.max(np.abs(e - e[0])) / kinetic0 < 1e-4   # also small against the sway energy
+
+
+def test_energy_drifts_when_damping_is_on():
+    system, parameters = mast(["clearance.alpha=0"])
+    test, y0, sw = _free_sway_start(system, parameters, [0.002, -0.003, 0.004, 0.001, 0.0])
+    sim = Simulation(system, parameters, [], rtol=1e-8)
+    t_out, Y, _ = sim.dynamic(test.t_unlock, y0, sw, 3.0, 1 / 60)
+    par = parameters.si()
+    e = [K.energy(t, y, system.km, par, sw) for t, y in zip(t_out, Y)]
+    assert e[-1] < e[0] and np.all(np.diff(e) <= 1e-9 * abs(e[0]))
+
+
+def test_small_pull_deflection_equals_linear_compliance():
+    """Clearance off: static deflection under 1 N equals J K^-1 Q of the stiffness matrix."""
+    system, parameters = mast(["clearance.alpha=0", "pull.magnitude=1.0"])
+    test = SwayTest(system)
+    pre, pulled = test.equilibria(parameters)
+    _, sw = test._raised
+    sw_off = sw.copy()
+    sw_off[K.SW_PULL] = 0.0
+    M, Kmat = linearize(system, parameters, pre[:5], test.t_unlock, sw_off)
+    q_pull = np.zeros(5)
+    load_force = K.static_residual(test.t_release, pre[:5], system.km, parameters.si(), sw) \
+        - K.static_residual(test.t_unlock, pre[:5], system.km, parameters.si(), sw_off)
+    q_pull = np.linalg.solve(Kmat, load_force)
+    jac = marker_jacobian(system, pre[:5], test.t_unlock, sw_off)
+    linear = jac @ q_pull / MM
+    slides = K.motion_values(test.t_unlock, system.km, sw)
+    rows = list(system.markers.values())
+    static = (K.point_positions(pulled[:5], slides, system.km)[rows, 0]
+              - K.point_positions(pre[:5], slides, system.km)[rows, 0]) / MM
+    assert np.all(np.abs(linear) > 1e-3)
+    assert np.allclose(static, linear, rtol=2e-3)
+
+
+def test_free_oscillation_frequency_matches_modes():
+    system, parameters = mast(UNDAMPED)
+    modes = natural_modes(system, parameters)
+    # start at the equilibrium, moving along mode 1: a pure first-mode oscillation
+    shape = modes.shapes[0].copy()
+    shape[4] *= MM
+    test, y0, sw = _free_sway_start(without_clearance(system), parameters, 0.01 * shape)
+    sim = Simulation(test.system, parameters, [], rtol=1e-9)
+    t_out, Y, _ = sim.dynamic(test.t_unlock, y0, sw, 12.0, 1 / 60)
+    x = Y[:, 2] - y0[2]
+    f0 = modes.frequencies[0]
+    fit, _ = scipy.optimize.curve_fit(lambda t, a, f, p: a * np.sin(2 * np.pi * f * t + p),
+                                      t_out - t_out[0], x, p0=[np.abs(x).max(), f0, 0.0])
+    assert fit[1] == pytest.approx(f0, rel=5e-3)
+    assert modes.frequencies[0] < modes.frequencies[1]
+
+
+def test_modes_include_geometric_stiffness():
+    """Without the gravity/chain-preload part of K the first mode comes out too high."""
+    import scipy.linalg
+    system, parameters = mast(UNDAMPED)
+    modes = natural_modes(system, parameters)
+    weightless, _ = mast(UNDAMPED + ["gravity.vector=[0.0, 0.0, 0.0]"])
+    test = SwayTest(weightless)
+    sw = initial_switches(weightless)
+    sw[:4] = 0.0
+    sw[K.SW_PULL] = 0.0
+    _, k_no_gravity = linearize(weightless, parameters, modes.equilibrium, test.t_unlock, sw)
+    f_no_gravity = np.sqrt(scipy.linalg.eigh(k_no_gravity, modes.mass, eigvals_only=True)) / (2 * np.pi)
+    assert f_no_gravity[0] > 1.05 * modes.frequencies[0]
+    assert np.all(np.linalg.eigvalsh(modes.stiffness - k_no_gravity)[:1] < 0)   # gravity softens
+
+
+def test_halving_tolerance_moves_trace_less_than_0_1_percent(mast_11m):
+    system, parameters = mast_11m
+    a = SwayTest(system, rtol=1e-5).run(parameters, 6.0)
+    b = SwayTest(system, rtol=5e-6).run(parameters, 6.0)
+    for m in a.markers:
+        peak = np.abs(a.deflection[m]).max()
+        assert np.max(np.abs(a.deflection[m] - b.deflection[m])) < 1e-3 * peak
+
+
+def test_integrator_agrees_with_scipy_radau(mast_11m):
+    """An independent stiff solver on the same equations gives the same sway."""
+    system, parameters = mast_11m
+    test = SwayTest(system)
+    _, pulled = test.equilibria(parameters)
+    _, sw = test._raised
+    sw = sw.copy()
+    sw[K.SW_PULL] = 0.0
+    t0 = test.t_release
+    t_eval = t0 + np.linspace(0, 1.5, 91)
+    out = np.empty(10)
+    args = (system.km, parameters.si(), sw)
+
+    def f(t, y):
+        K.state_derivative_args(t, y, args, out)
+        return out.copy()
+    ref = scipy.integrate.solve_ivp(f, (t0, t_eval[-1]), pulled, method="Radau", t_eval=t_eval,
+                                    rtol=1e-10, atol=1e-12)
+    Y, *_ = Simulation(system, parameters, []).dynamic(t0, pulled, sw, 1.5, 1 / 60)[1:]
+    assert np.max(np.abs(Y[:, :4] - ref.y.T[:, :4])) < 1e-4 * np.max(np.abs(pulled[:4]))
+
+
+def test_rosenbrock_is_fourth_order():
+    """Fixed steps h, h/2: the error falls ~16 times."""
+    system, parameters = mast(UNDAMPED)
+    test, y0, sw = _free_sway_start(system, parameters, [0.002, -0.003, 0.004, 0.001, 0.0])
+    from mastsway.solvers.rosenbrock import integrate
+    args = (system.km, parameters.si(), sw)
+    t_out = np.array([test.t_unlock, test.t_unlock + 0.5])
+    atol = np.full(10, 1e6)
+    ref = integrate(args, y0, test.t_unlock, t_out, 1e-11, np.full(10, 1e-14), 0.0, 1e-4, 10**7)[0][-1]
+    errs = [np.abs(integrate(args, y0, test.t_unlock, t_out, 1e6, atol, h, h, 10**7)[0][-1] - ref).max()
+            for h in (0.004, 0.002)]
+    assert 11 < errs[0] / errs[1] < 22
+
+
+def test_hilo_raise_kinematics(mast_11m):
+    """Free lift first (forks up the inner guide), then extension; final height H."""
+    system, parameters = mast_11m
+    sim = Simulation(system, parameters, None)
+    result = sim.run()
+    t = result.time
+    raise_ = result.step == 1
+    fork_z = result.body_positions["forks"][:, 1] - result.body_positions["forks"][0, 1]
+    inner_z = result.body_positions["inner_guide"][:, 1] - result.body_positions["inner_guide"][0, 1]
+    free = raise_ & (t > 0.5) & (t < 3.0)
+    ext = raise_ & (t > 3.0)
+    assert np.all(np.abs(inner_z[free]) < 1e-9)                       # no extension during free lift
+    climb = np.diff(result.fork_slide[free])
+    assert np.all(climb > -0.05) and climb.sum() > 0.99 * 2 * system.strokes.x_f   # forks climb (chain bounce < 0.05 mm)
+    assert np.ptp(result.fork_slide[ext]) < 5.0     # then ride along, bouncing on the elastic chain (mm)
+    assert np.all(np.diff(inner_z[ext & (t < 6.99)]) > 0)
+    x_f, x_m = system.strokes.x_f, system.strokes.x_m
+    assert inner_z[raise_][-1] == pytest.approx(2 * x_m, abs=1e-6)     # inner guide rises 2 x_m
+    mid_z = result.body_positions["middle_guide"][:, 1] - result.body_positions["middle_guide"][0, 1]
+    assert mid_z[raise_][-1] == pytest.approx(x_m, abs=1e-6)           # middle guide x_m
+    # fork height gained = 2 x_f + 2 x_m (eqs. 3.6, 3.7) up to the chain's change of stretch
+    assert fork_z[raise_][-1] == pytest.approx(2 * x_f + 2 * x_m, abs=1.0)
+    assert system.height == pytest.approx(2 * x_f + 2 * x_m)
+
+
+def test_locks_hold_until_released(mast_11m):
+    system, parameters = mast_11m
+    result = Simulation(system, parameters, None).run()
+    locked = result.step == 1
+    assert np.all(result.joint_angles[locked] == 0.0)
+    assert np.all(np.abs(result.joint_angles[result.step == 4]).max(axis=0) > 1e-4)
+
+
+def test_main_chain_length_constant_during_extension(mast_11m):
+    system, _ = mast_11m
+    sw = initial_switches(system)
+    q = np.zeros(5)
+    q[4] = 2 * system.strokes.x_f * MM
+    lengths = np.array([K.chain_lengths(K.point_positions(q, K.motion_values(t, system.km, sw), system.km),
+                                        system.km) for t in np.linspace(3.0, 7.0, 41)])
+    main = [system.chains.index("main_left"), system.chains.index("main_right")]
+    # the chain's vertical run is exactly constant (x_m added over the pulley, x_m taken
+    # from the run to the inner guide); the horizontal offsets of the points make the
+    # 3-D length change by about a millimetre over the full 3.8 m stroke
+    assert np.ptp(lengths[:, main], axis=0).max() < 2e-3
+    assert lengths[0, main[0]] == pytest.approx(system.km.ch_l0[main[0]], abs=1e-5)  # L0 as printed
+    vertical = []
+    for t in np.linspace(3.0, 7.0, 41):
+        pos = K.point_positions(q, K.motion_values(t, system.km, sw), system.km)
+        segs = [i for i in range(system.km.s_a.size) if system.km.s_chain[i] == main[0]]
+        vertical.append(sum(abs(pos[system.km.s_b[i], 1] - pos[system.km.s_a[i], 1]) for i in segs))
+    assert np.ptp(vertical) < 1e-9
+
+
+def test_roller_overlap_and_clearance_angle(mast_11m):
+    system, _ = mast_11m
+    model = system.model
+    lift = model.data["lift"]
+    d_min = lift["d_max"] - (lift["h_max"] - lift["h_f"]) / 2
+    assert roller_overlap(model, 2000.0) == lift["d_max"]
+    assert roller_overlap(model, lift["h_f"]) == lift["d_max"]
+    assert roller_overlap(model, lift["h_max"]) == pytest.approx(d_min)
+    assert roller_overlap(model, 9500.0) == pytest.approx(d_min + 750.0)
+    assert clearance_angle(model, 11000.0) == pytest.approx(np.arctan(0.2 / 491.0))
+    # the kernel's theta_c follows the same d(h) during the extension
+    sw = initial_switches(system)
+    for t, h in ((2.0, 2000.0), (7.0, 11000.0)):
+        tc = K.theta_c(system.km, K.motion_values(t, system.km, sw))
+        assert tc[1] == pytest.approx(clearance_angle(model, h)) and tc[2] == tc[1]
+        assert tc[0] == 0.0 and tc[3] == 0.0
+
+
+def test_fast_sway_test_equals_full_script(mast_11m):
+    system, parameters = mast_11m
+    full = Simulation(system, parameters, None).run().sway()
+    fast = SwayTest(system).run(parameters)
+    for m in full.markers:
+        assert np.max(np.abs(full.deflection[m] - fast.deflection[m])) < 1e-4 * np.abs(full.deflection[m]).max()
