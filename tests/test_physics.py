@@ -40,14 +40,29 @@ def test_body_accelerations_match_second_differences_of_positions(mast_11m, rng)
             return K.point_positions(q + qd * tau + 0.5 * qdd * tau**2, K.motion_values(t + tau, km, sw), km)
         h = 1e-4
         acc_fd = (pos(h) - 2 * pos(0.0) + pos(-h)) / h**2
-        o, phi = np.empty((6, 2)), np.empty(6)
-        v, w, a, al = np.empty((6, 2)), np.empty(6), np.empty((6, 2)), np.empty(6)
-        K.propagate(q, qd, qdd, K.motion_values(t, km, sw), km, o, phi, v, w, a, al)
+        o, phi, cs, v, w, a, al = K.frame_arrays()
+        K.propagate(q, qd, qdd, K.motion_values(t, km, sw), km, o, phi, cs, v, w, a, al)
         for i in range(km.p_frame.size):
             f = km.p_frame[i]
-            dx, dz = K.point_offset(km, f, km.p_xyz[i, 0], km.p_xyz[i, 2], phi)
+            dx, dz = K.point_offset(km, f, km.p_xyz[i, 0], km.p_xyz[i, 2], cs)
             acc = a[f] + al[f] * np.array([dz, -dx]) - w[f] ** 2 * np.array([dx, dz])
             assert np.allclose(acc, acc_fd[i], rtol=1e-4, atol=1e-5), (t, i)
+
+
+def test_partial_velocities_match_unit_rate_propagation(mast_11m, rng):
+    system, _ = mast_11m
+    sw = initial_switches(system)
+    for t in (1.7, 4.9, 8.0):
+        q = rng.normal(0, 0.01, 5)
+        q[4] += 2.0
+        slides = K.motion_values(t, system.km, sw)
+        o, phi, cs, v, w, a, al = K.frame_arrays()
+        K.propagate(q, np.zeros(5), np.zeros(5), slides, system.km, o, phi, cs, v, w, a, al)
+        jv, jw = np.empty((5, 6, 2)), np.empty((5, 6))
+        K.frame_jacobians(o, cs, slides, system.km, jv, jw)
+        jv2, jw2 = np.empty((5, 6, 2)), np.empty((5, 6))
+        K.frame_jacobians_by_propagation(q, slides, system.km, jv2, jw2)
+        assert np.allclose(jv, jv2, atol=1e-12) and np.allclose(jw, jw2)
 
 
 def test_energy_conserved_without_damping_clearance_and_pull():
@@ -131,8 +146,9 @@ def test_modes_include_geometric_stiffness():
 
 def test_halving_tolerance_moves_trace_less_than_0_1_percent(mast_11m):
     system, parameters = mast_11m
-    a = SwayTest(system, rtol=1e-5).run(parameters, 6.0)
-    b = SwayTest(system, rtol=5e-6).run(parameters, 6.0)
+    rtol = system.solver["rtol"]                      # the default tolerance
+    a = SwayTest(system, rtol=rtol).run(parameters, 6.0)
+    b = SwayTest(system, rtol=rtol / 2).run(parameters, 6.0)
     for m in a.markers:
         peak = np.abs(a.deflection[m]).max()
         assert np.max(np.abs(a.deflection[m] - b.deflection[m])) < 1e-3 * peak

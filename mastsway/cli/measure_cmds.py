@@ -8,6 +8,15 @@ import click
 from mastsway.cli.options import with_mast_options
 
 
+def _pm(value: float, std: float) -> str:
+    """'  1.2345 ±0.0012' in a 20-character column; '-' for what is unknown."""
+    import math
+
+    v = f"{value:.4f}" if math.isfinite(value) else "-"
+    s = f"±{std:<7.4f}" if math.isfinite(std) else " " * 8
+    return f"{v:>12} {s}"
+
+
 def _json_dump(data) -> None:
     click.echo(json.dumps(data, indent=2, allow_nan=False))
 
@@ -127,12 +136,12 @@ def characterize(file: str, marker_map: str | None, axis: str, release_time: flo
     click.echo(f"{file}: release at {rel:.3f} s"
                + (f" (frame {summary['release_frame']})" if summary["release_frame"] else "")
                + f", {summary['window']:.2f} s characterised at {trace.rate:.4g} Hz")
-    click.echo(f"{'marker':<14}{'f [Hz]':>16}{'zeta (fit)':>20}{'zeta (log dec)':>20}"
-               f"{'deflection':>12}{'settling':>10}")
+    click.echo(f"{'marker':<14}{'f [Hz]':>12}{'':9}{'zeta (fit)':>12}{'':9}"
+               f"{'zeta (log dec)':>12}{'':9}{'deflection':>12}{'settling':>10}")
     for m, r in results.items():
-        click.echo(f"{m:<14}{r.frequency:>9.4f} ±{r.frequency_std:<6.4f}"
-                   f"{r.damping_ratio:>12.4f} ±{r.damping_ratio_std:<6.4f}"
-                   f"{r.damping_ratio_logdec:>12.4f} ±{r.damping_ratio_logdec_std:<6.4f}"
+        click.echo(f"{m:<14}{_pm(r.frequency, r.frequency_std)}"
+                   f"{_pm(r.damping_ratio, r.damping_ratio_std)}"
+                   f"{_pm(r.damping_ratio_logdec, r.damping_ratio_logdec_std)}"
                    f"{r.deflection:>9.2f} mm{r.settling_time:>8.2f} s")
     if plot:
         click.echo(f"plot: {plot}")

@@ -33,15 +33,17 @@ SETTLING_FRACTION = 0.02  #: settling band, fraction of the deflection before re
 
 # ---------------------------------------------------------------- basic measures
 
-def noise_level(x: np.ndarray, rate: float) -> float:
-    """Robust measurement-noise estimate, mm: the quiet end of the spread of second
-    differences in 0.5 s blocks (white noise of std s gives second differences of
-    std s*sqrt(6)); sway at the frequencies of a mast barely moves it."""
-    d2 = np.diff(np.asarray(x, float), 2)
-    n = max(int(0.5 * rate), 8)
-    blocks = [d2[i:i + n] for i in range(0, len(d2) - n + 1, n)] or [d2]
-    spread = [1.4826 * np.median(np.abs(b - np.median(b))) for b in blocks]
-    return float(np.percentile(spread, 20) / np.sqrt(6.0))
+def noise_level(x: np.ndarray) -> float:
+    """Robust measurement-noise estimate, mm: the spread (MAD) of the residual of a
+    9-point quartic Savitzky-Golay smoothing, which follows sway of up to 1/20 of
+    the sample rate (3 Hz at 60 Hz).  For white noise of std s the residual has std
+    s*sqrt(1 - h0), h0 the filter's central weight."""
+    x = np.asarray(x, float)
+    if len(x) < 9:
+        return float(np.std(np.diff(x)) / np.sqrt(2)) if len(x) > 1 else 0.0
+    h0 = signal.savgol_coeffs(9, 4)[4]
+    r = x - signal.savgol_filter(x, 9, 4)
+    return float(1.4826 * np.median(np.abs(r - np.median(r))) / np.sqrt(1 - h0))
 
 
 def dominant_frequency(x: np.ndarray, rate: float, fmin: float = 0.1) -> float:
@@ -61,6 +63,19 @@ def dominant_frequency(x: np.ndarray, rate: float, fmin: float = 0.1) -> float:
         shift = 0.5 * (a - c) / denom if denom < 0 else 0.0
         return float(freqs[k] + np.clip(shift, -0.5, 0.5) * (freqs[1] - freqs[0]))
     return float(freqs[k])
+
+
+def free_decay(tau: np.ndarray, frequency: float, damping_ratio: float) -> np.ndarray:
+    """Free response from rest with unit initial displacement, for tau >= 0 s.
+
+    x(tau) = exp(-zeta wn tau) (cos wd tau + zeta wn / wd sin wd tau), with the
+    damped frequency wd = 2 pi ``frequency`` (Hz) and wn = wd / sqrt(1 - zeta^2):
+    the sway of a linear mast released from a held deflection (section 5.3, step 7).
+    """
+    wd = 2 * np.pi * frequency
+    wn = wd / np.sqrt(1 - damping_ratio ** 2)
+    return np.exp(-damping_ratio * wn * tau) * (
+        np.cos(wd * tau) + damping_ratio * wn / wd * np.sin(wd * tau))
 
 
 def zeta_from_decrement(delta: float) -> float:
@@ -227,19 +242,19 @@ def start_extremum(t: np.ndarray, y: np.ndarray, frequency: float
     """The extremum at the start of a trace released from rest: (time s, value mm).
 
     A least-squares parabola through the first 1/8 period; its vertex counts when
-    it lies within 1/8 period of the first sample (the release, where the mast is
-    at rest, possibly between samples).  None otherwise.
+    it lies within one sample or 1/32 period of the first sample (the release,
+    where the mast is at rest, falls between samples), so that a trace that does
+    not start at rest is not extrapolated.  None otherwise.
     """
     t = np.asarray(t, float)
-    eighth = 0.125 / frequency
-    sel = t - t[0] <= eighth
+    sel = t - t[0] <= 0.125 / frequency
     if sel.sum() < 4:
         return None
     c2, c1, c0 = np.polyfit(t[sel] - t[0], y[sel], 2)
     if c2 == 0 or np.sign(c2) == np.sign(c0):
         return None
     tv = -c1 / (2 * c2)
-    if abs(tv) > eighth:
+    if abs(tv) > max(float(t[1] - t[0]), 1.0 / (32 * frequency)):
         return None
     return float(t[0] + tv), float(c0 - c1 ** 2 / (4 * c2))
 
@@ -379,7 +394,7 @@ def characterize_marker(t: np.ndarray, x: np.ndarray, deflection: float | None =
     t = np.asarray(t, float)
     x = np.asarray(x, float)
     rate = 1.0 / np.median(np.diff(t))
-    noise = noise_level(x, rate)
+    noise = noise_level(x)
     f_spec = dominant_frequency(x, rate)
     rough = log_decrement(t, x, f_spec, float(np.median(x)), noise)
     z0 = rough.damping_ratio if np.isfinite(rough.damping_ratio) else 0.05

@@ -29,7 +29,7 @@ import numpy as np
 from scipy import interpolate, ndimage, optimize, signal
 
 from mastsway.errors import MastswayInputError
-from mastsway.measurements.characteristics import dominant_frequency, noise_level
+from mastsway.measurements.characteristics import dominant_frequency, free_decay, noise_level
 from mastsway.measurements.recording import Recording, find_gaps
 from mastsway.trace import MODEL_MARKERS, SwayTrace
 
@@ -140,10 +140,12 @@ def resolve_marker_map(recording: Recording, marker_map: dict[str, str] | None =
         order = sorted(recording.markers, key=lambda n: heights[n])
         if np.all(np.diff([heights[n] for n in order]) > 50.0):
             return dict(zip(MODEL_MARKERS, order))
+    shown = ", ".join(repr(n) for n in recording.markers[:12])
+    more = f" and {len(recording.markers) - 12} more" if len(recording.markers) > 12 else ""
     raise MastswayInputError(
         f"{src}: cannot tell which marker is which; give --marker-map "
         f"mast_frame=NAME,middle_guide=NAME,inner_guide=NAME (markers in the file: "
-        f"{', '.join(repr(n) for n in recording.markers)})")
+        f"{shown}{more})")
 
 
 # ------------------------------------------------------------------------ gaps
@@ -239,11 +241,7 @@ def _free_response(t: np.ndarray, hold: float, centre: float, t_release: float,
                    freq: float, zeta: float) -> np.ndarray:
     """Held at ``hold`` (mm) before ``t_release`` (s), then the free response of a
     damped oscillator released from rest (damped frequency ``freq`` Hz) about ``centre``."""
-    tau = np.maximum(t - t_release, 0.0)
-    wd = 2 * np.pi * freq
-    wn = wd / np.sqrt(1 - zeta ** 2)
-    g = np.exp(-zeta * wn * tau) * (np.cos(wd * tau) + zeta * wn / wd * np.sin(wd * tau))
-    return centre + (hold - centre) * g
+    return centre + (hold - centre) * free_decay(np.maximum(t - t_release, 0.0), freq, zeta)
 
 
 def detect_events(time: np.ndarray, x: np.ndarray, source: str, marker: str,
@@ -258,7 +256,7 @@ def detect_events(time: np.ndarray, x: np.ndarray, source: str, marker: str,
     """
     rate = 1.0 / np.median(np.diff(time))
     n = len(x)
-    sigma = max(noise_level(x, rate), 1e-6)
+    sigma = max(noise_level(x), 1e-6)
     base = float(np.median(x[:max(int(0.5 * rate), 3)]))
     x0 = x - base
     win = max(int(round(1.0 * rate)) | 1, 5)

@@ -85,7 +85,11 @@ def parse_qtm_tsv(text: str, source: str) -> Recording:
     if not lines:
         raise MastswayInputError(f"{source}: the file is empty")
     header = _parse_header(lines, source)
-    kind = "6dof" if header.get("DATA_INCLUDED", ["3D"])[0].upper().startswith("6D") else "3d"
+    included = (header.get("DATA_INCLUDED") or ["3D"])[0].strip().upper()
+    if included not in ("3D", "6D"):
+        raise MastswayInputError(f"{source}: line {header.key_line['DATA_INCLUDED']}: "
+                                 f"DATA_INCLUDED {included!r} is not supported (3D or 6D)")
+    kind = "6dof" if included == "6D" else "3d"
     rate = _header_number(header, "FREQUENCY", source)
     if not rate > 0:
         raise MastswayInputError(f"{source}: line {header.key_line['FREQUENCY']}: "

@@ -95,9 +95,10 @@ class Recording:
         try:
             return self.positions[name]
         except KeyError:
-            raise MastswayInputError(
-                f"{self.source}: marker {name!r} is not in the file "
-                f"(markers: {', '.join(repr(m) for m in self.markers) or 'none'})") from None
+            shown = ", ".join(repr(m) for m in self.markers[:12]) or "none"
+            more = f" and {len(self.markers) - 12} more" if len(self.markers) > 12 else ""
+            raise MastswayInputError(f"{self.source}: marker {name!r} is not in the file "
+                                     f"(markers: {shown}{more})") from None
 
     def missing(self, name: str) -> np.ndarray:
         """(N,) bool, True where marker ``name`` has no position."""

@@ -24,7 +24,12 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from mastsway.measurements.characteristics import free_decay
 from mastsway.trace import MODEL_MARKERS, SwayTrace
+
+__all__ = ["AnalyticSwayResult", "SyntheticRecording", "analytic_sway_result",
+           "capture_rotation", "format_qtm_tsv", "free_decay", "pull_shape",
+           "write_synthetic_recording"]
 
 #: recorded marker names used by default (as a QTM user might label them)
 DEFAULT_NAMES = {"mast_frame": "Mast frame", "middle_guide": "Middle guide",
@@ -63,18 +68,6 @@ class AnalyticSwayResult:
                           for m, p in self.marker_positions.items()},
                          "analytic", {"frequency": self.frequency,
                                       "damping_ratio": self.damping_ratio})
-
-
-def free_decay(tau: np.ndarray, frequency: float, damping_ratio: float) -> np.ndarray:
-    """Free response from rest with unit initial displacement, for tau >= 0 s.
-
-    x(tau) = exp(-zeta wn tau) (cos wd tau + zeta wn / wd sin wd tau), with the
-    damped frequency wd = 2 pi ``frequency`` (Hz) and wn = wd / sqrt(1 - zeta^2).
-    """
-    wd = 2 * np.pi * frequency
-    wn = wd / np.sqrt(1 - damping_ratio ** 2)
-    return np.exp(-damping_ratio * wn * tau) * (
-        np.cos(wd * tau) + damping_ratio * wn / wd * np.sin(wd * tau))
 
 
 def pull_shape(t: np.ndarray, pull_start: float, ramp: float = RAMP_DURATION) -> np.ndarray:

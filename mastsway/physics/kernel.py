@@ -62,10 +62,17 @@ KernelModel = namedtuple("KernelModel", [
 
 
 @nb.njit(cache=True, inline="always")
-def _rot(phi, x, z):
-    c = math.cos(phi)
-    s = math.sin(phi)
+def _rot(cs, f, x, z):
+    """R(phi_f) (x, z) with cs[f] = (cos phi_f, sin phi_f)."""
+    c = cs[f, 0]
+    s = cs[f, 1]
     return c * x + s * z, -s * x + c * z
+
+
+def frame_arrays():
+    """Work arrays for :func:`propagate`: o, phi, cs, v, w, a, al."""
+    return (np.empty((NFRAME, 2)), np.empty(NFRAME), np.empty((NFRAME, 2)), np.empty((NFRAME, 2)),
+            np.empty(NFRAME), np.empty((NFRAME, 2)), np.empty(NFRAME))
 
 
 @nb.njit(cache=True)
@@ -88,13 +95,13 @@ def motion_values(t, km, sw):
 
 
 @nb.njit(cache=True)
-def propagate(q, qd, qdd, slides, km, o, phi, v, w, a, al):
+def propagate(q, qd, qdd, slides, km, o, phi, cs, v, w, a, al):
     """Frame poses, velocities and accelerations, ground outwards.
 
     q, qd, qdd: (5,) coordinates and their rates; slides: (4, 3) prescribed
     slide [value, rate, accel] rows (row SLIDE_S4 is overwritten from q).
-    Fills o (6,2) m, phi (6,) rad, v (6,2) m/s, w (6,) rad/s, a (6,2) m/s^2,
-    al (6,) rad/s^2 for the frame reference points.
+    Fills o (6,2) m, phi (6,) rad, cs (6,2) their cos and sin, v (6,2) m/s,
+    w (6,) rad/s, a (6,2) m/s^2, al (6,) rad/s^2 for the frame reference points.
     """
     slides[SLIDE_S4, 0] = q[4]
     slides[SLIDE_S4, 1] = qd[4]
@@ -102,6 +109,8 @@ def propagate(q, qd, qdd, slides, km, o, phi, v, w, a, al):
     o[0, 0] = km.f_loc[0, 0]
     o[0, 1] = km.f_loc[0, 1]
     phi[0] = 0.0
+    cs[0, 0] = 1.0
+    cs[0, 1] = 0.0
     w[0] = 0.0
     al[0] = 0.0
     v[0, :] = 0.0
@@ -111,6 +120,8 @@ def propagate(q, qd, qdd, slides, km, o, phi, v, w, a, al):
         k = km.f_rot[f]
         th, thd, thdd = (q[k], qd[k], qdd[k]) if k >= 0 else (0.0, 0.0, 0.0)
         phi[f] = phi[p] + th
+        cs[f, 0] = math.cos(phi[f])
+        cs[f, 1] = math.sin(phi[f])
         w[f] = w[p] + thd
         al[f] = al[p] + thdd
         sp, spd, spdd = slides[km.f_pslide[f], 0], slides[km.f_pslide[f], 1], slides[km.f_pslide[f], 2]
@@ -120,10 +131,10 @@ def propagate(q, qd, qdd, slides, km, o, phi, v, w, a, al):
         if km.f_cslide[f] == SLIDE_NONE:
             sc = scd = scdd = 0.0
         # parent side: pivot at loc_f + e_z sp in the parent's initial coordinates
-        dpx, dpz = _rot(phi[p], km.f_loc[f, 0] - km.f_loc[p, 0], km.f_loc[f, 1] - km.f_loc[p, 1] + sp)
-        epx, epz = _rot(phi[p], 0.0, 1.0)
+        dpx, dpz = _rot(cs, p, km.f_loc[f, 0] - km.f_loc[p, 0], km.f_loc[f, 1] - km.f_loc[p, 1] + sp)
+        epx, epz = cs[p, 1], cs[p, 0]
         # child side: the frame's reference sits e_z sc above the pivot
-        ecx, ecz = _rot(phi[f], 0.0, 1.0)
+        ecx, ecz = cs[f, 1], cs[f, 0]
         dcx, dcz = ecx * sc, ecz * sc
         wp, wf, alp, alf = w[p], w[f], al[p], al[f]
         o[f, 0] = o[p, 0] + dpx + dcx
@@ -138,16 +149,53 @@ def propagate(q, qd, qdd, slides, km, o, phi, v, w, a, al):
 
 
 @nb.njit(cache=True)
-def point_offset(km, f, x0, z0, phi):
+def point_offset(km, f, x0, z0, cs):
     """Global offset (x, z) from frame f's reference to the material point (x0, z0)."""
-    return _rot(phi[f], x0 - km.f_loc[f, 0], z0 - km.f_loc[f, 1])
+    return _rot(cs, f, x0 - km.f_loc[f, 0], z0 - km.f_loc[f, 1])
 
 
 @nb.njit(cache=True)
-def frame_jacobians(q, slides, km, jv, jw):
-    """Partial velocities of the frame references: jv (5,6,2), jw (5,6)."""
+def frame_jacobians(o, cs, slides, km, jv, jw):
+    """Partial velocities of the frame references, jv (5,6,2) and jw (5,6).
+
+    From the current poses (o, cs and the slides as updated by
+    :func:`propagate`): a rotation dof of
+    frame g turns every frame f at or beyond g about g's pivot,
+    ``d o_f / d theta = S (o_f - pivot_g)``; the slide s4 of frame g moves
+    them along the parent's axis.  Prescribed slides have no partials.
+    """
+    jv[:, :, :] = 0.0
+    jw[:, :] = 0.0
+    for f in range(1, NFRAME):
+        g = f
+        while g > 0:
+            p = km.f_parent[g]
+            sp = slides[km.f_pslide[g], 0] if km.f_pslide[g] != SLIDE_NONE else 0.0
+            dpx, dpz = _rot(cs, p, km.f_loc[g, 0] - km.f_loc[p, 0], km.f_loc[g, 1] - km.f_loc[p, 1] + sp)
+            k = km.f_rot[g]
+            if k >= 0:
+                rx = o[f, 0] - (o[p, 0] + dpx)
+                rz = o[f, 1] - (o[p, 1] + dpz)
+                jv[k, f, 0] = rz
+                jv[k, f, 1] = -rx
+                jw[k, f] = 1.0
+            if km.f_pslide[g] == SLIDE_S4:
+                ex, ez = cs[p, 1], cs[p, 0]
+                jv[4, f, 0] += ex
+                jv[4, f, 1] += ez
+            if km.f_cslide[g] == SLIDE_S4:
+                ex, ez = cs[g, 1], cs[g, 0]
+                jv[4, f, 0] += ex
+                jv[4, f, 1] += ez
+            g = p
+
+
+@nb.njit(cache=True)
+def frame_jacobians_by_propagation(q, slides, km, jv, jw):
+    """The same partial velocities from unit-rate velocity propagation (a check)."""
     o = np.empty((NFRAME, 2))
     phi = np.empty(NFRAME)
+    cs = np.empty((NFRAME, 2))
     a = np.empty((NFRAME, 2))
     al = np.empty(NFRAME)
     zero = np.zeros(NDOF)
@@ -158,7 +206,7 @@ def frame_jacobians(q, slides, km, jv, jw):
     for k in range(NDOF):
         unit[:] = 0.0
         unit[k] = 1.0
-        propagate(q, unit, zero, sl, km, o, phi, jv[k], jw[k], a, al)
+        propagate(q, unit, zero, sl, km, o, phi, cs, jv[k], jw[k], a, al)
 
 
 @nb.njit(cache=True)
@@ -196,17 +244,18 @@ def point_positions(q, slides, km):
     """Global (x, z) of every model point, m; (n_points, 2)."""
     o = np.empty((NFRAME, 2))
     phi = np.empty(NFRAME)
+    cs = np.empty((NFRAME, 2))
     v = np.empty((NFRAME, 2))
     w = np.empty(NFRAME)
     a = np.empty((NFRAME, 2))
     al = np.empty(NFRAME)
     z = np.zeros(NDOF)
-    propagate(q, z, z, slides.copy(), km, o, phi, v, w, a, al)
+    propagate(q, z, z, slides.copy(), km, o, phi, cs, v, w, a, al)
     n = km.p_frame.shape[0]
     out = np.empty((n, 2))
     for i in range(n):
         f = km.p_frame[i]
-        dx, dz = point_offset(km, f, km.p_xyz[i, 0], km.p_xyz[i, 2], phi)
+        dx, dz = point_offset(km, f, km.p_xyz[i, 0], km.p_xyz[i, 2], cs)
         out[i, 0] = o[f, 0] + dx
         out[i, 1] = o[f, 1] + dz
     return out
@@ -250,15 +299,16 @@ def mass_and_forces(t, q, qd, km, par, sw, M, rhs):
     slides = motion_values(t, km, sw)
     o = np.empty((NFRAME, 2))
     phi = np.empty(NFRAME)
+    cs = np.empty((NFRAME, 2))
     v = np.empty((NFRAME, 2))
     w = np.empty(NFRAME)
     a = np.empty((NFRAME, 2))
     al = np.empty(NFRAME)
     zero = np.zeros(NDOF)
-    propagate(q, qd, zero, slides, km, o, phi, v, w, a, al)
+    propagate(q, qd, zero, slides, km, o, phi, cs, v, w, a, al)
     jv = np.empty((NDOF, NFRAME, 2))
     jw = np.empty((NDOF, NFRAME))
-    frame_jacobians(q, slides, km, jv, jw)
+    frame_jacobians(o, cs, slides, km, jv, jw)
     M[:, :] = 0.0
     rhs[:] = 0.0
     jb = np.empty((NDOF, 2))
@@ -267,7 +317,7 @@ def mass_and_forces(t, q, qd, km, par, sw, M, rhs):
         f = km.b_frame[b]
         m = km.b_mass[b]
         inertia = km.b_inertia[b]
-        dx, dz = point_offset(km, f, km.b_cm[b, 0], km.b_cm[b, 1], phi)
+        dx, dz = point_offset(km, f, km.b_cm[b, 0], km.b_cm[b, 1], cs)
         abx = a[f, 0] + al[f] * dz - w[f] * w[f] * dx
         abz = a[f, 1] - al[f] * dx - w[f] * w[f] * dz
         fx = m * (km.gravity[0] - abx)
@@ -291,7 +341,7 @@ def mass_and_forces(t, q, qd, km, par, sw, M, rhs):
     pos = np.empty((n_pts, 2))
     for i in range(n_pts):
         f = km.p_frame[i]
-        dx, dz = point_offset(km, f, km.p_xyz[i, 0], km.p_xyz[i, 2], phi)
+        dx, dz = point_offset(km, f, km.p_xyz[i, 0], km.p_xyz[i, 2], cs)
         pos[i, 0] = o[f, 0] + dx
         pos[i, 1] = o[f, 1] + dz
     tension = chain_tensions(chain_lengths(pos, km), km, sw)
@@ -332,6 +382,33 @@ def free_mask(sw):
 
 
 @nb.njit(cache=True)
+def cholesky_solve(a, b):
+    """Solve a x = b for a small symmetric positive definite a (a is overwritten)."""
+    n = a.shape[0]
+    for j in range(n):
+        d = a[j, j]
+        for k in range(j):
+            d -= a[j, k] * a[j, k]
+        d = math.sqrt(d)
+        a[j, j] = d
+        for i in range(j + 1, n):
+            s = a[i, j]
+            for k in range(j):
+                s -= a[i, k] * a[j, k]
+            a[i, j] = s / d
+    x = b.copy()
+    for i in range(n):
+        for k in range(i):
+            x[i] -= a[i, k] * x[k]
+        x[i] /= a[i, i]
+    for i in range(n - 1, -1, -1):
+        for k in range(i + 1, n):
+            x[i] -= a[k, i] * x[k]
+        x[i] /= a[i, i]
+    return x
+
+
+@nb.njit(cache=True)
 def accelerations(t, q, qd, km, par, sw):
     """q_ddot (5,) from M q_ddot = rhs on the free coordinates (locked ones 0)."""
     M = np.empty((NDOF, NDOF))
@@ -346,7 +423,7 @@ def accelerations(t, q, qd, km, par, sw):
         bf[i] = rhs[idx[i]]
         for j in range(n):
             Mf[i, j] = M[idx[i], idx[j]]
-    sol = np.linalg.solve(Mf, bf)
+    sol = cholesky_solve(Mf, bf)
     qdd = np.zeros(NDOF)
     for i in range(n):
         qdd[idx[i]] = sol[i]
@@ -397,16 +474,17 @@ def energy(t, y, km, par, sw):
     slides = motion_values(t, km, sw)
     o = np.empty((NFRAME, 2))
     phi = np.empty(NFRAME)
+    cs = np.empty((NFRAME, 2))
     v = np.empty((NFRAME, 2))
     w = np.empty(NFRAME)
     a = np.empty((NFRAME, 2))
     al = np.empty(NFRAME)
     z = np.zeros(NDOF)
-    propagate(q, z, z, slides, km, o, phi, v, w, a, al)
+    propagate(q, z, z, slides, km, o, phi, cs, v, w, a, al)
     potential = 0.0
     for b in range(km.b_frame.shape[0]):
         f = km.b_frame[b]
-        dx, dz = point_offset(km, f, km.b_cm[b, 0], km.b_cm[b, 1], phi)
+        dx, dz = point_offset(km, f, km.b_cm[b, 0], km.b_cm[b, 1], cs)
         potential -= km.b_mass[b] * (km.gravity[0] * (o[f, 0] + dx) + km.gravity[1] * (o[f, 1] + dz))
     lengths = chain_lengths(point_positions(q, slides, km), km)
     for c in range(lengths.shape[0]):

@@ -139,15 +139,10 @@ def _body_rows(system: MastSystem) -> dict:
 
 
 def _body_pose(km, q, slides, frame, cm):
-    o = np.empty((K.NFRAME, 2))
-    phi = np.empty(K.NFRAME)
-    v = np.empty((K.NFRAME, 2))
-    w = np.empty(K.NFRAME)
-    a = np.empty((K.NFRAME, 2))
-    al = np.empty(K.NFRAME)
+    o, phi, cs, v, w, a, al = K.frame_arrays()
     z = np.zeros(K.NDOF)
-    K.propagate(q, z, z, slides.copy(), km, o, phi, v, w, a, al)
-    dx, dz = K.point_offset(km, frame, cm[0], cm[1], phi)
+    K.propagate(q, z, z, slides.copy(), km, o, phi, cs, v, w, a, al)
+    dx, dz = K.point_offset(km, frame, cm[0], cm[1], cs)
     return np.array([(o[frame, 0] + dx) / MM, (o[frame, 1] + dz) / MM, phi[frame]])
 
 

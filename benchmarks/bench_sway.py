@@ -1,0 +1,61 @@
+"""Benchmark the core simulator (issue 2): medians after warm-up, one core.
+
+    python benchmarks/bench_sway.py [--repeat 7]
+
+Reports: the full scripted sway test (21 s simulated), "static equilibrium +
+6 s free sway" (what a fit evaluates per candidate), the right-hand side
+evaluation, and `mastsway simulate` end to end (start-up included, caches warm).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+from mastsway.model.loader import load_model  # noqa: E402
+from mastsway.model.parameters import resolve_parameters  # noqa: E402
+from mastsway.model.system import build_system  # noqa: E402
+from mastsway.simulation.simulate import Simulation  # noqa: E402
+from mastsway.simulation.sway_test import SwayTest  # noqa: E402
+
+
+def median_time(func, repeat: int) -> float:
+    func()  # warm-up (compilation, caches)
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        func()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeat", type=int, default=7)
+    args = ap.parse_args()
+    model = load_model()
+    system = build_system(model, 11000.0, 1000.0)
+    params = resolve_parameters(model, "table-7.2", 11000.0, 1000.0)
+    test = SwayTest(system)
+    test.run(params, 6.0)
+    full = median_time(lambda: Simulation(system, params).run(), args.repeat)
+    fit_eval = median_time(lambda: test.run(params, 6.0), args.repeat)
+    steps = test.run(params, 6.0).meta["steps"]
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "mastsway", "simulate", "--height", "11000", "--load", "1000",
+               "--params", "table-7.2", "--out", os.path.join(tmp, "s.csv")]
+        cli = median_time(lambda: subprocess.run(cmd, check=True, capture_output=True), max(3, args.repeat // 2))
+    print(f"full scripted sway test (21 s simulated): {full * 1e3:8.1f} ms   (target <= 50 ms)")
+    print(f"static + 6 s free sway (fit evaluation):   {fit_eval * 1e3:8.1f} ms   (target <= 5 ms), "
+          f"{steps} integrator steps")
+    print(f"mastsway simulate end to end:              {cli:8.2f} s    (target <= 2 s)")
+
+
+if __name__ == "__main__":
+    main()

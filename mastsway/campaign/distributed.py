@@ -1,0 +1,92 @@
+"""A thin Dask layer: run independent, deterministic tasks keyed by id.
+
+``run_tasks(func, tasks)`` evaluates ``func(*args)`` for every ``id -> args``
+of ``tasks`` on
+
+* a local cluster on this machine (``scheduler=None`` or ``"local"``: worker
+  processes, one thread each),
+* an existing Dask cluster (``scheduler="tcp://HOST:PORT"``), or
+* this process (``scheduler="serial"``; for debugging and reference runs).
+
+Results come back keyed by task id and ``on_result(id, result)`` is called
+exactly once per id, in this process, as each finishes, so the caller can store
+it (resumable campaigns store each result as it arrives and pass only the ids
+not yet stored).  When a worker dies, the scheduler runs its tasks again on
+another worker; since every task is a pure function of its arguments, a
+retried task gives the same result bit for bit and it is still stored once.
+"""
+from __future__ import annotations
+
+import logging
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator, Mapping
+
+from mastsway.errors import MastswayInputError
+
+LOCAL_WORKERS = 2
+CONNECT_TIMEOUT_S = 10.0
+
+
+@contextmanager
+def dask_client(scheduler: str | None = None, n_workers: int = LOCAL_WORKERS,
+                connect_timeout: float = CONNECT_TIMEOUT_S) -> Iterator["distributed.Client"]:  # noqa: F821
+    """A ``distributed.Client`` on a fresh local cluster or on the scheduler at ``scheduler``."""
+    from distributed import Client, LocalCluster
+
+    if scheduler in (None, "local"):
+        with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                          silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+            yield client
+        return
+    if not scheduler.startswith(("tcp://", "tls://", "inproc://")) and "://" in scheduler:
+        raise MastswayInputError(f"--scheduler {scheduler}: unsupported protocol (use tcp://HOST:PORT)")
+    try:
+        client = Client(scheduler, timeout=connect_timeout)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise MastswayInputError(f"--scheduler {scheduler}: no Dask scheduler answered within "
+                                 f"{connect_timeout:g} s ({type(exc).__name__})") from None
+    try:
+        yield client
+    finally:
+        client.close()
+
+
+def task_key(task_id: str, func: Callable, args: tuple) -> str:
+    """Dask key of a task: its id plus a token of function and arguments (unique on a shared cluster)."""
+    from dask.base import tokenize
+
+    return f"mastsway-{task_id}-{tokenize(getattr(func, '__qualname__', repr(func)), func.__module__, args)}"
+
+
+def run_tasks(func: Callable[..., Any], tasks: Mapping[str, tuple], scheduler: str | None = None, *,
+              on_result: Callable[[str, Any], None] | None = None, n_workers: int = LOCAL_WORKERS,
+              connect_timeout: float = CONNECT_TIMEOUT_S) -> dict[str, Any]:
+    """``{id: func(*args)}`` for every task, computed on Dask (see the module docstring).
+
+    ``func`` must be importable on the workers (a module-level function of an
+    installed package) and deterministic.  A task that raises re-raises here
+    after the results that finished before it were passed to ``on_result``.
+    """
+    results: dict[str, Any] = {}
+
+    def store(task_id: str, value: Any) -> None:
+        if task_id in results:  # pragma: no cover - Dask reports each future once
+            return
+        results[task_id] = value
+        if on_result is not None:
+            on_result(task_id, value)
+
+    if not tasks:
+        return results
+    if scheduler == "serial":
+        for task_id, args in tasks.items():
+            store(task_id, func(*args))
+        return results
+    from distributed import as_completed
+
+    with dask_client(scheduler, n_workers, connect_timeout) as client:
+        futures = {client.submit(func, *args, key=task_key(task_id, func, args), pure=True, retries=0): task_id
+                   for task_id, args in tasks.items()}
+        for future in as_completed(futures):
+            store(futures[future], future.result())
+    return results

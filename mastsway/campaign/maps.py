@@ -1,0 +1,304 @@
+"""Parameter maps: model parameters as functions of fork height h (mm) and load m (kg).
+
+Section 8.5 of the thesis: "it would be possible to determine parameters as
+functions with respect to load and fork height by interpolation on the acquired
+data" (Figure 7.1 plots Table 7.2 over (h, m)).  Two forms, both in
+log10-parameter space (the parameters span decades, Table 7.2: c3 from 8e8 to
+2e11), on coordinates scaled to the measured range:
+
+* ``interpolation``: a thin-plate-spline RBF through the fitted points with a
+  linear polynomial tail (:class:`scipy.interpolate.RBFInterpolator`); exact at
+  the points, needs >= 3 configurations not on one line.
+* ``polynomial``: per parameter ``log10 p = sum a_ij u^i v^j`` (i + j <= degree)
+  by least squares on the fitted points (:func:`numpy.linalg.lstsq`), or fitted
+  jointly to all measurements at once (:func:`fit_joint`); needs degree + 1
+  distinct heights and loads and at least as many configurations as terms.
+
+Each map's leave-one-configuration-out error (:func:`leave_one_out`) tells which
+map to trust.  Map files are JSON (:meth:`ParameterMap.save`, :func:`load_map`).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy.interpolate import RBFInterpolator
+from scipy.optimize import least_squares
+from scipy.spatial import Delaunay
+
+from mastsway.errors import MastswayInputError
+from mastsway.model.loader import PARAMETER_NAMES
+
+MAP_FORMAT = "mastsway-parameter-map"
+MAP_VERSION = 1
+
+
+@dataclass(frozen=True)
+class FittedPoint:
+    """A fitted configuration: height (mm), load (kg), parameters (N mm/rad, N mm s/rad), optional CIs."""
+
+    height: float
+    load: float
+    values: dict[str, float]
+    ci: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+    def as_json(self) -> dict:
+        return {"height": self.height, "load": self.load, "values": dict(self.values),
+                "ci": {k: list(v) for k, v in self.ci.items()}}
+
+    @classmethod
+    def from_json(cls, d: dict) -> "FittedPoint":
+        return cls(float(d["height"]), float(d["load"]), {k: float(v) for k, v in d["values"].items()},
+                   {k: (float(v[0]), float(v[1])) for k, v in d.get("ci", {}).items()})
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """Affine scaling of (h mm, m kg) to the unit square of the measured range."""
+
+    h0: float
+    hs: float
+    m0: float
+    ms: float
+
+    @classmethod
+    def of(cls, points: Sequence[FittedPoint]) -> "Scaling":
+        h = np.array([p.height for p in points])
+        m = np.array([p.load for p in points])
+        return cls(float(h.min()), float(np.ptp(h)) or 1.0, float(m.min()), float(np.ptp(m)) or 1.0)
+
+    def __call__(self, height, load) -> np.ndarray:
+        """(n, 2) scaled coordinates."""
+        h, m = np.atleast_1d(np.asarray(height, float)), np.atleast_1d(np.asarray(load, float))
+        return np.column_stack([(h - self.h0) / self.hs, (m - self.m0) / self.ms])
+
+
+def polynomial_terms(degree: int) -> list[tuple[int, int]]:
+    """Exponents (i, j) of u^i v^j with i + j <= degree, constant first."""
+    return [(i, d - i) for d in range(degree + 1) for i in range(d, -1, -1)]
+
+
+def design_matrix(uv: np.ndarray, degree: int) -> np.ndarray:
+    """(n, terms) matrix of u^i v^j for :func:`polynomial_terms`."""
+    return np.column_stack([uv[:, 0] ** i * uv[:, 1] ** j for i, j in polynomial_terms(degree)])
+
+
+@dataclass(frozen=True)
+class ParameterMap:
+    """Mapped parameters over (height mm, load kg); unmapped ones are ``fixed``."""
+
+    form: str
+    names: tuple[str, ...]
+    points: tuple[FittedPoint, ...]
+    fixed: dict[str, float]
+    degree: int = 1
+    coefficients: dict[str, list[float]] = field(default_factory=dict)
+    source: str = "points"
+
+    @property
+    def scaling(self) -> Scaling:
+        return Scaling.of(self.points)
+
+    def log_predict(self, height, load) -> dict[str, np.ndarray]:
+        """log10 of each mapped parameter at the given heights (mm) and loads (kg)."""
+        uv = self.scaling(height, load)
+        if self.form == "polynomial":
+            a = design_matrix(uv, self.degree)
+            return {n: a @ np.asarray(self.coefficients[n]) for n in self.names}
+        xy = self.scaling([p.height for p in self.points], [p.load for p in self.points])
+        y = np.array([[np.log10(p.values[n]) for n in self.names] for p in self.points])
+        out = RBFInterpolator(xy, y, kernel="thin_plate_spline", degree=1)(uv)
+        return {n: out[:, k] for k, n in enumerate(self.names)}
+
+    def predict(self, height: float, load: float) -> dict[str, float]:
+        """All eight parameters (file units) at one configuration: mapped ones and ``fixed``."""
+        mapped = {n: float(10.0 ** v[0]) for n, v in self.log_predict(height, load).items()}
+        return {**self.fixed, **mapped}
+
+    def outside(self, height: float, load: float) -> str | None:
+        """Why (height, load) lies outside the measured configurations, or None when inside."""
+        h = [p.height for p in self.points]
+        m = [p.load for p in self.points]
+        if not min(h) <= height <= max(h):
+            return f"height {height:g} mm is outside the measured {min(h):g}-{max(h):g} mm"
+        if not min(m) <= load <= max(m):
+            return f"load {load:g} kg is outside the measured {min(m):g}-{max(m):g} kg"
+        hull = Delaunay(self.scaling(h, m))
+        if hull.find_simplex(self.scaling(height, load))[0] < 0:
+            return f"(height {height:g} mm, load {load:g} kg) is outside the hull of the measured configurations"
+        return None
+
+    def as_json(self) -> dict:
+        return {"format": MAP_FORMAT, "version": MAP_VERSION, "form": self.form, "source": self.source,
+                "degree": self.degree, "parameters": list(self.names), "fixed": self.fixed,
+                "terms": [f"u^{i} v^{j}" for i, j in polynomial_terms(self.degree)] if self.form == "polynomial"
+                else None, "scaling": vars(self.scaling), "coefficients": self.coefficients,
+                "points": [p.as_json() for p in self.points]}
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.as_json(), indent=2) + "\n", encoding="utf-8")
+
+
+def load_map(path: str | Path) -> ParameterMap:
+    """Read a map file written by :meth:`ParameterMap.save`."""
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MastswayInputError(f"--map {path}: file does not exist") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise MastswayInputError(f"--map {path}: not a JSON map file ({exc})") from None
+    if not isinstance(d, dict) or d.get("format") != MAP_FORMAT:
+        raise MastswayInputError(f"--map {path}: format is not {MAP_FORMAT!r}")
+    if d.get("version") != MAP_VERSION:
+        raise MastswayInputError(f"--map {path}: version = {d.get('version')!r}: this mastsway reads {MAP_VERSION}")
+    try:
+        return ParameterMap(d["form"], tuple(d["parameters"]), tuple(FittedPoint.from_json(p) for p in d["points"]),
+                            {k: float(v) for k, v in d["fixed"].items()}, int(d["degree"]),
+                            {k: [float(x) for x in v] for k, v in d.get("coefficients", {}).items()},
+                            d.get("source", "points"))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise MastswayInputError(f"--map {path}: malformed map file ({type(exc).__name__}: {exc})") from None
+
+
+def _levels(values) -> str:
+    return ", ".join(f"{v:g}" for v in sorted(set(values)))
+
+
+def check_support(points: Sequence[FittedPoint], form: str, degree: int = 1) -> None:
+    """Raise a one-line MastswayInputError saying what the points lack for ``form``."""
+    h = [p.height for p in points]
+    m = [p.load for p in points]
+    if form == "interpolation":
+        need_h, need_m, need_n = 2, 2, 3
+    elif form == "polynomial":
+        need_h = need_m = degree + 1
+        need_n = len(polynomial_terms(degree))
+    else:
+        raise MastswayInputError(f"map form {form!r}: unknown (known: interpolation, polynomial)")
+    what = f"{form} map" + (f" of degree {degree}" if form == "polynomial" else "")
+    if len(set(h)) < need_h:
+        raise MastswayInputError(f"{what} needs configurations at >= {need_h} heights; have {_levels(h)} mm")
+    if len(set(m)) < need_m:
+        raise MastswayInputError(f"{what} needs configurations at >= {need_m} loads; have {_levels(m)} kg")
+    if len(points) < need_n:
+        raise MastswayInputError(f"{what} needs >= {need_n} configurations; have {len(points)}")
+    uv = Scaling.of(points)(h, m)
+    a = design_matrix(uv, degree if form == "polynomial" else 1)
+    if np.linalg.matrix_rank(a) < a.shape[1]:
+        raise MastswayInputError(f"{what}: the configurations do not span a surface in (height, load) "
+                                 f"(they lie on one line); add one off that line")
+
+
+def _log_values(points: Sequence[FittedPoint], names: Sequence[str]) -> np.ndarray:
+    y = np.array([[p.values.get(n, np.nan) for n in names] for p in points], float)
+    if not np.all(np.isfinite(y) & (y > 0)):
+        i, k = np.argwhere(~(np.isfinite(y) & (y > 0)))[0]
+        raise MastswayInputError(f"map: {names[k]} = {float(y[i, k])!r} at h = {points[i].height:g} mm, "
+                                 f"m = {points[i].load:g} kg: must be a positive number (maps are in log10)")
+    return np.log10(y)
+
+
+def build_map(points: Sequence[FittedPoint], form: str, names: Sequence[str], degree: int = 1,
+              fixed: dict[str, float] | None = None) -> ParameterMap:
+    """The ``form`` map of ``names`` over the fitted ``points`` (least squares for polynomials)."""
+    points = tuple(points)
+    check_support(points, form, degree)
+    names = tuple(names)
+    y = _log_values(points, names)
+    coefficients = {}
+    if form == "polynomial":
+        a = design_matrix(Scaling.of(points)([p.height for p in points], [p.load for p in points]), degree)
+        coef = np.linalg.lstsq(a, y, rcond=None)[0]
+        coefficients = {n: [float(x) for x in coef[:, k]] for k, n in enumerate(names)}
+    return ParameterMap(form, names, points, dict(fixed or {}), degree, coefficients)
+
+
+def fixed_values(points: Sequence[FittedPoint], names: Sequence[str]) -> dict[str, float]:
+    """The unmapped parameters (those not in ``names``), taken as their median over the points."""
+    return {n: float(np.median([p.values[n] for p in points])) for n in PARAMETER_NAMES
+            if n not in names and all(n in p.values for p in points)}
+
+
+Residuals = Callable[[FittedPoint, dict[str, float]], np.ndarray]
+
+
+def fit_joint(start: ParameterMap, residuals: Residuals, max_nfev: int = 200) -> ParameterMap:
+    """Polynomial map fitted jointly to all measurements at once.
+
+    Minimises ``sum_k sum_i (yhat_i - y_i)^2`` (eq. 7.1 summed over every
+    configuration k) over the polynomial coefficients, starting from ``start``
+    (the pointwise least-squares polynomial).  ``residuals(point, parameters)``
+    returns yhat - y (mm) for one configuration with all eight parameters.
+    """
+    if start.form != "polynomial":
+        raise MastswayInputError("joint fit: the start map must be a polynomial map")
+    n_terms = len(polynomial_terms(start.degree))
+    x0 = np.concatenate([start.coefficients[n] for n in start.names])
+    scaled = start.scaling([p.height for p in start.points], [p.load for p in start.points])
+    a = design_matrix(scaled, start.degree)
+
+    def stacked(x: np.ndarray) -> np.ndarray:
+        coef = x.reshape(len(start.names), n_terms)
+        logs = a @ coef.T
+        return np.concatenate([residuals(p, {**start.fixed, **dict(zip(start.names, 10.0 ** logs[k]))})
+                               for k, p in enumerate(start.points)])
+
+    sol = least_squares(stacked, x0, method="trf", x_scale=1.0, diff_step=1e-3, max_nfev=max_nfev)
+    coef = sol.x.reshape(len(start.names), n_terms)
+    return ParameterMap("polynomial", start.names, start.points, start.fixed, start.degree,
+                        {n: [float(v) for v in coef[k]] for k, n in enumerate(start.names)}, "joint")
+
+
+@dataclass(frozen=True)
+class LooPrediction:
+    """One configuration predicted by a map built without it."""
+
+    height: float
+    load: float
+    predicted: dict[str, float]
+    actual: dict[str, float]
+
+    @property
+    def log_error(self) -> dict[str, float]:
+        """log10(predicted / actual) per mapped parameter (0.1 is a factor 1.26)."""
+        return {n: float(np.log10(self.predicted[n] / self.actual[n])) for n in self.predicted}
+
+
+@dataclass(frozen=True)
+class LooSummary:
+    """Leave-one-configuration-out errors of one map form."""
+
+    form: str
+    predictions: tuple[LooPrediction, ...]
+    skipped: tuple[str, ...]
+
+    def rms_log_error(self) -> dict[str, float]:
+        """Root-mean-square log10 error per parameter over the predicted configurations."""
+        if not self.predictions:
+            return {}
+        names = self.predictions[0].predicted
+        return {n: float(np.sqrt(np.mean([p.log_error[n] ** 2 for p in self.predictions]))) for n in names}
+
+
+def leave_one_out(points: Sequence[FittedPoint], builder: Callable[[Sequence[FittedPoint]], ParameterMap],
+                  form: str = "") -> LooSummary:
+    """Build a map without each configuration in turn and predict that configuration.
+
+    A configuration whose removal leaves points that cannot support the form is
+    listed in ``skipped`` with the reason.
+    """
+    predictions, skipped = [], []
+    for k, p in enumerate(points):
+        rest = [q for i, q in enumerate(points) if i != k]
+        try:
+            m = builder(rest)
+        except MastswayInputError as exc:
+            skipped.append(f"h = {p.height:g} mm, m = {p.load:g} kg: {exc}")
+            continue
+        pred = {n: float(10.0 ** v[0]) for n, v in m.log_predict(p.height, p.load).items()}
+        predictions.append(LooPrediction(p.height, p.load, pred, {n: p.values[n] for n in pred}))
+    return LooSummary(form, tuple(predictions), tuple(skipped))

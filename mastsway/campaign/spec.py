@@ -1,0 +1,215 @@
+"""Campaign files: the configurations of a test matrix, their measurements and the fit settings.
+
+A campaign is a TOML file (paths are relative to the file)::
+
+    [campaign]
+    name = "thesis demo"
+    model = "mast.toml"                 # optional; the built-in mast when absent
+    sets = ["solver.rtol=1e-4"]         # optional --set overrides of the model file
+    base_parameters = "table-6.1"       # parameter set the fitted ones replace
+
+    [fit]
+    method = "refine"                   # grid | refine | global (mastsway fit --method)
+    space = "thesis"                    # parameter space (mastsway fit --space)
+    markers = ["mast_frame"]            # markers in criterion eq. 7.1
+    window = 6.0                        # s after release (section 8.4: 6 s)
+
+    [maps]
+    parameters = ["kappa1", "kappa2", "kappa3", "c3"]
+    forms = ["interpolation", "polynomial"]
+    degree = 1                          # polynomial in h and m, per parameter
+
+    [[configuration]]                   # one per (height, load), Table 5.1
+    height = 11000.0                    # mm (fork height)
+    load = 1000.0                       # kg
+    measurement = "recordings/h11000_m1000.tsv"
+    markers = { mast_frame = "MF_top" } # optional: model marker -> recording marker
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mastsway.errors import MastswayInputError
+from mastsway.model.loader import PARAMETER_NAMES
+
+FIT_METHODS = ("grid", "refine", "global")
+MAP_FORMS = ("interpolation", "polynomial")
+MODEL_MARKERS = ("mast_frame", "middle_guide", "inner_guide")
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One mast configuration: fork height (mm), load (kg) and its measured sway test."""
+
+    height: float
+    load: float
+    measurement: Path
+    markers: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def key(self) -> str:
+        """Stable identifier, e.g. ``h11000_m1000`` (used for folders and task ids)."""
+        return f"h{self.height:g}_m{self.load:g}"
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """How each configuration is fitted (criterion eq. 7.1 over ``window`` s after release)."""
+
+    method: str = "refine"
+    space: str = "thesis"
+    markers: tuple[str, ...] = ("mast_frame",)
+    window: float = 6.0
+
+
+@dataclass(frozen=True)
+class MapSettings:
+    """Which parameters are mapped over (height, load) and with which forms."""
+
+    parameters: tuple[str, ...] = ("kappa1", "kappa2", "kappa3", "c3")
+    forms: tuple[str, ...] = MAP_FORMS
+    degree: int = 1
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A validated campaign file."""
+
+    path: Path
+    name: str
+    configurations: tuple[Configuration, ...]
+    fit: FitSettings
+    maps: MapSettings
+    model: Path | None = None
+    sets: tuple[str, ...] = ()
+    base_parameters: str = "table-6.1"
+
+    @property
+    def folder(self) -> Path:
+        return self.path.parent
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    """Read and validate a campaign TOML file; every problem is one-line MastswayInputError."""
+    path = Path(path)
+    if not path.is_file():
+        raise MastswayInputError(f"campaign {path}: file does not exist")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise MastswayInputError(f"campaign {path}: not valid TOML ({str(exc).splitlines()[0]})") from None
+    return parse_campaign(data, path)
+
+
+def parse_campaign(data: dict, path: Path) -> Campaign:
+    """Validate the parsed TOML ``data`` of the campaign file ``path``."""
+    _known_keys(data, {"campaign", "fit", "maps", "configuration"}, path.name)
+    head = _table(data, "campaign", path)
+    _known_keys(head, {"name", "model", "sets", "base_parameters"}, f"{path.name}: [campaign]")
+    model = head.get("model")
+    model_path = _existing(path.parent / model, path, "campaign.model") if model else None
+    configs = _configurations(data.get("configuration"), path)
+    return Campaign(path=path.resolve(), name=str(head.get("name", path.stem)), configurations=configs,
+                    fit=_fit(_table(data, "fit", path), path), maps=_maps(_table(data, "maps", path), path),
+                    model=model_path, sets=tuple(_strings(head.get("sets", []), path, "campaign.sets")),
+                    base_parameters=str(head.get("base_parameters", "table-6.1")))
+
+
+def _table(data: dict, name: str, path: Path) -> dict:
+    value = data.get(name, {})
+    if not isinstance(value, dict):
+        raise MastswayInputError(f"{path.name}: [{name}] must be a table")
+    return value
+
+
+def _known_keys(table: dict, known: set[str], where: str) -> None:
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise MastswayInputError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(sorted(known))})")
+
+
+def _existing(target: Path, path: Path, field_name: str) -> Path:
+    if not target.is_file():
+        raise MastswayInputError(f"{path.name}: {field_name} = {str(target.relative_to(path.parent))!r}: "
+                                 f"file {target} does not exist")
+    return target.resolve()
+
+
+def _strings(value, path: Path, field_name: str) -> list[str]:
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise MastswayInputError(f"{path.name}: {field_name} = {value!r}: must be a list of strings")
+    return value
+
+
+def _number(entry: dict, name: str, where: str, minimum: float) -> float:
+    value = entry.get(name)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise MastswayInputError(f"{where}.{name} = {value!r}: must be a number")
+    if value < minimum:
+        raise MastswayInputError(f"{where}.{name} = {value!r}: must be >= {minimum:g}")
+    return float(value)
+
+
+def _configurations(entries, path: Path) -> tuple[Configuration, ...]:
+    if not isinstance(entries, list) or not entries:
+        raise MastswayInputError(f"{path.name}: no [[configuration]] entries (need height, load, measurement)")
+    seen: dict[tuple[float, float], int] = {}
+    configs = []
+    for i, entry in enumerate(entries):
+        where = f"{path.name}: configuration[{i}]"
+        _known_keys(entry, {"height", "load", "measurement", "markers"}, where)
+        height, load = _number(entry, "height", where, 1.0), _number(entry, "load", where, 0.0)
+        if (height, load) in seen:
+            raise MastswayInputError(f"{where}: height = {height:g} mm, load = {load:g} kg duplicates "
+                                     f"configuration[{seen[height, load]}]")
+        seen[height, load] = i
+        if not isinstance(entry.get("measurement"), str):
+            raise MastswayInputError(f"{where}.measurement: missing (path of the recording, relative to "
+                                     f"{path.name})")
+        measurement = _existing(path.parent / entry["measurement"], path, f"configuration[{i}].measurement")
+        markers = entry.get("markers", {})
+        if not isinstance(markers, dict) or not all(isinstance(v, str) for v in markers.values()):
+            raise MastswayInputError(f"{where}.markers = {markers!r}: must map model marker -> recording marker")
+        bad = sorted(set(markers) - set(MODEL_MARKERS))
+        if bad:
+            raise MastswayInputError(f"{where}.markers: unknown model marker {bad[0]!r} "
+                                     f"(known: {', '.join(MODEL_MARKERS)})")
+        configs.append(Configuration(height, load, measurement, dict(markers)))
+    return tuple(configs)
+
+
+def _fit(table: dict, path: Path) -> FitSettings:
+    where = f"{path.name}: fit"
+    _known_keys(table, {"method", "space", "markers", "window"}, where)
+    method = str(table.get("method", FitSettings.method))
+    if method not in FIT_METHODS:
+        raise MastswayInputError(f"{where}.method = {method!r}: must be one of {', '.join(FIT_METHODS)}")
+    markers = tuple(_strings(table.get("markers", list(FitSettings.markers)), path, "fit.markers"))
+    bad = sorted(set(markers) - set(MODEL_MARKERS))
+    if bad or not markers:
+        raise MastswayInputError(f"{where}.markers = {list(markers)!r}: must name some of {', '.join(MODEL_MARKERS)}")
+    window = _number(table, "window", where, 0.1) if "window" in table else FitSettings.window
+    return FitSettings(method, str(table.get("space", FitSettings.space)), markers, window)
+
+
+def _maps(table: dict, path: Path) -> MapSettings:
+    where = f"{path.name}: maps"
+    _known_keys(table, {"parameters", "forms", "degree"}, where)
+    names = tuple(_strings(table.get("parameters", list(MapSettings.parameters)), path, "maps.parameters"))
+    bad = sorted(set(names) - set(PARAMETER_NAMES))
+    if bad or not names:
+        raise MastswayInputError(f"{where}.parameters = {list(names)!r}: must name some of "
+                                 f"{', '.join(PARAMETER_NAMES)}")
+    forms = tuple(_strings(table.get("forms", list(MAP_FORMS)), path, "maps.forms"))
+    bad = sorted(set(forms) - set(MAP_FORMS))
+    if bad or not forms:
+        raise MastswayInputError(f"{where}.forms = {list(forms)!r}: must name some of {', '.join(MAP_FORMS)}")
+    degree = table.get("degree", MapSettings.degree)
+    if not isinstance(degree, int) or isinstance(degree, bool) or not 1 <= degree <= 3:
+        raise MastswayInputError(f"{where}.degree = {degree!r}: must be 1, 2 or 3")
+    return MapSettings(names, forms, degree)

@@ -1,0 +1,34 @@
+"""Module-level task functions that Dask workers import (see :mod:`mastsway.campaign.distributed`)."""
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+
+@lru_cache(maxsize=16)
+def _system(model_file: str | None, sets: tuple[str, ...], height: float, load: float):
+    """The mast system (and model) for one configuration, built once per worker process."""
+    from mastsway.model.loader import load_model
+    from mastsway.model.system import build_system
+
+    model = load_model(Path(model_file) if model_file else None, list(sets))
+    return model, build_system(model, height, load)
+
+
+def simulate_sway(height: float, load: float, values: dict[str, float], duration: float,
+                  sets: tuple[str, ...] = (), model_file: str | None = None,
+                  base: str = "table-6.1") -> dict[str, np.ndarray]:
+    """Sway after release at (height mm, load kg) with ``values`` over ``base``.
+
+    Returns ``{"time": s since release, marker: deflection mm, ...}`` (60 Hz),
+    a pure function of its arguments.
+    """
+    from mastsway.model.parameters import Parameters, resolve_parameters
+    from mastsway.simulation.sway_test import SwayTest
+
+    model, system = _system(model_file, tuple(sets), float(height), float(load))
+    parameters = Parameters.from_dict(values, resolve_parameters(model, base, height, load))
+    trace = SwayTest(system).run(parameters, duration=duration)
+    return {"time": np.asarray(trace.time), **{m: np.asarray(trace.deflection[m]) for m in trace.markers}}

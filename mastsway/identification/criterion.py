@@ -1,0 +1,163 @@
+"""The fit criterion, thesis eq. 7.1, generalised to weighted markers.
+
+    J = sum_m w_m sum_{i: 0 <= t_i <= T} (yhat_m(t_i - delta) - y_m(t_i))^2      [mm^2]
+
+y_m: measured deflection of marker m (mm), yhat_m: simulated, both with time
+t (s) measured from the release of the pull, so that the release aligns them;
+T: the window (6 s after release, section 8.4); w_m: marker weights (the thesis
+uses the mast frame alone, Table 7.2); delta: an optional time shift (s) within
++-``max_shift``, fitted per candidate, for a release time known only to a
+sample or so.  The simulation is evaluated between its samples by a cubic
+spline; before the release it stays at its held deflection.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import interpolate, optimize
+
+from mastsway.errors import MastswayInputError
+from mastsway.trace import MODEL_MARKERS, SwayTrace
+
+DEFAULT_WINDOW = 6.0          #: s after release (thesis section 8.4)
+DEFAULT_MARKERS = {"mast_frame": 1.0}   #: Table 7.2 fits the mast frame
+SIM_RATE = 60.0               #: Hz, the model's output rate
+
+
+def parse_markers(text: str | None) -> dict[str, float]:
+    """``"mast_frame,inner_guide=0.5"`` -> {marker: weight}; empty -> the mast frame."""
+    if not text:
+        return dict(DEFAULT_MARKERS)
+    weights: dict[str, float] = {}
+    for item in text.split(","):
+        if not item.strip():
+            continue
+        name, sep, raw = item.partition("=")
+        name = name.strip()
+        if name not in MODEL_MARKERS:
+            raise MastswayInputError(f"--markers: {name!r} is not a model marker "
+                                     f"({', '.join(MODEL_MARKERS)})")
+        try:
+            w = float(raw) if sep else 1.0
+        except ValueError:
+            raise MastswayInputError(f"--markers: {item.strip()!r}: the weight is not a number") from None
+        if not np.isfinite(w) or w <= 0:
+            raise MastswayInputError(f"--markers: {item.strip()!r}: the weight must be > 0")
+        weights[name] = w
+    if not weights:
+        raise MastswayInputError("--markers: no marker given")
+    return weights
+
+
+@dataclass(frozen=True)
+class Criterion:
+    """What J compares: marker weights, window T (s), largest time shift (s)."""
+
+    weights: tuple[tuple[str, float], ...] = tuple(DEFAULT_MARKERS.items())
+    window: float = DEFAULT_WINDOW
+    max_shift: float = 0.0
+
+    @classmethod
+    def from_options(cls, markers: str | dict | None = None, window: float = DEFAULT_WINDOW,
+                     max_shift: float = 0.0) -> "Criterion":
+        """From a ``--markers`` string (or a dict), window s, max shift s."""
+        weights = parse_markers(markers) if not isinstance(markers, dict) else dict(markers)
+        if not window > 0:
+            raise MastswayInputError(f"--window {window:g}: must be > 0 s")
+        if not 0 <= max_shift < window:
+            raise MastswayInputError(f"--max-shift {max_shift:g}: must be >= 0 and below the window")
+        return cls(tuple(weights.items()), float(window), float(max_shift))
+
+    @property
+    def markers(self) -> list[str]:
+        return [m for m, _ in self.weights]
+
+    @property
+    def sim_duration(self) -> float:
+        """Seconds to simulate after release: the window plus the shift, plus a sample."""
+        return self.window + self.max_shift + 1.0 / SIM_RATE
+
+    def bind(self, measurement: SwayTrace) -> "Objective":
+        """Check ``measurement`` against the criterion and cut it to the window."""
+        common = [m for m in self.markers if m in measurement.deflection]
+        if not common:
+            raise MastswayInputError(
+                f"{measurement.source or 'measurement'}: no marker in common with the criterion "
+                f"(criterion: {', '.join(self.markers)}; measurement: "
+                f"{', '.join(measurement.markers) or 'none'})")
+        missing = [m for m in self.markers if m not in measurement.deflection]
+        if missing:
+            raise MastswayInputError(f"{measurement.source or 'measurement'}: marker "
+                                     f"{missing[0]!r} of --markers is not in the measurement "
+                                     f"(it has {', '.join(measurement.markers)})")
+        t = np.asarray(measurement.time, float)
+        step = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+        if len(t) < 2 or t[-1] < self.window - 0.5 * step:
+            length = float(t[-1]) if len(t) else 0.0
+            raise MastswayInputError(
+                f"{measurement.source or 'measurement'}: only {length:.2f} s after the release, "
+                f"shorter than the {self.window:g} s window (--window)")
+        sel = (t >= -1e-9) & (t <= self.window + 1e-9)
+        return Objective(self, t[sel], {m: np.asarray(measurement.deflection[m], float)[sel]
+                                        for m in self.markers}, measurement.source)
+
+
+@dataclass
+class CriterionValue:
+    """J (mm^2, eq. 7.1), weighted RMS residual (mm), the fitted shift (s)."""
+
+    J: float
+    rms: float
+    shift: float = 0.0
+
+
+@dataclass
+class Objective:
+    """A criterion bound to one measurement (cut to the window)."""
+
+    criterion: Criterion
+    time: np.ndarray
+    targets: dict[str, np.ndarray]
+    source: str = ""
+
+    @property
+    def n_residuals(self) -> int:
+        return len(self.time) * len(self.targets)
+
+    @property
+    def total_weight(self) -> float:
+        return float(sum(w for _, w in self.criterion.weights) * len(self.time))
+
+    def simulated(self, sim: SwayTrace, shift: float = 0.0) -> dict[str, np.ndarray]:
+        """yhat_m(t_i - shift) for the measurement times (mm)."""
+        t_sim = np.asarray(sim.time, float)
+        tq = np.clip(self.time - shift, t_sim[0], t_sim[-1])
+        if t_sim[-1] < self.time[-1] - shift - 1e-6:
+            raise MastswayInputError(f"simulation of {t_sim[-1]:.2f} s is shorter than the "
+                                     f"{self.criterion.window:g} s window")
+        out = {}
+        for m in self.targets:
+            y = np.asarray(sim.deflection[m], float)
+            same = shift == 0.0 and len(t_sim) >= len(tq) and np.allclose(t_sim[:len(tq)], tq, atol=1e-7)
+            out[m] = y[:len(tq)].copy() if same else interpolate.CubicSpline(t_sim, y)(tq)
+        return out
+
+    def residuals(self, sim: SwayTrace, shift: float = 0.0) -> np.ndarray:
+        """sqrt(w_m) (yhat_m - y_m), all markers concatenated (mm); sum of squares = J."""
+        yhat = self.simulated(sim, shift)
+        return np.concatenate([np.sqrt(w) * (yhat[m] - self.targets[m])
+                               for m, w in self.criterion.weights])
+
+    def value(self, sim: SwayTrace, shift: float | None = None) -> CriterionValue:
+        """J, RMS and shift for one simulated trace; the shift is fitted (bounded
+        scalar minimisation) when ``max_shift`` > 0 and ``shift`` is None."""
+        if shift is None and self.criterion.max_shift > 0:
+            s = self.criterion.max_shift
+            res = optimize.minimize_scalar(lambda d: float(np.sum(self.residuals(sim, d) ** 2)),
+                                           bounds=(-s, s), method="bounded",
+                                           options={"xatol": 1e-5})
+            shift = float(res.x)
+        shift = 0.0 if shift is None else float(shift)
+        J = float(np.sum(self.residuals(sim, shift) ** 2))
+        return CriterionValue(J, float(np.sqrt(J / self.total_weight)), shift)

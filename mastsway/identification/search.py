@@ -1,0 +1,463 @@
+"""Parametric optimisation (thesis chapter 7): grid, local refinement, global search.
+
+* :func:`grid_search` -- every candidate of a space, J of eq. 7.1 for each, the
+  arg-min (the thesis' method, section 7.1);
+* :func:`refine` -- bounded least squares (:func:`scipy.optimize.least_squares`,
+  trust-region reflective) in log-parameters from a start point (the best grid
+  point), with the Jacobian by finite differences computed as one parallel batch;
+* :func:`global_search` -- CMA-ES (:mod:`cma`) over the log-parameter box of a
+  space, for spaces without a grid, followed by :func:`refine`;
+* :func:`identify` -- covariance, 95 % confidence intervals and correlations of
+  the fitted log-parameters from the Jacobian at the solution, and the
+  parameters the data cannot determine (95 % interval wider than a factor
+  ``ci_factor`` either way).
+
+All parameters in file units (kappa N mm/rad, c N mm s/rad); J in mm^2.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize, stats
+
+from mastsway.errors import MastswayInputError
+from mastsway.identification.batch import BatchEvaluator, Evaluation
+from mastsway.identification.criterion import CriterionValue, Objective
+from mastsway.identification.spaces import ResolvedSpace
+from mastsway.trace import SwayTrace
+
+METHODS = ("grid", "refine", "grid+refine", "global")
+FAILED_RESIDUAL = 1.0e3   #: mm, residual of a candidate whose simulation failed (refine)
+SHIFT_STEP = 1.0e-4       #: s, finite-difference step of the time shift
+
+
+# ------------------------------------------------------------------ grid --
+@dataclass
+class GridResult:
+    """Every candidate of a grid search.
+
+    names: the free parameters; values (n, k): their values per candidate
+    (file units); J (n,): eq. 7.1 in mm^2 (inf where the simulation failed);
+    shift (n,): fitted time shifts (s); best_index: arg-min of J (the first on a
+    tie); best: the 8 parameters there; failures: (parameters, reason).
+    """
+
+    names: list[str]
+    values: np.ndarray
+    J: np.ndarray
+    shift: np.ndarray
+    best_index: int
+    best: dict[str, float]
+    best_value: CriterionValue
+    failures: list[tuple[dict, str]]
+
+    @property
+    def n(self) -> int:
+        return len(self.J)
+
+
+def grid_search(evaluator: BatchEvaluator, space: ResolvedSpace, objective: Objective,
+                chunk: int = 512, progress: bool = False) -> GridResult:
+    """J for every candidate of ``space`` (eq. 7.1); the arg-min over the union."""
+    from tqdm import tqdm
+
+    n = space.count()
+    names = space.free
+    values, Js, shifts, failures = [], [], [], []
+    best: tuple[float, int, dict, CriterionValue] | None = None
+    bar = tqdm(total=n, desc="grid", unit="cand", file=sys.stderr, smoothing=0.05,
+               disable=not progress or n < 2, dynamic_ncols=True)
+    batch: list[dict] = []
+
+    def flush():
+        nonlocal best
+        for ev in evaluator.evaluate(batch, bar=bar):
+            values.append([ev.parameters[k] for k in names])
+            if not ev.ok:
+                failures.append((ev.parameters, ev.message))
+                Js.append(math.inf)
+                shifts.append(0.0)
+                continue
+            cv = objective.value(ev.trace)
+            Js.append(cv.J)
+            shifts.append(cv.shift)
+            if best is None or cv.J < best[0]:
+                best = (cv.J, len(Js) - 1, ev.parameters, cv)
+        batch.clear()
+
+    try:
+        for cand in space.candidates():
+            batch.append(cand)
+            if len(batch) >= chunk:
+                flush()
+        if batch:
+            flush()
+    finally:
+        bar.close()
+    if best is None:
+        raise MastswayInputError(f"{space.source}: every one of the {n} candidates failed "
+                                 f"(first: {failures[0][1] if failures else '?'})")
+    return GridResult(names, np.array(values, float).reshape(len(Js), len(names)),
+                      np.array(Js), np.array(shifts), best[1], dict(best[2]), best[3], failures)
+
+
+# ------------------------------------------------------- identifiability --
+@dataclass
+class Identifiability:
+    """Local statistics of a fit from the Jacobian of the weighted residuals.
+
+    names: fitted quantities (free parameters, then "shift" if fitted); std_log:
+    standard errors of the log-parameters (the shift: of the shift, s);
+    intervals: 95 % confidence intervals (file units; s for the shift);
+    correlation (k, k); singular_values of the Jacobian (scaled to the largest);
+    undetermined: parameters whose interval is wider than ``ci_factor`` either way.
+    """
+
+    names: list[str]
+    std_log: dict[str, float]
+    intervals: dict[str, tuple[float, float]]
+    correlation: np.ndarray
+    singular_values: np.ndarray
+    undetermined: list[str]
+    dof: int
+    sigma: float
+
+
+def identify(jac: np.ndarray, residuals: np.ndarray, names: list[str], x: np.ndarray,
+             ci_factor: float = 2.0, shift: bool = False) -> Identifiability:
+    """Covariance s^2 (J^T J)^-1 (via the SVD; directions of zero singular value get
+    an effectively infinite variance), s^2 = sum r^2 / (N - k); 95 % intervals with
+    Student's t; ``x``: log-parameters (then the shift, s) at the solution."""
+    n, k = jac.shape
+    dof = max(n - k, 1)
+    s2 = float(residuals @ residuals) / dof
+    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    floor = max(sv[0], 1e-300) * 1e-12 if sv.size else 1.0
+    inv = (vt.T / np.maximum(sv, floor) ** 2) @ vt
+    cov = s2 * inv
+    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    t = float(stats.t.ppf(0.975, dof))
+    intervals, undetermined = {}, []
+    for i, name in enumerate(names):
+        half = t * std[i]
+        if shift and i == k - 1:
+            intervals[name] = (float(x[i] - half), float(x[i] + half))
+            continue
+        lo, hi = (math.exp(min(x[i] - half, 700.0)), math.exp(min(x[i] + half, 700.0)))
+        intervals[name] = (lo, hi)
+        if half > math.log(ci_factor):
+            undetermined.append(name)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(std, std)
+    corr[~np.isfinite(corr)] = 0.0
+    np.fill_diagonal(corr, 1.0)
+    return Identifiability(list(names), dict(zip(names, std.tolist())), intervals,
+                           np.clip(corr, -1.0, 1.0), sv / sv[0] if sv.size and sv[0] > 0 else sv,
+                           undetermined, dof, math.sqrt(s2))
+
+
+# ----------------------------------------------------------------- local --
+@dataclass
+class LocalResult:
+    """Result of :func:`refine`: the 8 parameters, J, the shift, counters of
+    :func:`scipy.optimize.least_squares` and the statistics at the solution."""
+
+    start: dict[str, float]
+    parameters: dict[str, float]
+    value: CriterionValue
+    nfev: int
+    njev: int
+    status: int
+    message: str
+    identifiability: Identifiability
+    at_bound: list[str]
+
+
+class _Residuals:
+    """r(x) and its Jacobian for x = [log p_free..., shift?] (batched, cached)."""
+
+    def __init__(self, evaluator: BatchEvaluator, objective: Objective, start: dict,
+                 free: list[str], fit_shift: bool, shift0: float, step: float):
+        self.evaluator, self.objective, self.start = evaluator, objective, dict(start)
+        self.free, self.fit_shift, self.shift0, self.step = list(free), fit_shift, shift0, step
+
+    def params(self, x: np.ndarray) -> dict[str, float]:
+        out = dict(self.start)
+        out.update({n: float(np.exp(x[i])) for i, n in enumerate(self.free)})
+        return out
+
+    def shift(self, x: np.ndarray) -> float:
+        return float(x[-1]) if self.fit_shift else self.shift0
+
+    def of(self, ev: Evaluation, shift: float) -> np.ndarray:
+        if not ev.ok:
+            return np.full(self.objective.n_residuals, FAILED_RESIDUAL)
+        return self.objective.residuals(ev.trace, shift)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return self.of(self.evaluator.evaluate([self.params(x)])[0], self.shift(x))
+
+    def jacobian(self, x: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 central: bool = False) -> np.ndarray:
+        """Finite differences in the log-parameters (step ``self.step``; backwards at
+        an upper bound), all simulations in one batch; the shift column analytically
+        from the same trace."""
+        k = len(self.free)
+        points, steps = [x], []
+        for j in range(k):
+            h = self.step if (central or x[j] + self.step <= upper[j]) else -self.step
+            steps.append(h)
+            for sgn in ((1, -1) if central else (1,)):
+                xp = x.copy()
+                xp[j] += sgn * h
+                points.append(xp)
+        evs = self.evaluator.evaluate([self.params(p) for p in points], desc="jacobian")
+        base = self.of(evs[0], self.shift(x))
+        cols = []
+        for j in range(k):
+            if central:
+                cols.append((self.of(evs[1 + 2 * j], self.shift(x))
+                             - self.of(evs[2 + 2 * j], self.shift(x))) / (2 * steps[j]))
+            else:
+                cols.append((self.of(evs[1 + j], self.shift(x)) - base) / steps[j])
+        if self.fit_shift and evs[0].ok:
+            d = SHIFT_STEP
+            cols.append((self.objective.residuals(evs[0].trace, self.shift(x) + d)
+                         - self.objective.residuals(evs[0].trace, self.shift(x) - d)) / (2 * d))
+        elif self.fit_shift:
+            cols.append(np.zeros_like(base))
+        return np.column_stack(cols) if cols else np.zeros((len(base), 0))
+
+
+def refine(evaluator: BatchEvaluator, objective: Objective, start: dict[str, float],
+           free: list[str], bounds: dict[str, tuple[float, float]], shift0: float = 0.0,
+           jac_step: float = 1e-3, max_nfev: int = 100, ci_factor: float = 2.0) -> LocalResult:
+    """Bounded least squares (trust-region reflective) in log-parameters from
+    ``start`` (8 parameters), within ``bounds`` (file units) of the ``free`` ones;
+    the time shift is fitted too when the criterion allows one.  The statistics
+    come from a central-difference Jacobian at the solution."""
+    fit_shift = objective.criterion.max_shift > 0
+    r = _Residuals(evaluator, objective, start, free, fit_shift, shift0, jac_step)
+    lo, hi = _box(objective, free, bounds)
+    x0 = np.array([math.log(start[n]) for n in free] + ([shift0] if fit_shift else []))
+    x0 = np.clip(x0, lo, hi)
+    if x0.size:
+        sol = optimize.least_squares(r, x0, jac=lambda x: r.jacobian(x, lo, hi), bounds=(lo, hi),
+                                     method="trf", x_scale=1.0, ftol=1e-9, xtol=1e-8, gtol=1e-9,
+                                     max_nfev=max_nfev)
+        x, nfev, njev, status, message = sol.x, sol.nfev, sol.njev or 0, sol.status, sol.message
+    else:
+        x, nfev, njev, status, message = x0, 0, 0, 0, "nothing to fit"
+    params = r.params(x)
+    ev = evaluator.evaluate([params])[0]
+    if not ev.ok:
+        raise MastswayInputError(f"the refined candidate failed: {ev.message}")
+    value = objective.value(ev.trace, shift=r.shift(x))
+    stats_, at_bound = _statistics(r, x, lo, hi, ci_factor)
+    return LocalResult(dict(start), params, value, int(nfev), int(njev), int(status),
+                       str(message), stats_, at_bound)
+
+
+def _box(objective: Objective, free: list[str], bounds: dict[str, tuple[float, float]]):
+    """(lower, upper) of x = [log p_free..., shift?]."""
+    s = objective.criterion.max_shift
+    lo = np.array([math.log(bounds[n][0]) for n in free] + ([-s] if s > 0 else []))
+    hi = np.array([math.log(bounds[n][1]) for n in free] + ([s] if s > 0 else []))
+    return lo, hi
+
+
+def _statistics(r: _Residuals, x, lo, hi, ci_factor) -> tuple[Identifiability, list[str]]:
+    names = list(r.free) + (["shift"] if r.fit_shift else [])
+    at_bound = [n for i, n in enumerate(r.free) if x[i] <= lo[i] + 1e-9 or x[i] >= hi[i] - 1e-9]
+    if not names:
+        return identify(np.zeros((1, 0)), np.zeros(1), [], x, ci_factor), at_bound
+    jac = r.jacobian(x, lo, hi, central=True)
+    return identify(jac, r(x), names, x, ci_factor, shift=r.fit_shift), at_bound
+
+
+def statistics_at(evaluator: BatchEvaluator, objective: Objective, params: dict[str, float],
+                  free: list[str], bounds: dict[str, tuple[float, float]], shift: float = 0.0,
+                  jac_step: float = 1e-3, ci_factor: float = 2.0
+                  ) -> tuple[Identifiability, list[str]]:
+    """:func:`identify` at ``params`` (e.g. the best grid point): intervals,
+    correlations and undetermined parameters, and the free parameters at a bound."""
+    fit_shift = objective.criterion.max_shift > 0
+    r = _Residuals(evaluator, objective, params, free, fit_shift, shift, jac_step)
+    lo, hi = _box(objective, free, bounds)
+    x = np.array([math.log(params[n]) for n in free] + ([shift] if fit_shift else []))
+    return _statistics(r, x, lo, hi, ci_factor)
+
+
+# ---------------------------------------------------------------- global --
+@dataclass
+class GlobalResult:
+    """CMA-ES outcome: the best candidate (8 parameters), its J, evaluations,
+    iterations and the stopping reason."""
+
+    parameters: dict[str, float]
+    value: CriterionValue
+    nfev: int
+    iterations: int
+    message: str
+
+
+def global_search(evaluator: BatchEvaluator, objective: Objective, start: dict[str, float],
+                  free: list[str], bounds: dict[str, tuple[float, float]], max_evals: int = 2000,
+                  popsize: int | None = None, seed: int = 1, sigma0: float = 0.3) -> GlobalResult:
+    """CMA-ES over the box ``bounds`` of the ``free`` parameters, in log-parameters
+    scaled to [0, 1]; each generation is one parallel batch.  Deterministic for a
+    given ``seed`` (so a rerun replays the stored candidates)."""
+    import cma
+
+    lo = np.array([math.log(bounds[n][0]) for n in free])
+    hi = np.array([math.log(bounds[n][1]) for n in free])
+    if not free:
+        raise MastswayInputError("--method global: the space has no free parameter")
+
+    def params(u) -> dict[str, float]:
+        out = dict(start)
+        out.update({n: float(np.exp(lo[i] + (hi[i] - lo[i]) * u[i])) for i, n in enumerate(free)})
+        return out
+
+    u0 = np.clip([(math.log(start[n]) - lo[i]) / (hi[i] - lo[i]) for i, n in enumerate(free)], 0, 1)
+    opts = {"bounds": [0.0, 1.0], "seed": seed, "maxfevals": max_evals, "verbose": -9,
+            "tolfun": 1e-9, "tolx": 1e-6}
+    if popsize:
+        opts["popsize"] = popsize
+    es = cma.CMAEvolutionStrategy(list(u0), sigma0, opts)
+    best: tuple[float, dict, CriterionValue] | None = None
+    nfev = 0
+    while not es.stop():
+        U = es.ask()
+        evs = evaluator.evaluate([params(u) for u in U], desc=f"CMA-ES gen {es.countiter + 1}")
+        f = []
+        for ev in evs:
+            cv = objective.value(ev.trace) if ev.ok else None
+            f.append(cv.J if cv else 1e300)
+            if cv and (best is None or cv.J < best[0]):
+                best = (cv.J, ev.parameters, cv)
+        nfev += len(U)
+        es.tell(U, f)
+    if best is None:
+        raise MastswayInputError("--method global: every candidate failed")
+    return GlobalResult(dict(best[1]), best[2], nfev, int(es.countiter),
+                        ", ".join(f"{k}={v}" for k, v in es.stop().items()))
+
+
+# ------------------------------------------------------------------- fit --
+@dataclass
+class FitResult:
+    """Outcome of :func:`fit` (like :class:`scipy.optimize.OptimizeResult`).
+
+    parameters: the 8 best parameters (file units); free: the fitted ones;
+    criterion: J (mm^2, eq. 7.1); rms: weighted RMS residual (mm); shift (s);
+    evaluations: distinct candidates the fit used (computed here or read from the
+    store), computed / cached / failed: of those; wall_time (s);
+    identifiability: intervals, correlations, undetermined parameters;
+    grid, local, global_: the stages run; trace: the best simulated trace.
+    """
+
+    method: str
+    parameters: dict[str, float]
+    free: list[str]
+    criterion: float
+    rms: float
+    shift: float
+    evaluations: int
+    computed: int
+    cached: int
+    failed: int
+    wall_time: float
+    identifiability: Identifiability
+    trace: SwayTrace
+    grid: GridResult | None = None
+    local: LocalResult | None = None
+    global_: GlobalResult | None = None
+    failures: list[tuple[dict, str]] = field(default_factory=list)
+    at_bound: list[str] = field(default_factory=list)
+
+    @property
+    def undetermined(self) -> list[str]:
+        return self.identifiability.undetermined
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (``result.json``)."""
+        idf = self.identifiability
+        out = {
+            "method": self.method, "parameters": self.parameters, "free": self.free,
+            "criterion": self.criterion, "rms": self.rms, "shift": self.shift,
+            "evaluations": self.evaluations, "computed": self.computed,
+            "cached": self.cached, "failed": self.failed, "wall_time_s": self.wall_time,
+            "confidence_intervals": {n: list(v) for n, v in idf.intervals.items()},
+            "std_log": idf.std_log, "undetermined": idf.undetermined,
+            "correlation": {"names": idf.names, "matrix": idf.correlation.tolist()},
+            "singular_values": idf.singular_values.tolist(), "sigma": idf.sigma,
+            "at_bound": self.at_bound,
+            "failures": [{"parameters": p, "reason": m} for p, m in self.failures[:100]],
+        }
+        if self.grid is not None:
+            out["grid"] = {"candidates": self.grid.n, "best": self.grid.best,
+                           "criterion": self.grid.best_value.J,
+                           "failed": len(self.grid.failures)}
+        if self.local is not None:
+            out["refine"] = {"start": None, "nfev": self.local.nfev, "njev": self.local.njev,
+                             "status": self.local.status, "message": self.local.message}
+        if self.global_ is not None:
+            out["global"] = {"nfev": self.global_.nfev, "iterations": self.global_.iterations,
+                             "best": self.global_.parameters, "criterion": self.global_.value.J,
+                             "message": self.global_.message}
+        return _finite(out)
+
+
+def _finite(obj):
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def fit(evaluator: BatchEvaluator, objective: Objective, space: ResolvedSpace,
+        method: str = "grid+refine", *, jac_step: float = 1e-3, max_nfev: int = 100,
+        max_evals: int = 2000, ci_factor: float = 2.0, seed: int = 1,
+        progress: bool = False) -> FitResult:
+    """Fit the free parameters of ``space`` to the measurement in ``objective``.
+
+    method: "grid" (exhaustive, thesis), "refine" (least squares from the
+    space's start point, i.e. fixed values and the base set, clipped into the
+    box), "grid+refine" (least squares from the best grid point), "global"
+    (CMA-ES over the box, then least squares)."""
+    if method not in METHODS:
+        raise MastswayInputError(f"--method {method!r}: expected one of {', '.join(METHODS)}")
+    t0 = time.perf_counter()
+    free, bounds = space.free, space.bounds()
+    grid = local = glob = None
+    if method in ("grid", "grid+refine"):
+        grid = grid_search(evaluator, space, objective, progress=progress)
+        start, shift0 = grid.best, grid.best_value.shift
+    elif method == "global":
+        glob = global_search(evaluator, objective, space.start, free, bounds, max_evals, seed=seed)
+        start, shift0 = glob.parameters, glob.value.shift
+    else:
+        start, shift0 = dict(space.start), 0.0
+    if method == "grid":
+        params, value = grid.best, grid.best_value
+        idf, at_bound = statistics_at(evaluator, objective, params, free, bounds, value.shift,
+                                      jac_step, ci_factor)
+    else:
+        local = refine(evaluator, objective, start, free, bounds, shift0, jac_step,
+                       max_nfev=max_nfev, ci_factor=ci_factor)
+        params, value, idf, at_bound = (local.parameters, local.value, local.identifiability,
+                                        local.at_bound)
+    ev = evaluator.evaluate([params])[0]
+    failures = list(grid.failures) if grid else []
+    return FitResult(method, params, free, value.J, value.rms, value.shift,
+                     evaluator.evaluations, evaluator.computed, evaluator.cached,
+                     evaluator.failed, time.perf_counter() - t0, idf, ev.trace, grid, local,
+                     glob, failures, at_bound)
