@@ -247,7 +247,7 @@ def refine(evaluator: BatchEvaluator, objective: Objective, start: dict[str, flo
     x0 = np.clip(x0, lo, hi)
     if x0.size:
         sol = optimize.least_squares(r, x0, jac=lambda x: r.jacobian(x, lo, hi), bounds=(lo, hi),
-                                     method="trf", x_scale=1.0, ftol=1e-9, xtol=1e-8, gtol=1e-9,
+                                     method="trf", x_scale=1.0, ftol=1e-8, xtol=1e-6, gtol=1e-8,
                                      max_nfev=max_nfev)
         x, nfev, njev, status, message = sol.x, sol.nfev, sol.njev or 0, sol.status, sol.message
     else:

@@ -1,0 +1,224 @@
+"""One self-contained HTML report of a campaign (PNG plots embedded as base64, no network).
+
+Sections: the Table 7.2-like campaign table (parameters, J, 95 % intervals),
+per-configuration fit plots (measured against simulated, every marker), the
+parameter maps as surfaces over (h, m) (like Figure 7.1) with their
+leave-one-configuration-out errors, and f, zeta, A against height and load
+(eqs. 8.1-8.4: zeta = zeta(m), f = f(m), f = f(h), A = A(h)), measured beside
+simulated.  A tiny inline script records in the page whether every image
+decoded (``#render-check``), which the headless-browser test reads.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mastsway.campaign.maps import LooSummary, ParameterMap  # noqa: E402
+
+
+@dataclass(frozen=True)
+class CampaignRow:
+    """One fitted configuration: height (mm), load (kg), parameters, 95 % intervals, J (mm^2, eq. 7.1)."""
+
+    key: str
+    height: float
+    load: float
+    parameters: dict[str, float]
+    intervals: dict[str, tuple[float, float]]
+    criterion: float
+    rms: float = float("nan")
+
+
+@dataclass(frozen=True)
+class Characteristics:
+    """f (Hz), zeta (-), A (mm, deflection before release) of one marker, measured and simulated."""
+
+    key: str
+    height: float
+    load: float
+    marker: str
+    measured: tuple[float, float, float]
+    simulated: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class FitTraces:
+    """Measured and simulated sway of one configuration: time (s) and marker -> mm."""
+
+    key: str
+    title: str
+    time_measured: np.ndarray
+    measured: dict[str, np.ndarray]
+    time_simulated: np.ndarray
+    simulated: dict[str, np.ndarray]
+
+
+@dataclass
+class ReportData:
+    """Everything the report shows; ``statements``: lines such as the LOO sway errors."""
+
+    title: str
+    rows: Sequence[CampaignRow]
+    traces: Sequence[FitTraces] = ()
+    maps: dict[str, ParameterMap] = field(default_factory=dict)
+    loo: dict[str, LooSummary] = field(default_factory=dict)
+    characteristics: Sequence[Characteristics] = ()
+    statements: Sequence[str] = ()
+
+
+def png_base64(fig) -> str:
+    """The figure as a base64 PNG string; closes the figure."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80, bbox_inches="tight")
+    plt.close(fig)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def fit_figure(tr: FitTraces):
+    """Measured (dots) against simulated (lines) sway, one panel per marker."""
+    markers = list(tr.simulated)
+    fig, axes = plt.subplots(len(markers), 1, figsize=(7, 1.9 * len(markers)), sharex=True, squeeze=False)
+    for ax, m in zip(axes[:, 0], markers):
+        if m in tr.measured:
+            ax.plot(tr.time_measured, tr.measured[m], ".", ms=2, color="0.4", label="measured")
+        ax.plot(tr.time_simulated, tr.simulated[m], "-", lw=1.2, color="C0", label="simulated")
+        ax.set_ylabel(f"{m}\n[mm]", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="upper right")
+    axes[0, 0].set_title(tr.title, fontsize=9)
+    axes[-1, 0].set_xlabel("time since release [s]")
+    return fig
+
+
+def surface_figure(pmap: ParameterMap, name: str, n: int = 25):
+    """log10 of one mapped parameter over (h m, m kg) with the fitted points (like Figure 7.1)."""
+    h = np.array([p.height for p in pmap.points])
+    m = np.array([p.load for p in pmap.points])
+    hh, mm = np.meshgrid(np.linspace(h.min(), h.max(), n), np.linspace(m.min(), m.max(), n))
+    z = pmap.log_predict(hh.ravel(), mm.ravel())[name].reshape(hh.shape)
+    fig = plt.figure(figsize=(4.6, 3.6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot_surface(hh / 1000, mm, z, cmap="viridis", alpha=0.8, linewidth=0)
+    ax.scatter(h / 1000, m, np.log10([p.values[name] for p in pmap.points]), color="red", s=18, depthshade=False)
+    ax.set_xlabel("h [m]")
+    ax.set_ylabel("m [kg]")
+    ax.set_zlabel(f"log10 {name}")
+    ax.set_title(f"{name}: {pmap.form} ({pmap.source})", fontsize=9)
+    return fig
+
+
+def characteristics_figure(chars: Sequence[Characteristics], marker: str):
+    """f, zeta, A of one marker against height (eqs. 8.3, 8.4) and load (eqs. 8.1, 8.2)."""
+    rows = [c for c in chars if c.marker == marker]
+    fig, axes = plt.subplots(2, 3, figsize=(10, 5.2))
+    labels = ("f [Hz]", "zeta [-]", "A [mm]")
+    for r, (axis, groupby) in enumerate((("height", "load"), ("load", "height"))):
+        for k, lab in enumerate(labels):
+            ax = axes[r, k]
+            for j, level in enumerate(sorted({getattr(c, groupby) for c in rows})):
+                sel = sorted((c for c in rows if getattr(c, groupby) == level), key=lambda c: getattr(c, axis))
+                x = [getattr(c, axis) / (1000 if axis == "height" else 1) for c in sel]
+                ax.plot(x, [c.measured[k] for c in sel], "o", color=f"C{j}",
+                        label=f"{groupby} {level:g} measured")
+                ax.plot(x, [c.simulated[k] for c in sel], "x--", color=f"C{j}", label="simulated")
+            ax.set_xlabel("h [m]" if axis == "height" else "m [kg]")
+            ax.set_ylabel(lab)
+            ax.grid(alpha=0.3)
+        axes[r, 0].legend(fontsize=6)
+    fig.suptitle(f"{marker}: f, zeta, A against height and load (eqs. 8.1-8.4); o measured, x simulated",
+                 fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def _fmt(x: float) -> str:
+    return "-" if x is None or not np.isfinite(x) else f"{x:.3g}"
+
+
+def table_html(rows: Sequence[CampaignRow]) -> str:
+    """The campaign table: value [95 % interval] per parameter, J and RMS per configuration."""
+    names = sorted({n for r in rows for n in r.parameters}, key=lambda n: (n[0] != "k", n))
+    head = "".join(f"<th>{n}</th>" for n in names)
+    body = []
+    for r in rows:
+        cells = []
+        for n in names:
+            lo, hi = r.intervals.get(n, (float("nan"), float("nan")))
+            ci = f"<br><small>[{_fmt(lo)}, {_fmt(hi)}]</small>" if n in r.intervals else ""
+            cells.append(f"<td>{_fmt(r.parameters.get(n, float('nan')))}{ci}</td>")
+        body.append(f"<tr><td>{r.height / 1000:g}</td><td>{r.load:g}</td>{''.join(cells)}"
+                    f"<td>{_fmt(r.criterion)}</td><td>{_fmt(r.rms)}</td></tr>")
+    return (f"<table><tr><th>h [m]</th><th>m [kg]</th>{head}<th>J [mm²]</th><th>RMS [mm]</th></tr>"
+            + "".join(body) + "</table>")
+
+
+def loo_html(loo: dict[str, LooSummary]) -> str:
+    """RMS log10 leave-one-configuration-out error per map form and parameter."""
+    if not loo:
+        return ""
+    names = sorted({n for s in loo.values() for n in s.rms_log_error()})
+    rows = "".join(f"<tr><td>{form}</td>" + "".join(f"<td>{_fmt(s.rms_log_error().get(n, float('nan')))}</td>"
+                                                   for n in names) + "</tr>" for form, s in loo.items())
+    skipped = "".join(f"<li>{html.escape(form)}: {html.escape(x)}</li>" for form, s in loo.items() for x in s.skipped)
+    return ("<p>Leave-one-configuration-out RMS error of log10(parameter) (0.1 = a factor 1.26):</p>"
+            f"<table><tr><th>map</th>{''.join(f'<th>{n}</th>' for n in names)}</tr>{rows}</table>"
+            + (f"<ul>{skipped}</ul>" if skipped else ""))
+
+
+def _img(b64: str, alt: str) -> str:
+    return f'<figure><img class="plot" alt="{html.escape(alt)}" src="data:image/png;base64,{b64}"></figure>'
+
+
+CHECK_SCRIPT = """<script>
+window.addEventListener('error', function (e) { document.body.setAttribute('data-errors', 'yes'); });
+window.addEventListener('load', function () {
+  var imgs = document.querySelectorAll('img.plot'), ok = 0;
+  imgs.forEach(function (i) { if (i.complete && i.naturalWidth > 0) ok++; });
+  document.getElementById('render-check').textContent = 'images ' + ok + '/' + imgs.length + ' rendered';
+});
+</script>"""
+
+STYLE = """<style>body{font-family:sans-serif;margin:2em;max-width:75em}table{border-collapse:collapse;margin:1em 0}
+td,th{border:1px solid #bbb;padding:.25em .6em;text-align:right}figure{display:inline-block;margin:.3em}
+#render-check{color:#888;font-size:small}</style>"""
+
+
+def render_html(data: ReportData) -> str:
+    """The whole report as one HTML string."""
+    parts = [f"<h1>{html.escape(data.title)}</h1>", "<h2>Campaign table (cf. Table 7.2)</h2>", table_html(data.rows)]
+    if data.statements:
+        parts.append("<ul>" + "".join(f'<li class="statement">{html.escape(s)}</li>' for s in data.statements)
+                     + "</ul>")
+    if data.traces:
+        parts.append("<h2>Fits: measured against simulated</h2>")
+        parts += [_img(png_base64(fit_figure(t)), f"fit {t.key}") for t in data.traces]
+    if data.maps:
+        parts.append("<h2>Parameter maps (cf. Figure 7.1)</h2>" + loo_html(data.loo))
+        for form, pmap in data.maps.items():
+            parts.append(f"<h3>{html.escape(form)}</h3>")
+            parts += [_img(png_base64(surface_figure(pmap, n)), f"map {form} {n}") for n in pmap.names]
+    if data.characteristics:
+        parts.append("<h2>f, ζ, A against height and load (eqs. 8.1–8.4)</h2>")
+        for marker in dict.fromkeys(c.marker for c in data.characteristics):
+            parts.append(_img(png_base64(characteristics_figure(data.characteristics, marker)),
+                              f"characteristics {marker}"))
+    return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>{html.escape(data.title)}</title>{STYLE}</head><body>" + "\n".join(parts)
+            + '<p id="render-check">not checked</p>' + CHECK_SCRIPT + "</body></html>\n")
+
+
+def write_report(data: ReportData, path: str | Path) -> Path:
+    """Write the report; returns its path."""
+    path = Path(path)
+    path.write_text(render_html(data), encoding="utf-8")
+    return path

@@ -1,0 +1,116 @@
+"""``mastsway campaign run``, ``predict`` and ``report``: campaigns, parameter maps, reports."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+
+def _fit_function():
+    """The identification package's per-configuration campaign fit (module-level, for Dask workers)."""
+    from mastsway.errors import MastswayInputError
+
+    try:
+        from mastsway.identification.campaign import fit_configuration  # type: ignore[import-not-found]
+    except ImportError:
+        raise MastswayInputError("campaign run: mastsway.identification.campaign.fit_configuration is not "
+                                 "available yet in this build") from None
+    return fit_configuration
+
+
+@click.group()
+def campaign() -> None:
+    """Fit a whole test matrix (Table 5.1) and map the parameters over height and load."""
+
+
+@campaign.command("run")
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--out", "out", type=click.Path(file_okay=False), default=None,
+              help="Output folder (default: the campaign file's folder / <stem>-results).")
+@click.option("--scheduler", default=None, help="tcp://HOST:PORT of a Dask scheduler (default: local cluster).")
+def run(file, out, scheduler):
+    """Fit every configuration (resumably) and write table.csv, table.md and maps/."""
+    from mastsway.campaign.runner import run_campaign
+    from mastsway.campaign.spec import load_campaign
+
+    spec = load_campaign(file)
+    out = Path(out) if out else spec.folder / f"{Path(file).stem}-results"
+    rows = run_campaign(spec, out, _fit_function(), scheduler,
+                        on_row=lambda r: click.echo(f"fitted {r.key}: J = {r.criterion:.4g} mm^2"))
+    click.echo(f"{len(rows)} configurations -> {out / 'table.md'}, {out / 'table.csv'}, {out / 'maps'}")
+
+
+@click.command()
+@click.option("--height", type=float, required=True, help="Fork height [mm].")
+@click.option("--load", type=float, required=True, help="Load [kg].")
+@click.option("--map", "map_file", type=click.Path(dir_okay=False), required=True, help="Parameter map (JSON).")
+@click.option("--model", "model_file", type=click.Path(dir_okay=False), default=None, help="Model TOML file.")
+@click.option("--set", "sets", multiple=True, help="Override a model-file value, KEY=VALUE.")
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="Sway CSV (s, mm).")
+@click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None, help="PNG plot of the sway.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+def predict(height, load, map_file, model_file, sets, out, plot, as_json):
+    """Simulate an unmeasured configuration with parameters from a map (outputs as `simulate`)."""
+    from mastsway.campaign.maps import load_map
+    from mastsway.cli.sim_cmds import _characteristics, _writable
+    from mastsway.model.loader import load_model
+    from mastsway.model.parameters import Parameters, resolve_parameters
+    from mastsway.model.system import build_system
+    from mastsway.simulation.simulate import Simulation
+
+    for path, opt in ((out, "--out"), (plot, "--plot")):
+        _writable(path, opt)
+    pmap = load_map(map_file)
+    warning = pmap.outside(height, load)
+    model = load_model(model_file, list(sets))
+    parameters = Parameters.from_dict(pmap.predict(height, load), resolve_parameters(model, None, height, load))
+    result = Simulation(build_system(model, height, load), parameters).run()
+    trace = result.sway()
+    trace.to_csv(out)
+    if plot:
+        from mastsway.plotting import plot_sway
+
+        plot_sway(trace, plot, f"Predicted sway, h = {height / 1000:g} m, load = {load:g} kg ({pmap.form} map)")
+    summary = {"height": height, "load": load, "map": map_file, "form": pmap.form, "extrapolated": warning,
+               "parameters": parameters.as_dict(), "out": out, "plot": plot,
+               "markers": _characteristics(trace, result.full_pull_deflection())}
+    if warning:
+        click.echo(f"mastsway: warning: extrapolating: {warning}", err=True)
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+        return
+    click.echo(f"predicted h = {height:g} mm, load = {load:g} kg with the {pmap.form} map -> {out}")
+    for name, value in parameters.as_dict().items():
+        click.echo(f"  {name:<8}{value:.4g}")
+
+
+@click.command()
+@click.argument("campaign_dir", type=click.Path(file_okay=False))
+@click.option("--out", "out", type=click.Path(dir_okay=False), default=None, help="HTML file (default DIR/report.html).")
+def report(campaign_dir, out):
+    """Write one self-contained HTML report of a campaign's results folder."""
+    from mastsway.campaign.maps import LooPrediction, LooSummary, load_map
+    from mastsway.campaign.report import ReportData, write_report
+    from mastsway.campaign.runner import row_from_json
+    from mastsway.errors import MastswayInputError
+
+    d = Path(campaign_dir)
+    fits = sorted((d / "fits").glob("*.json"))
+    if not fits:
+        raise MastswayInputError(f"report {d}: no fits/*.json (run `mastsway campaign run` first)")
+    rows = sorted((row_from_json(json.loads(f.read_text())) for f in fits), key=lambda r: (r.height, r.load))
+    maps, loo = {}, {}
+    for f in sorted((d / "maps").glob("*.json")):
+        if f.name.endswith(".loo.json"):
+            continue
+        maps[f.stem] = load_map(f)
+        loo_file = f.with_suffix(".loo.json")
+        if loo_file.is_file():
+            j = json.loads(loo_file.read_text())
+            loo[f.stem] = LooSummary(f.stem, tuple(LooPrediction(**p) for p in j["predictions"]), tuple(j["skipped"]))
+    path = write_report(ReportData(f"mastsway campaign {d.name}", rows, maps=maps, loo=loo), out or d / "report.html")
+    click.echo(f"report -> {path}")
+
+
+COMMANDS = [campaign, predict, report]

@@ -1,0 +1,92 @@
+"""The campaign runner: resumable, finished fits kept, tables and maps written (fake fits, serial)."""
+import csv
+import json
+
+import pytest
+
+from mastsway.campaign.maps import load_map
+from mastsway.campaign.runner import run_campaign
+from mastsway.campaign.spec import load_campaign
+from mastsway.errors import MastswayInputError
+
+CALLS = []
+
+
+def fake_fit(campaign_path: str, key: str) -> dict:
+    """Parameters from a known law of (h, m); raises for keys listed in FAIL."""
+    CALLS.append(key)
+    if key in FAIL:
+        raise RuntimeError(f"fit of {key} failed")
+    h, m = (float(x[1:]) for x in key.split("_"))
+    values = {"kappa1": 4e9 + 1e5 * m, "kappa3": 8e9 * (7000 / h) ** 2, "c3": 1e10 * (7000 / h) ** 4, "c1": 1.0}
+    return {"key": key, "height": h, "load": m, "parameters": values,
+            "intervals": {n: [v * 0.9, v * 1.1] for n, v in values.items()}, "criterion": 1.5, "rms": 0.1}
+
+
+FAIL: set = set()
+
+
+def campaign_file(tmp_path, configs):
+    text = '[maps]\nparameters = ["kappa1", "kappa3", "c3"]\nforms = ["interpolation", "polynomial"]\n'
+    for h, m in configs:
+        (tmp_path / f"{h}_{m}.tsv").write_text("x")
+        text += f'[[configuration]]\nheight = {h}\nload = {m}\nmeasurement = "{h}_{m}.tsv"\n'
+    (tmp_path / "c.toml").write_text(text)
+    return load_campaign(tmp_path / "c.toml")
+
+
+def test_resumable_and_finished_fits_kept(tmp_path):
+    c = campaign_file(tmp_path, [(h, m) for h in (7000, 9500, 11000) for m in (500, 1000)])
+    CALLS.clear()
+    FAIL.add("h9500_m1000")
+    with pytest.raises(RuntimeError, match="h9500_m1000"):
+        run_campaign(c, tmp_path / "out", fake_fit, "serial")
+    FAIL.clear()
+    kept = sorted(p.stem for p in (tmp_path / "out" / "fits").glob("*.json"))
+    assert kept == ["h7000_m1000", "h7000_m500", "h9500_m500"]
+    CALLS.clear()
+    rows = run_campaign(c, tmp_path / "out", fake_fit, "serial")
+    assert CALLS == ["h9500_m1000", "h11000_m500", "h11000_m1000"]
+    assert [r.key for r in rows] == [cf.key for cf in c.configurations]
+    CALLS.clear()
+    run_campaign(c, tmp_path / "out", fake_fit, "serial")
+    assert CALLS == []
+    table = list(csv.DictReader(open(tmp_path / "out" / "table.csv")))
+    assert len(table) == 6 and float(table[0]["kappa3_ci_high"]) == pytest.approx(8e9 * 1.1)
+    md = (tmp_path / "out" / "table.md").read_text()
+    assert md.count("\n") == 8 and "| 9.5 | 1000 |" in md
+    pmap = load_map(tmp_path / "out" / "maps" / "interpolation.json")
+    assert pmap.predict(9500.0, 1000.0)["kappa3"] == pytest.approx(8e9 * (7000 / 9500) ** 2)
+    loo = json.loads((tmp_path / "out" / "maps" / "polynomial.loo.json").read_text())
+    assert len(loo["predictions"]) == 6 and loo["rms_log10_error"]["kappa1"] < 0.01
+
+
+def test_campaign_that_cannot_support_its_maps_fails_before_fitting(tmp_path):
+    c = campaign_file(tmp_path, [(7000, 1000), (9500, 1000), (11000, 1000)])
+    CALLS.clear()
+    with pytest.raises(MastswayInputError, match="needs configurations at >= 2 loads; have 1000 kg"):
+        run_campaign(c, tmp_path / "out", fake_fit, "serial")
+    assert CALLS == []
+
+
+def test_predict_and_report_commands(tmp_path):
+    from click.testing import CliRunner
+
+    from mastsway.cli import main
+
+    c = campaign_file(tmp_path, [(h, m) for h in (7000, 9500, 11000) for m in (500, 1000)])
+    run_campaign(c, tmp_path / "out", fake_fit, "serial")
+    runner = CliRunner()
+    res = runner.invoke(main, ["predict", "--height", "9000", "--load", "1200", "--map",
+                               str(tmp_path / "out" / "maps" / "polynomial.json"), "--set", "solver.rtol=1e-4",
+                               "--out", str(tmp_path / "p.csv"), "--json"])
+    assert res.exit_code == 0, res.output
+    assert "load 1200 kg is outside the measured 500-1000 kg" in res.stderr
+    summary = json.loads(res.stdout)
+    assert summary["extrapolated"] and (tmp_path / "p.csv").stat().st_size > 1000
+    res = runner.invoke(main, ["report", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "out" / "report.html").read_text().count('class="plot"') == 6
+    res = runner.invoke(main, ["predict", "--height", "9000", "--load", "800", "--map", str(tmp_path / "no.json"),
+                               "--out", str(tmp_path / "p.csv")])
+    assert res.exit_code == 2 and res.stderr.strip().count("\n") == 0 and "does not exist" in res.stderr
