@@ -53,14 +53,14 @@ def run(file, out, scheduler):
 def predict(height, load, map_file, model_file, sets, out, plot, as_json):
     """Simulate an unmeasured configuration with parameters from a map (outputs as `simulate`)."""
     from mastsway.campaign.maps import load_map
-    from mastsway.cli.sim_cmds import _characteristics, _writable
+    from mastsway.cli.sim_cmds import characteristics_summary, check_writable
     from mastsway.model.loader import load_model
     from mastsway.model.parameters import Parameters, resolve_parameters
     from mastsway.model.system import build_system
     from mastsway.simulation.simulate import Simulation
 
     for path, opt in ((out, "--out"), (plot, "--plot")):
-        _writable(path, opt)
+        check_writable(path, opt)
     pmap = load_map(map_file)
     warning = pmap.outside(height, load)
     model = load_model(model_file, list(sets))
@@ -74,7 +74,7 @@ def predict(height, load, map_file, model_file, sets, out, plot, as_json):
         plot_sway(trace, plot, f"Predicted sway, h = {height / 1000:g} m, load = {load:g} kg ({pmap.form} map)")
     summary = {"height": height, "load": load, "map": map_file, "form": pmap.form, "extrapolated": warning,
                "parameters": parameters.as_dict(), "out": out, "plot": plot,
-               "markers": _characteristics(trace, result.full_pull_deflection())}
+               "markers": characteristics_summary(trace, result.full_pull_deflection())}
     if warning:
         click.echo(f"mastsway: warning: extrapolating: {warning}", err=True)
     if as_json:

@@ -20,7 +20,7 @@ def _setup(height, load, model_file, sets, params):
     return system, resolve_parameters(model, params, height, load)
 
 
-def _writable(path: str | None, option: str) -> None:
+def check_writable(path: str | None, option: str) -> None:
     if path and not Path(path).resolve().parent.is_dir():
         from mastsway.errors import MastswayInputError
 
@@ -40,7 +40,7 @@ def simulate(height, load, model_file, sets, params, out, plot, full, as_json):
     from mastsway.simulation.simulate import Simulation
 
     for path, opt in ((out, "--out"), (plot, "--plot"), (full, "--full")):
-        _writable(path, opt)
+        check_writable(path, opt)
     start = time.perf_counter()
     system, parameters = _setup(height, load, model_file, sets, params)
     result = Simulation(system, parameters).run()
@@ -54,7 +54,7 @@ def simulate(height, load, model_file, sets, params, out, plot, full, as_json):
         plot_sway(trace, plot, f"Sway after release, h = {height / 1000:g} m, load = {load:g} kg")
     summary = {"height": height, "load": load, "parameters": parameters.as_dict(),
                "out": out, "plot": plot, "wall_time_s": round(time.perf_counter() - start, 3),
-               "markers": _characteristics(trace, result.full_pull_deflection())}
+               "markers": characteristics_summary(trace, result.full_pull_deflection())}
     if as_json:
         click.echo(json.dumps(summary, indent=2))
         return
@@ -68,7 +68,7 @@ def _fmt(x) -> str:
     return "-" if x is None else f"{x:.4g}"
 
 
-def _characteristics(trace, deflection: dict) -> dict:
+def characteristics_summary(trace, deflection: dict) -> dict:
     """Per marker: frequency (Hz), damping ratio (-), deflection before release (mm)."""
     from mastsway.measurements.characteristics import characterize_marker
 
