@@ -165,29 +165,31 @@ def test_integrator_agrees_with_scipy_radau(mast_11m):
     t0 = test.t_release
     t_eval = t0 + np.linspace(0, 1.5, 91)
     out = np.empty(10)
-    args = (system.km, parameters.si(), sw)
+    args = (system.km, parameters.si(), sw, K.make_workspace(system.km))
 
     def f(t, y):
         K.state_derivative_args(t, y, args, out)
         return out.copy()
     ref = scipy.integrate.solve_ivp(f, (t0, t_eval[-1]), pulled, method="Radau", t_eval=t_eval,
                                     rtol=1e-10, atol=1e-12)
-    Y, *_ = Simulation(system, parameters, []).dynamic(t0, pulled, sw, 1.5, 1 / 60)[1:]
+    Y, *_ = Simulation(system, parameters, [], rtol=1e-6).dynamic(t0, pulled, sw, 1.5, 1 / 60)[1:]
     assert np.max(np.abs(Y[:, :4] - ref.y.T[:, :4])) < 1e-4 * np.max(np.abs(pulled[:4]))
 
 
-def test_rosenbrock_is_fourth_order():
-    """Fixed steps h, h/2: the error falls ~16 times."""
+@pytest.mark.parametrize("zero_jacobian", [False, True])
+def test_rosenbrock_w_is_third_order_with_any_jacobian(zero_jacobian):
+    """Fixed steps h, h/2: the error falls ~8 times, also with J = 0 (the W-property
+    that lets the integrator reuse a lagged Jacobian)."""
     system, parameters = mast(UNDAMPED)
     test, y0, sw = _free_sway_start(system, parameters, [0.002, -0.003, 0.004, 0.001, 0.0])
     from mastsway.solvers.rosenbrock import integrate
-    args = (system.km, parameters.si(), sw)
+    args = (system.km, parameters.si(), sw, K.make_workspace(system.km))
     t_out = np.array([test.t_unlock, test.t_unlock + 0.5])
-    atol = np.full(10, 1e6)
-    ref = integrate(args, y0, test.t_unlock, t_out, 1e-11, np.full(10, 1e-14), 0.0, 1e-4, 10**7)[0][-1]
-    errs = [np.abs(integrate(args, y0, test.t_unlock, t_out, 1e6, atol, h, h, 10**7)[0][-1] - ref).max()
-            for h in (0.004, 0.002)]
-    assert 11 < errs[0] / errs[1] < 22
+    loose = np.full(10, 1e6)
+    ref = integrate(args, y0, test.t_unlock, t_out, 1e-11, np.full(10, 1e-14), 0.0, 1e-4, 10**7, True)[0][-1]
+    errs = [np.abs(integrate(args, y0, test.t_unlock, t_out, 1e6, loose, h, h, 10**7, True,
+                             zero_jacobian)[0][-1] - ref).max() for h in (0.004, 0.002)]
+    assert 6 < errs[0] / errs[1] < 10
 
 
 def test_hilo_raise_kinematics(mast_11m):
@@ -219,7 +221,7 @@ def test_locks_hold_until_released(mast_11m):
     system, parameters = mast_11m
     result = Simulation(system, parameters, None).run()
     locked = result.step == 1
-    assert np.all(result.joint_angles[locked] == 0.0)
+    assert np.all(np.abs(result.joint_angles[locked]) < 1e-12)      # held at 0 (round-off only)
     assert np.all(np.abs(result.joint_angles[result.step == 4]).max(axis=0) > 1e-4)
 
 

@@ -68,10 +68,12 @@ def bistop_scalar(x, xdot, x1, x2, k, e, cmax, d):
     a penetration of d.
     """
     if x < x1:
-        f = k * (x1 - x) ** e - step_scalar(x, x1 - d, cmax, x1, 0.0) * xdot
+        pen = x1 - x
+        f = k * (pen if e == 1.0 else pen ** e) - step_scalar(x, x1 - d, cmax, x1, 0.0) * xdot
         return f if f > 0.0 else 0.0
     if x > x2:
-        f = -k * (x - x2) ** e - step_scalar(x, x2, 0.0, x2 + d, cmax) * xdot
+        pen = x - x2
+        f = -k * (pen if e == 1.0 else pen ** e) - step_scalar(x, x2, 0.0, x2 + d, cmax) * xdot
         return f if f < 0.0 else 0.0
     return 0.0
 

@@ -86,7 +86,7 @@ class Simulation:
         s = self.system
         n = max(1, int(round(duration / dtout)))
         t_out = t + np.linspace(0.0, duration, n + 1)
-        Y, status, ns, nr, nf, h = integrate((s.km, self.parameters.si(), sw),
+        Y, status, ns, nr, nf, h = integrate((s.km, self.parameters.si(), sw, K.make_workspace(s.km)),
                                              y, t, t_out, self.rtol, s.atol, h0,
                                              s.solver["max_step"], 2_000_000)
         if status != 0:

@@ -88,8 +88,7 @@ class SwayTest:
         t_out, Y, stats = sim.dynamic(self.t_release, pulled, sw, duration, self.dtout)
         slides = K.motion_values(self.t_release, self.system.km, sw)
         rows = np.array(list(self.system.markers.values()))
-        x = np.array([K.point_positions(y[:K.NDOF], slides, self.system.km)[rows, 0] for y in Y])
-        x = (x - ref[rows, 0]) / MM
+        x = (K.point_series(Y, slides, self.system.km, rows)[:, :, 0] - ref[rows, 0]) / MM
         return SwayTrace(t_out - self.t_release, {m: x[:, i] for i, m in enumerate(self.system.markers)},
                          source="simulation",
                          meta={"height": self.system.height, "load": self.system.load,
