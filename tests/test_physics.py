@@ -12,6 +12,7 @@ from mastsway.simulation.sway_test import SwayTest
 from mastsway.solvers.linear import linearize, marker_jacobian, natural_modes, without_clearance
 
 UNDAMPED = ["c1=0", "c2=0", "c3=0", "c4=0", "clearance.alpha=0"]
+TIGHT = ["solver.atol_angle=1e-13", "solver.atol_slide=1e-10", "solver.atol_rate=1e-12"]
 
 
 def _free_sway_start(system, parameters, kick):
@@ -66,7 +67,7 @@ def test_partial_velocities_match_unit_rate_propagation(mast_11m, rng):
 
 
 def test_energy_conserved_without_damping_clearance_and_pull():
-    system, parameters = mast(UNDAMPED)
+    system, parameters = mast(UNDAMPED + TIGHT)
     test, y0, sw = _free_sway_start(system, parameters, [0.002, -0.003, 0.004, 0.001, 0.0])
     sim = Simulation(system, parameters, [], rtol=1e-9)
     t_out, Y, _ = sim.dynamic(test.t_unlock, y0, sw, 10.0, 1 / 60)
@@ -144,9 +145,12 @@ def test_modes_include_geometric_stiffness():
     assert np.all(np.linalg.eigvalsh(modes.stiffness - k_no_gravity)[:1] < 0)   # gravity softens
 
 
-def test_halving_tolerance_moves_trace_less_than_0_1_percent(mast_11m):
-    system, parameters = mast_11m
-    rtol = system.solver["rtol"]                      # the default tolerance
+@pytest.mark.parametrize("which", ["rtol", "fit_rtol"])
+@pytest.mark.parametrize("height, load", [(11000.0, 1000.0), (7000.0, 500.0)])
+def test_halving_tolerance_moves_trace_less_than_0_1_percent(which, height, load):
+    """At the default tolerances (simulate's and the fit's), also with the stiff c3 = 2.06e11."""
+    system, parameters = mast(height=height, load=load)
+    rtol = system.solver[which]
     a = SwayTest(system, rtol=rtol).run(parameters, 6.0)
     b = SwayTest(system, rtol=rtol / 2).run(parameters, 6.0)
     for m in a.markers:
@@ -267,6 +271,6 @@ def test_roller_overlap_and_clearance_angle(mast_11m):
 def test_fast_sway_test_equals_full_script(mast_11m):
     system, parameters = mast_11m
     full = Simulation(system, parameters, None).run().sway()
-    fast = SwayTest(system).run(parameters)
+    fast = SwayTest(system, rtol=system.solver["rtol"]).run(parameters)
     for m in full.markers:
         assert np.max(np.abs(full.deflection[m] - fast.deflection[m])) < 1e-4 * np.abs(full.deflection[m]).max()

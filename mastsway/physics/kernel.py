@@ -320,6 +320,36 @@ def point_series(Y, slides, km, rows):
     return out
 
 
+@nb.njit(cache=True)
+def output_series(time, states, switches, km, par):
+    """Post-processing of a run, per sample i of states (n, 10) at time[i] with switches[i]:
+    point positions (n, n_points, 2) m, joint torques (n, 4) N m, chain tensions
+    (n, n_chains) N, frame reference positions (n, 6, 2) m and angles (n, 6) rad."""
+    n = time.shape[0]
+    ws = make_workspace(km)
+    pos = np.empty((n, km.p_frame.shape[0], 2))
+    torques = np.empty((n, 4))
+    tensions = np.empty((n, km.ch_ea.shape[0]))
+    origins = np.empty((n, NFRAME, 2))
+    angles = np.empty((n, NFRAME))
+    for i in range(n):
+        q = states[i, :NDOF]
+        qd = states[i, NDOF:]
+        motion_values_into(time[i], km, switches[i], ws.slides)
+        propagate(q, ws.zero, ws.zero, ws.slides, km, ws.o, ws.phi, ws.cs, ws.v, ws.w, ws.a, ws.al)
+        points_into(km, ws.o, ws.cs, ws.pos)
+        theta_c_into(km, ws.slides, ws.tc)
+        joint_torques_into(q, qd, km, par, ws.tc, ws.tau)
+        chain_lengths_into(ws.pos, km, ws.lengths)
+        chain_tensions_into(ws.lengths, km, switches[i], ws.tension)
+        pos[i] = ws.pos
+        torques[i] = ws.tau
+        tensions[i] = ws.tension
+        origins[i] = ws.o
+        angles[i] = ws.phi
+    return pos, torques, tensions, origins, angles
+
+
 @nb.njit(cache=True, _nrt=False)
 def chain_lengths_into(pos, km, lengths):
     """Total 3-D length of each chain into lengths, m (segments keep their y offsets)."""

@@ -54,31 +54,16 @@ class SimulationResult:
         states = np.concatenate(raw.states) if raw.states else np.zeros((0, 2 * K.NDOF))
         sws = np.concatenate([np.repeat(sw[None], len(t), 0) for sw, t in zip(raw.switches, raw.time)]) \
             if raw.time else np.zeros((0, K.SW_CHAIN0 + len(system.chains)))
-        n = time.size
-        markers = {m: np.empty((n, 2)) for m in system.markers}
-        bodies = {b: np.empty((n, 3)) for b in BODY_OUTPUT if b in _body_rows(system)}
-        torques = np.empty((n, 4))
-        tensions = np.empty((n, len(system.chains)))
-        for i in range(n):
-            q, qd, sw = states[i, :K.NDOF], states[i, K.NDOF:], sws[i]
-            slides = K.motion_values(time[i], km, sw)
-            pos = K.point_positions(q, slides, km)
-            for m, row in system.markers.items():
-                markers[m][i] = pos[row] / MM
-            torques[i] = K.joint_torques(q, qd, slides, km, par) / MM
-            tensions[i] = K.chain_tensions(K.chain_lengths(pos, km), km, sw)
-            for b, (frame, cm) in _body_rows(system).items():
-                if b in bodies:
-                    bodies[b][i] = _body_pose(km, q, slides, frame, cm)
+        pos, torques, tensions, origins, angles = K.output_series(time, states, sws, km, par)
+        markers = {m: pos[:, row] / MM for m, row in system.markers.items()}
+        bodies = {b: _body_poses(km, origins, angles, frame, cm) for b, (frame, cm) in _body_rows(system).items()}
         pre, full = _reference_statics(raw)
         reference = {}
         if pre is not None:
-            sw0 = raw.switches[0] if raw.switches else None
-            pos = K.point_positions(pre.q, K.motion_values(pre.time, km, _sw_at(raw, pre)), km)
-            reference = {m: pos[row] / MM for m, row in system.markers.items()}
-            del sw0
+            ref_pos = K.point_positions(pre.q, K.motion_values(pre.time, km, _sw_at(raw, pre)), km)
+            reference = {m: ref_pos[row] / MM for m, row in system.markers.items()}
         return cls(system, parameters, time, np.concatenate(raw.step_index) if raw.time else np.zeros(0, int),
-                   states[:, :4].copy(), states[:, 4] / MM, markers, reference, torques,
+                   states[:, :4].copy(), states[:, 4] / MM, markers, reference, torques / MM,
                    {c: tensions[:, i] for i, c in enumerate(system.chains)}, bodies,
                    pre.time if pre else None, raw.release_time, raw.statics, raw.stats,
                    pre.q if pre else None, full.q if full else None)
@@ -138,12 +123,14 @@ def _body_rows(system: MastSystem) -> dict:
             for b in BODY_OUTPUT}
 
 
-def _body_pose(km, q, slides, frame, cm):
-    o, phi, cs, v, w, a, al = K.frame_arrays()
-    z = np.zeros(K.NDOF)
-    K.propagate(q, z, z, slides.copy(), km, o, phi, cs, v, w, a, al)
-    dx, dz = K.point_offset(km, frame, cm[0], cm[1], cs)
-    return np.array([(o[frame, 0] + dx) / MM, (o[frame, 1] + dz) / MM, phi[frame]])
+def _body_poses(km, origins, angles, frame, cm):
+    """(n, 3) [x mm, z mm, angle rad] of a centre of mass cm (m, initial coordinates) on ``frame``."""
+    phi = angles[:, frame]
+    dx, dz = cm[0] - km.f_loc[frame, 0], cm[1] - km.f_loc[frame, 1]
+    c, s = np.cos(phi), np.sin(phi)
+    x = origins[:, frame, 0] + c * dx + s * dz
+    z = origins[:, frame, 1] - s * dx + c * dz
+    return np.column_stack([x / MM, z / MM, phi])
 
 
 def _reference_statics(raw):

@@ -23,13 +23,16 @@ from mastsway.trace import SwayTrace
 
 
 class SwayTest:
-    """Shared raise of one configuration; :meth:`run` per parameter set."""
+    """Shared raise of one configuration; :meth:`run` per parameter set.
+
+    Integrates with ``[solver].fit_rtol`` unless ``rtol`` is given.
+    """
 
     def __init__(self, system: MastSystem, steps: list[Step] | None = None, rtol: float | None = None):
         self.system = system
         self.steps = steps if steps is not None else parse_script(
             system.model.data["script"]["steps"], system.model.source, system.model)
-        self.rtol = rtol
+        self.rtol = rtol if rtol is not None else system.solver["fit_rtol"]
         self._plan()
         self._raised = None
 
