@@ -58,3 +58,20 @@ def test_bad_input_one_line_exit_2(args, fragment):
     assert proc.returncode == 2
     assert fragment in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+
+
+def test_scenario_file_sets_the_script(tmp_path):
+    scenario = tmp_path / "short.toml"
+    steps = ["SIMULATE/STATIC", "SIMULATE/DYNAMIC, DURATION=7, DTOUT=0.016666667", "DEACTIVATE/MOTION, locks",
+             "SIMULATE/STATIC", "SIMULATE/DYNAMIC, DURATION=4, DTOUT=0.016666667", "SIMULATE/STATIC",
+             "DEACTIVATE/GFORCE, pull", "SIMULATE/DYNAMIC, DURATION=3, DTOUT=0.05"]
+    scenario.write_text("[script]\nsteps = [\n" + "".join(f'  "{s}",\n' for s in steps) + "]\n")
+    out = tmp_path / "s.csv"
+    run("simulate", "--height", "9500", "--load", "500", "--params", "table-7.2", "--out", str(out),
+        "--scenario", str(scenario))
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert data.shape[0] == 61 and data[-1, 0] == pytest.approx(3.0)
+    scenario.write_text('[script]\nsteps = ["SIMULATE/STATIC", "DEACTIVATE/MOTION, wheels"]\n')
+    proc = run("simulate", "--height", "9500", "--load", "500", "--out", str(out), "--scenario", str(scenario),
+               check=False)
+    assert proc.returncode == 2 and "script.steps[1]" in proc.stderr and "unknown MOTION 'wheels'" in proc.stderr

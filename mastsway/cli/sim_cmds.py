@@ -34,16 +34,24 @@ def check_writable(path: str | None, option: str) -> None:
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None, help="PNG plot of the sway.")
 @click.option("--full", "full", type=click.Path(dir_okay=False), default=None,
               help="CSV of every output of the whole script (angles, torques, tensions, bodies).")
+@click.option("--scenario", "scenario", type=click.Path(dir_okay=False), default=None,
+              help="Scenario TOML with [script] steps (default: the model's script, section 4.6).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def simulate(height, load, model_file, sets, params, out, plot, full, as_json):
-    """Run the sway-test script and write the sway after release (60 Hz, 10 s)."""
+def simulate(height, load, model_file, sets, params, out, plot, full, scenario, as_json):
+    """Run the sway-test script and write the sway after release (60 Hz, 10 s).
+
+    The printed frequency and damping ratio describe the fit window
+    ([criterion].window_s, 6 s after release), as `mastsway characterize` does.
+    """
+    from mastsway.simulation.script import load_scenario
     from mastsway.simulation.simulate import Simulation
 
     for path, opt in ((out, "--out"), (plot, "--plot"), (full, "--full")):
         check_writable(path, opt)
     start = time.perf_counter()
     system, parameters = _setup(height, load, model_file, sets, params)
-    result = Simulation(system, parameters).run()
+    steps = load_scenario(scenario, system.model) if scenario else None
+    result = Simulation(system, parameters, steps).run()
     trace = result.sway()
     trace.to_csv(out)
     if full:
@@ -54,11 +62,14 @@ def simulate(height, load, model_file, sets, params, out, plot, full, as_json):
         plot_sway(trace, plot, f"Sway after release, h = {height / 1000:g} m, load = {load:g} kg")
     summary = {"height": height, "load": load, "parameters": parameters.as_dict(),
                "out": out, "plot": plot, "wall_time_s": round(time.perf_counter() - start, 3),
-               "markers": characteristics_summary(trace, result.full_pull_deflection())}
+               "window_s": system.model.data["criterion"]["window_s"],
+               "markers": characteristics_summary(trace.window(system.model.data["criterion"]["window_s"]),
+                                                  result.full_pull_deflection())}
     if as_json:
         click.echo(json.dumps(summary, indent=2))
         return
-    click.echo(f"sway test h = {height:g} mm, load = {load:g} kg -> {out}" + (f", {plot}" if plot else ""))
+    click.echo(f"sway test h = {height:g} mm, load = {load:g} kg -> {out}" + (f", {plot}" if plot else "")
+               + f"  (f, zeta over the first {summary['window_s']:g} s after release)")
     click.echo(f"{'marker':<14}{'frequency [Hz]':>16}{'damping ratio':>15}{'deflection [mm]':>17}")
     for m, c in summary["markers"].items():
         click.echo(f"{m:<14}{_fmt(c['frequency']):>16}{_fmt(c['damping_ratio']):>15}{c['deflection']:>17.2f}")

@@ -15,7 +15,9 @@ have nothing else to hold them.
 from __future__ import annotations
 
 import re
+import tomllib
 from dataclasses import dataclass
+from pathlib import Path
 
 from mastsway.errors import MastswayInputError
 
@@ -90,3 +92,20 @@ def parse_script(steps, source: str, model) -> list[Step]:
     if not isinstance(steps, list) or not steps:
         raise MastswayInputError(f"{source}: script.steps = {steps!r}: expected a non-empty list")
     return [parse_step(s, f"{source}: script.steps[{i}]", model) for i, s in enumerate(steps)]
+
+
+def load_scenario(path: str | Path, model) -> list[Step]:
+    """Steps of a scenario file: a TOML file with ``[script] steps = [...]``."""
+    source = str(path)
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except OSError as exc:
+        raise MastswayInputError(f"{source}: cannot read scenario file ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise MastswayInputError(f"{source}: malformed TOML: {exc}") from None
+    unknown = set(data) - {"script", "description"}
+    if unknown:
+        raise MastswayInputError(f"{source}: unknown section [{sorted(unknown)[0]}] (a scenario has [script])")
+    if "steps" not in data.get("script", {}):
+        raise MastswayInputError(f"{source}: missing field 'script.steps'")
+    return parse_script(data["script"]["steps"], source, model)
