@@ -10,7 +10,7 @@ few short gaps written as empty cells, in the layout of the real QTM files in
 row, 3-decimal mm, 5-decimal s, CRLF).
 
 :func:`write_synthetic_recording` takes any object shaped like
-``mastsway.simulation.SimulationResult`` (``time``, ``marker_positions``,
+``mastsway.simulation.SimulationResult`` (``time``, ``recorded_positions()``,
 ``pre_pull_time``, ``release_time``, ``reference``, ``sway()``);
 :func:`analytic_sway_result` builds one from damped sinusoids, for tests and
 for demos without the simulator.
@@ -68,6 +68,10 @@ class AnalyticSwayResult:
                           for m, p in self.marker_positions.items()},
                          "analytic", {"frequency": self.frequency,
                                       "damping_ratio": self.damping_ratio})
+
+    def recorded_positions(self) -> dict[str, np.ndarray]:
+        """The marker positions a recording shows (here the pull is already quasi-static)."""
+        return self.marker_positions
 
 
 def pull_shape(t: np.ndarray, pull_start: float, ramp: float = RAMP_DURATION) -> np.ndarray:
@@ -159,7 +163,8 @@ def write_synthetic_recording(result, path: str | Path, *, idle: float = 2.0,
     path = Path(path)
     rng = np.random.default_rng(seed)
     names = {**DEFAULT_NAMES, **(marker_names or {})}
-    markers = [m for m in MODEL_MARKERS if m in result.marker_positions]
+    recorded = result.recorded_positions()
+    markers = [m for m in MODEL_MARKERS if m in recorded]
     t_sim, keep = _increasing(np.asarray(result.time, float))
     rate = float(round(1.0 / np.median(np.diff(t_sim)), 6))
     n_idle = int(round(idle * rate))
@@ -171,7 +176,7 @@ def write_synthetic_recording(result, path: str | Path, *, idle: float = 2.0,
     offset = np.asarray(offset, float)
     positions = {}
     for m in markers:
-        xz = np.asarray(result.marker_positions[m], float)[keep]
+        xz = np.asarray(recorded[m], float)[keep]
         x = np.interp(t_script, t_sim, xz[:, 0])
         z = np.interp(t_script, t_sim, xz[:, 1])
         x[:n_idle], z[:n_idle] = result.reference[m][0], result.reference[m][1]

@@ -92,6 +92,33 @@ class SimulationResult:
                                 self.system.km)
         return {m: pos[r, 0] / MM - self.reference[m][0] for m, r in self.system.markers.items()}
 
+    def recorded_positions(self) -> dict[str, np.ndarray]:
+        """Marker [x, z] (mm) as a QTM recording of this test would show them.
+
+        Like ``marker_positions``, but from the pre-pull equilibrium to the
+        release the pull acts quasi-statically and is held until the mast is
+        at rest (procedure step 6): reference + (full-pull equilibrium -
+        reference) times the pull profile (0..1).  The script's own pull ramp
+        is dynamic and, lightly damped, still swings at the release; the
+        STATIC before the release discards that, and so does this.
+        """
+        from mastsway.physics.adams import STEP5
+
+        if self.full_pull_q is None or self.release_time is None or not self.reference:
+            return dict(self.marker_positions)
+        km = self.system.km
+        pos = K.point_positions(self.full_pull_q, K.motion_values(self.release_time, km, np.ones(K.SW_CHAIN0)), km)
+        share = STEP5(self.time, km.pull_prof[0], 0.0, km.pull_prof[1], 1.0)
+        hold = (self.time >= self.pre_pull_time - 1e-9) & (self.time < self.release_time - 1e-9)
+        hold |= (self.time <= self.release_time + 1e-9) & (self.step < self.step.max())
+        out = {}
+        for m, row in self.system.markers.items():
+            xz = self.marker_positions[m].copy()
+            full = pos[row] / MM
+            xz[hold] = self.reference[m] + np.outer(share[hold], full - self.reference[m])
+            out[m] = xz
+        return out
+
     def table(self) -> tuple[list[str], np.ndarray]:
         """All time series as (column names, 2-D array) for CSV/Parquet."""
         cols = ["time", "step"] + [f"theta{j + 1}" for j in range(4)] + ["fork_slide"]
