@@ -315,19 +315,51 @@ def _pull_onset(x0: np.ndarray, sign: float, plateau: float, sigma: float, k_pk:
 
 
 def _refine_release(time, x0, smooth, sign, plateau, sigma, k_pk, k_cross, rate):
-    """Sub-sample release time (s) and the method that found it.
+    """Sub-sample release time (s) and the method that found it, the first that works of:
 
-    "fit": least-squares fit of :func:`_free_response` from the end of the hold to
-    the first turning point after release, accepted when it converges inside the
-    window and its residual is within 5 noise std.  Otherwise "change": the
-    sample where the held signal changes most abruptly (:func:`_release_by_change`),
-    for holds that are not at equilibrium.
+    "fit": least-squares fit of :func:`_free_response` (hold, then one damped
+    mode from rest) from the plateau to the first turning point, accepted when
+    its residual is within 5 noise std - robust to noise, exact for one mode;
+    "kink": the release removes the pull at once, so the acceleration jumps
+    while position and velocity (zero, at rest) stay continuous: a constant
+    before t_r and a polynomial in u = t - t_r without a linear term after it,
+    fitted over t_r up to the fall to 80 % of the plateau - unbiased when
+    higher modes ride on the sway (large, multi-mode deflections), accepted
+    within 3 noise std or 0.2 % of the plateau;
+    "change": the sample where the held signal changes most abruptly
+    (:func:`_release_by_change`), for holds that are not at equilibrium.
     """
+    held = np.flatnonzero(sign * smooth[:k_cross + 1] >= 0.9 * plateau)
+    k_hold = int(held[-1])
+    t_fit = _release_by_one_mode(time, x0, sign, plateau, sigma, held, k_cross, rate)
+    if t_fit is not None:
+        return t_fit, "fit"
+    start = max(int(held[0]), k_hold - int(round(rate)))
+    fallen = np.flatnonzero(sign * smooth[k_hold:k_cross + 1] < 0.8 * plateau)
+    stop = max(k_hold + (int(fallen[0]) if fallen.size else 0), k_hold + 4) + 1
+    t, y = time[start:stop], x0[start:stop]
+    if len(t) >= 8:
+        def sse(t_r: float) -> float:
+            return float(np.sum(_kink_fit(t, y, t_r) ** 2))
+        grid = t[1:-2]
+        best = grid[int(np.argmin([sse(tr) for tr in grid]))]
+        dt = 1.0 / rate
+        opt = optimize.minimize_scalar(sse, bounds=(best - dt, best + dt), method="bounded",
+                                       options={"xatol": 1e-4 * dt})
+        rms = float(np.sqrt(opt.fun / len(t)))
+        if opt.success and rms <= max(3 * sigma, 0.002 * plateau):
+            return float(opt.x), "kink"
+    return float(time[_release_by_change(x0, sigma, k_pk, k_cross)]), "change"
+
+
+def _release_by_one_mode(time, x0, sign, plateau, sigma, held, k_cross, rate) -> float | None:
+    """Release time (s) from a hold-then-one-damped-mode fit, or None if it does not fit."""
     tail = x0[k_cross:k_cross + int(10 * rate)]
     freq = dominant_frequency(tail, rate, fmin=0.2) if len(tail) > rate else 1.0
     period = 1.0 / max(freq, 0.05)
-    k_hold = k_pk + int(np.flatnonzero(sign * smooth[k_pk:k_cross + 1] >= 0.9 * plateau)[-1])
-    start = max(k_pk, k_cross - int(round(rate * max(0.5, 0.5 * period))))
+    k_hold = int(held[-1])
+    # the window starts on the plateau
+    start = max(int(held[0]), k_cross - int(round(rate * max(0.5, 0.5 * period))))
     stop = min(len(x0), k_cross + int(round(rate * 0.6 * period)) + 1)
     t, y = time[start:stop], x0[start:stop]
     hold = float(np.median(x0[start:k_hold + 1]))
@@ -340,8 +372,16 @@ def _refine_release(time, x0, smooth, sign, plateau, sigma, k_pk, k_cross, rate)
     t_rel = float(fit.x[2])
     rms = float(np.sqrt(np.mean(fit.fun ** 2)))
     if fit.success and time[start] < t_rel < time[k_cross] and rms <= 5 * sigma:
-        return t_rel, "fit"
-    return float(time[_release_by_change(x0, sigma, k_pk, k_cross)]), "change"
+        return t_rel
+    return None
+
+
+def _kink_fit(t: np.ndarray, y: np.ndarray, t_r: float) -> np.ndarray:
+    """Residuals of the best constant-then-quartic fit with the kink at t_r (s)."""
+    u = np.maximum(t - t_r, 0.0)
+    basis = np.column_stack([np.ones_like(u), u ** 2, u ** 3, u ** 4])
+    coef, *_ = np.linalg.lstsq(basis, y, rcond=None)
+    return basis @ coef - y
 
 
 def _release_by_change(x0: np.ndarray, sigma: float, k_lo: int, k_hi: int) -> int:
