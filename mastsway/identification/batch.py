@@ -24,7 +24,8 @@ from collections import OrderedDict, deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
+from pathlib import Path
 from typing import Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
@@ -34,8 +35,11 @@ from mastsway.model.loader import PARAMETER_NAMES, MastModel, load_model
 from mastsway.model.parameters import Parameters
 from mastsway.trace import SwayTrace
 
-STORE_FORMAT = 1          #: bump when a change of the simulator invalidates stored rows
+STORE_FORMAT = 1          #: bump when the layout of stored rows changes
+SIMULATOR_PACKAGES = ("model", "physics", "solvers", "simulation")  #: their source is in the key
+PERSISTENT_FAILURES = (MastswayInputError, ArithmeticError, np.linalg.LinAlgError)
 _TESTS: dict = {}         #: process-local SwayTest per configuration fingerprint
+PROGRESS_MIN = 16         #: smaller batches (a Jacobian, a CMA-ES generation) get no bar
 
 
 @dataclass(frozen=True)
@@ -56,11 +60,13 @@ class SimConfig:
     @cached_property
     def fingerprint(self) -> str:
         """Hash of everything a simulation depends on besides the 8 parameters: the
-        model's content (after ``--set``), height, load and duration."""
+        model's content (after ``--set``), height, load, duration and the
+        simulator's source code (so that a changed kernel never reuses old rows)."""
         model = self.model()
         payload = json.dumps({"model": model.data, "height": float(self.height),
                               "load": float(self.load), "duration": float(self.duration),
-                              "format": STORE_FORMAT}, sort_keys=True, default=repr)
+                              "format": STORE_FORMAT, "code": simulator_version()},
+                             sort_keys=True, default=repr)
         return hashlib.sha256(payload.encode()).hexdigest()[:24]
 
     def describe(self) -> dict:
@@ -68,13 +74,26 @@ class SimConfig:
                 "model_file": self.model_file, "sets": list(self.sets)}
 
 
+@lru_cache(maxsize=1)
+def simulator_version() -> str:
+    """Hash of the source of the packages a sway simulation runs through."""
+    import mastsway
+
+    root = Path(mastsway.__file__).parent
+    digest = hashlib.sha256()
+    for pkg in SIMULATOR_PACKAGES:
+        for path in sorted((root / pkg).glob("*.py")):
+            digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 @dataclass
 class Evaluation:
     """One candidate: its key, configuration fingerprint, the 8 parameters (file
     units), whether the simulation succeeded (else ``message`` says why), the
     simulated trace (s after release, mm), the seconds it took, and whether it
-    came from the store.  ``transient`` failures (a worker process died) are
-    not stored, so a rerun tries them again."""
+    came from the store.  ``transient`` failures (a worker process died, an
+    error that is not numerical) are not stored, so a rerun tries them again."""
 
     key: str
     config: str
@@ -130,12 +149,16 @@ def evaluate_one(config: SimConfig, parameters: Mapping[str, float], key: str | 
         if bad:
             raise FloatingPointError(f"non-finite deflection of {bad[0]}")
         trace.meta = {}
-        ok, message = True, ""
-    except MastswayInputError as exc:
-        trace, ok, message = None, False, str(exc)
-    except Exception as exc:  # noqa: BLE001 - a numerical failure must not stop the batch
-        trace, ok, message = None, False, f"{type(exc).__name__}: {exc}"
-    return Evaluation(key, config.fingerprint, params, ok, message, trace,
+    except MastswayInputError as exc:   # no equilibrium, integration failed
+        return Evaluation(key, config.fingerprint, params, False, str(exc), None,
+                          time.perf_counter() - start)
+    except Exception as exc:  # noqa: BLE001 - one candidate must not stop the batch
+        # numerical failures are results (stored); anything else may be a passing
+        # fault of the code or the machine: reported, not stored, tried again next run
+        return Evaluation(key, config.fingerprint, params, False, f"{type(exc).__name__}: {exc}",
+                          None, time.perf_counter() - start,
+                          transient=not isinstance(exc, PERSISTENT_FAILURES))
+    return Evaluation(key, config.fingerprint, params, True, "", trace,
                       time.perf_counter() - start)
 
 
@@ -250,7 +273,7 @@ class BatchEvaluator:
 
         bar = outer if outer is not None else tqdm(
             total=len(todo), desc=desc, unit="sim", file=sys.stderr, smoothing=0.05,
-            disable=not self.progress or len(todo) < 2, dynamic_ncols=True)
+            disable=not self.progress or len(todo) < PROGRESS_MIN, dynamic_ncols=True)
         if n_cached and outer is None:
             bar.set_postfix_str(f"{n_cached} from store")
         source = self._serial(todo) if self.workers <= 1 else self._parallel(todo)

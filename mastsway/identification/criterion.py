@@ -25,12 +25,14 @@ DEFAULT_MARKERS = {"mast_frame": 1.0}   #: Table 7.2 fits the mast frame
 SIM_RATE = 60.0               #: Hz, the model's output rate
 
 
-def parse_markers(text: str | None) -> dict[str, float]:
-    """``"mast_frame,inner_guide=0.5"`` -> {marker: weight}; empty -> the mast frame."""
+def parse_markers(text: str | dict[str, float] | None) -> dict[str, float]:
+    """``"mast_frame,inner_guide=0.5"`` (or such a dict) -> {marker: weight};
+    empty -> the mast frame."""
     if not text:
         return dict(DEFAULT_MARKERS)
+    items = text.split(",") if isinstance(text, str) else [f"{k}={v!r}" for k, v in text.items()]
     weights: dict[str, float] = {}
-    for item in text.split(","):
+    for item in items:
         if not item.strip():
             continue
         name, sep, raw = item.partition("=")
@@ -62,7 +64,7 @@ class Criterion:
     def from_options(cls, markers: str | dict | None = None, window: float = DEFAULT_WINDOW,
                      max_shift: float = 0.0) -> "Criterion":
         """From a ``--markers`` string (or a dict), window s, max shift s."""
-        weights = parse_markers(markers) if not isinstance(markers, dict) else dict(markers)
+        weights = parse_markers(markers)
         if not window > 0:
             raise MastswayInputError(f"--window {window:g}: must be > 0 s")
         if not 0 <= max_shift < window:
@@ -136,10 +138,10 @@ class Objective:
         if t_sim[-1] < self.time[-1] - shift - 1e-6:
             raise MastswayInputError(f"simulation of {t_sim[-1]:.2f} s is shorter than the "
                                      f"{self.criterion.window:g} s window")
+        same = shift == 0.0 and len(t_sim) >= len(tq) and np.allclose(t_sim[:len(tq)], tq, atol=1e-7)
         out = {}
         for m in self.targets:
             y = np.asarray(sim.deflection[m], float)
-            same = shift == 0.0 and len(t_sim) >= len(tq) and np.allclose(t_sim[:len(tq)], tq, atol=1e-7)
             out[m] = y[:len(tq)].copy() if same else interpolate.CubicSpline(t_sim, y)(tq)
         return out
 

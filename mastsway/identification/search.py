@@ -9,8 +9,8 @@
   space, for spaces without a grid, followed by :func:`refine`;
 * :func:`identify` -- covariance, 95 % confidence intervals and correlations of
   the fitted log-parameters from the Jacobian at the solution, and the
-  parameters the data cannot determine (95 % interval wider than a factor
-  ``ci_factor`` either way).
+  parameters the data cannot determine (interval wider than a factor
+  ``ci_factor`` either way; their interval then spans at least the search box).
 
 All parameters in file units (kappa N mm/rad, c N mm s/rad); J in mm^2.
 """
@@ -20,6 +20,7 @@ import math
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Iterable
 
 import numpy as np
 from scipy import optimize, stats
@@ -33,6 +34,8 @@ from mastsway.trace import SwayTrace
 METHODS = ("grid", "refine", "grid+refine", "global")
 FAILED_RESIDUAL = 1.0e3   #: mm, residual of a candidate whose simulation failed (refine)
 SHIFT_STEP = 1.0e-4       #: s, finite-difference step of the time shift
+JAC_STEP = 1.0e-2         #: finite-difference step in log-parameters (1 %): well above the
+                          #: integrator's noise, small enough for central differences
 
 
 # ------------------------------------------------------------------ grid --
@@ -63,14 +66,23 @@ class GridResult:
 def grid_search(evaluator: BatchEvaluator, space: ResolvedSpace, objective: Objective,
                 chunk: int = 512, progress: bool = False) -> GridResult:
     """J for every candidate of ``space`` (eq. 7.1); the arg-min over the union."""
+    n = space.count()
+    return evaluate_grid(evaluator, space.free, space.candidates(), objective, n, chunk,
+                         progress, space.source)
+
+
+def evaluate_grid(evaluator: BatchEvaluator, names: list[str], candidates: Iterable[dict],
+                  objective: Objective, total: int | None = None, chunk: int = 512,
+                  progress: bool = False, source: str = "grid") -> GridResult:
+    """J of eq. 7.1 for each candidate (8-parameter dicts), in batches of ``chunk``
+    (each stored as it completes); ``names``: the free parameters recorded per
+    candidate; ``total``: the count, for the progress bar."""
     from tqdm import tqdm
 
-    n = space.count()
-    names = space.free
     values, Js, shifts, failures = [], [], [], []
     best: tuple[float, int, dict, CriterionValue] | None = None
-    bar = tqdm(total=n, desc="grid", unit="cand", file=sys.stderr, smoothing=0.05,
-               disable=not progress or n < 2, dynamic_ncols=True)
+    bar = tqdm(total=total, desc="grid", unit="cand", file=sys.stderr, smoothing=0.05,
+               disable=not progress or (total or 0) < 2, dynamic_ncols=True)
     batch: list[dict] = []
 
     def flush():
@@ -90,7 +102,7 @@ def grid_search(evaluator: BatchEvaluator, space: ResolvedSpace, objective: Obje
         batch.clear()
 
     try:
-        for cand in space.candidates():
+        for cand in candidates:
             batch.append(cand)
             if len(batch) >= chunk:
                 flush()
@@ -99,7 +111,7 @@ def grid_search(evaluator: BatchEvaluator, space: ResolvedSpace, objective: Obje
     finally:
         bar.close()
     if best is None:
-        raise MastswayInputError(f"{space.source}: every one of the {n} candidates failed "
+        raise MastswayInputError(f"{source}: every one of the {len(Js)} candidates failed "
                                  f"(first: {failures[0][1] if failures else '?'})")
     return GridResult(names, np.array(values, float).reshape(len(Js), len(names)),
                       np.array(Js), np.array(shifts), best[1], dict(best[2]), best[3], failures)
@@ -112,7 +124,7 @@ class Identifiability:
 
     names: fitted quantities (free parameters, then "shift" if fitted); std_log:
     standard errors of the log-parameters (the shift: of the shift, s);
-    intervals: 95 % confidence intervals (file units; s for the shift);
+    intervals: confidence intervals (file units; s for the shift), level ``confidence``;
     correlation (k, k); singular_values of the Jacobian (scaled to the largest);
     undetermined: parameters whose interval is wider than ``ci_factor`` either way.
     """
@@ -125,13 +137,19 @@ class Identifiability:
     undetermined: list[str]
     dof: int
     sigma: float
+    confidence: float = 0.95
 
 
 def identify(jac: np.ndarray, residuals: np.ndarray, names: list[str], x: np.ndarray,
-             ci_factor: float = 2.0, shift: bool = False) -> Identifiability:
+             ci_factor: float = 2.0, shift: bool = False, confidence: float = 0.95,
+             box: tuple[np.ndarray, np.ndarray] | None = None) -> Identifiability:
     """Covariance s^2 (J^T J)^-1 (via the SVD; directions of zero singular value get
-    an effectively infinite variance), s^2 = sum r^2 / (N - k); 95 % intervals with
-    Student's t; ``x``: log-parameters (then the shift, s) at the solution."""
+    an effectively infinite variance), s^2 = sum r^2 / (N - k); ``confidence``
+    intervals with Student's t; ``x``: log-parameters (then the shift, s) at the
+    solution.  A parameter whose interval is wider than ``ci_factor`` either way
+    is undetermined: the linearisation no longer describes it, and its interval
+    is widened to cover at least the search ``box`` (lower, upper log-parameters),
+    none of which the data can exclude."""
     n, k = jac.shape
     dof = max(n - k, 1)
     s2 = float(residuals @ residuals) / dof
@@ -140,24 +158,26 @@ def identify(jac: np.ndarray, residuals: np.ndarray, names: list[str], x: np.nda
     inv = (vt.T / np.maximum(sv, floor) ** 2) @ vt
     cov = s2 * inv
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    t = float(stats.t.ppf(0.975, dof))
+    t = float(stats.t.ppf(0.5 + confidence / 2, dof))
     intervals, undetermined = {}, []
     for i, name in enumerate(names):
         half = t * std[i]
         if shift and i == k - 1:
             intervals[name] = (float(x[i] - half), float(x[i] + half))
             continue
-        lo, hi = (math.exp(min(x[i] - half, 700.0)), math.exp(min(x[i] + half, 700.0)))
-        intervals[name] = (lo, hi)
+        lo, hi = x[i] - half, x[i] + half
         if half > math.log(ci_factor):
             undetermined.append(name)
+            if box is not None:
+                lo, hi = min(lo, box[0][i]), max(hi, box[1][i])
+        intervals[name] = (math.exp(min(lo, 700.0)), math.exp(min(hi, 700.0)))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(std, std)
     corr[~np.isfinite(corr)] = 0.0
     np.fill_diagonal(corr, 1.0)
     return Identifiability(list(names), dict(zip(names, std.tolist())), intervals,
                            np.clip(corr, -1.0, 1.0), sv / sv[0] if sv.size and sv[0] > 0 else sv,
-                           undetermined, dof, math.sqrt(s2))
+                           undetermined, dof, math.sqrt(s2), confidence)
 
 
 # ----------------------------------------------------------------- local --
@@ -235,7 +255,8 @@ class _Residuals:
 
 def refine(evaluator: BatchEvaluator, objective: Objective, start: dict[str, float],
            free: list[str], bounds: dict[str, tuple[float, float]], shift0: float = 0.0,
-           jac_step: float = 1e-3, max_nfev: int = 100, ci_factor: float = 2.0) -> LocalResult:
+           jac_step: float = JAC_STEP, max_nfev: int = 100, ci_factor: float = 2.0,
+           confidence: float = 0.95) -> LocalResult:
     """Bounded least squares (trust-region reflective) in log-parameters from
     ``start`` (8 parameters), within ``bounds`` (file units) of the ``free`` ones;
     the time shift is fitted too when the criterion allows one.  The statistics
@@ -245,6 +266,9 @@ def refine(evaluator: BatchEvaluator, objective: Objective, start: dict[str, flo
     lo, hi = _box(objective, free, bounds)
     x0 = np.array([math.log(start[n]) for n in free] + ([shift0] if fit_shift else []))
     x0 = np.clip(x0, lo, hi)
+    first = evaluator.evaluate([r.params(x0)])[0]
+    if not first.ok:
+        raise MastswayInputError(f"the start point of the refinement fails: {first.message}")
     if x0.size:
         sol = optimize.least_squares(r, x0, jac=lambda x: r.jacobian(x, lo, hi), bounds=(lo, hi),
                                      method="trf", x_scale=1.0, ftol=1e-8, xtol=1e-6, gtol=1e-8,
@@ -257,7 +281,7 @@ def refine(evaluator: BatchEvaluator, objective: Objective, start: dict[str, flo
     if not ev.ok:
         raise MastswayInputError(f"the refined candidate failed: {ev.message}")
     value = objective.value(ev.trace, shift=r.shift(x))
-    stats_, at_bound = _statistics(r, x, lo, hi, ci_factor)
+    stats_, at_bound = _statistics(r, x, lo, hi, ci_factor, confidence)
     return LocalResult(dict(start), params, value, int(nfev), int(njev), int(status),
                        str(message), stats_, at_bound)
 
@@ -270,18 +294,18 @@ def _box(objective: Objective, free: list[str], bounds: dict[str, tuple[float, f
     return lo, hi
 
 
-def _statistics(r: _Residuals, x, lo, hi, ci_factor) -> tuple[Identifiability, list[str]]:
+def _statistics(r: _Residuals, x, lo, hi, ci_factor, confidence) -> tuple[Identifiability, list[str]]:
     names = list(r.free) + (["shift"] if r.fit_shift else [])
-    at_bound = [n for i, n in enumerate(r.free) if x[i] <= lo[i] + 1e-9 or x[i] >= hi[i] - 1e-9]
+    at_bound = [n for i, n in enumerate(r.free) if x[i] <= lo[i] + 1e-6 or x[i] >= hi[i] - 1e-6]
     if not names:
         return identify(np.zeros((1, 0)), np.zeros(1), [], x, ci_factor), at_bound
     jac = r.jacobian(x, lo, hi, central=True)
-    return identify(jac, r(x), names, x, ci_factor, shift=r.fit_shift), at_bound
+    return identify(jac, r(x), names, x, ci_factor, r.fit_shift, confidence, (lo, hi)), at_bound
 
 
 def statistics_at(evaluator: BatchEvaluator, objective: Objective, params: dict[str, float],
                   free: list[str], bounds: dict[str, tuple[float, float]], shift: float = 0.0,
-                  jac_step: float = 1e-3, ci_factor: float = 2.0
+                  jac_step: float = JAC_STEP, ci_factor: float = 2.0, confidence: float = 0.95
                   ) -> tuple[Identifiability, list[str]]:
     """:func:`identify` at ``params`` (e.g. the best grid point): intervals,
     correlations and undetermined parameters, and the free parameters at a bound."""
@@ -289,7 +313,7 @@ def statistics_at(evaluator: BatchEvaluator, objective: Objective, params: dict[
     r = _Residuals(evaluator, objective, params, free, fit_shift, shift, jac_step)
     lo, hi = _box(objective, free, bounds)
     x = np.array([math.log(params[n]) for n in free] + ([shift] if fit_shift else []))
-    return _statistics(r, x, lo, hi, ci_factor)
+    return _statistics(r, x, lo, hi, ci_factor, confidence)
 
 
 # ---------------------------------------------------------------- global --
@@ -357,7 +381,9 @@ class FitResult:
     criterion: J (mm^2, eq. 7.1); rms: weighted RMS residual (mm); shift (s);
     evaluations: distinct candidates the fit used (computed here or read from the
     store), computed / cached / failed: of those; wall_time (s);
-    identifiability: intervals, correlations, undetermined parameters;
+    identifiability: intervals, correlations, undetermined parameters (for
+    method "grid" taken at the best grid point, which is not a stationary point
+    of J: indicative only);
     grid, local, global_: the stages run; trace: the best simulated trace.
     """
 
@@ -393,7 +419,8 @@ class FitResult:
             "evaluations": self.evaluations, "computed": self.computed,
             "cached": self.cached, "failed": self.failed, "wall_time_s": self.wall_time,
             "confidence_intervals": {n: list(v) for n, v in idf.intervals.items()},
-            "std_log": idf.std_log, "undetermined": idf.undetermined,
+            "confidence": idf.confidence, "std_log": idf.std_log,
+            "undetermined": idf.undetermined,
             "correlation": {"names": idf.names, "matrix": idf.correlation.tolist()},
             "singular_values": idf.singular_values.tolist(), "sigma": idf.sigma,
             "at_bound": self.at_bound,
@@ -424,9 +451,9 @@ def _finite(obj):
 
 
 def fit(evaluator: BatchEvaluator, objective: Objective, space: ResolvedSpace,
-        method: str = "grid+refine", *, jac_step: float = 1e-3, max_nfev: int = 100,
-        max_evals: int = 2000, ci_factor: float = 2.0, seed: int = 1,
-        progress: bool = False) -> FitResult:
+        method: str = "grid+refine", *, jac_step: float = JAC_STEP, max_nfev: int = 100,
+        max_evals: int = 2000, ci_factor: float = 2.0, confidence: float = 0.95,
+        seed: int = 1, progress: bool = False) -> FitResult:
     """Fit the free parameters of ``space`` to the measurement in ``objective``.
 
     method: "grid" (exhaustive, thesis), "refine" (least squares from the
@@ -449,10 +476,10 @@ def fit(evaluator: BatchEvaluator, objective: Objective, space: ResolvedSpace,
     if method == "grid":
         params, value = grid.best, grid.best_value
         idf, at_bound = statistics_at(evaluator, objective, params, free, bounds, value.shift,
-                                      jac_step, ci_factor)
+                                      jac_step, ci_factor, confidence)
     else:
         local = refine(evaluator, objective, start, free, bounds, shift0, jac_step,
-                       max_nfev=max_nfev, ci_factor=ci_factor)
+                       max_nfev=max_nfev, ci_factor=ci_factor, confidence=confidence)
         params, value, idf, at_bound = (local.parameters, local.value, local.identifiability,
                                         local.at_bound)
     ev = evaluator.evaluate([params])[0]

@@ -1,0 +1,408 @@
+"""``mastsway fit``, ``sweep`` and ``sensitivity``: parameter identification.
+
+Every command stores each simulation in ``OUT/evaluations.sqlite`` (or
+``--store``) the moment it is computed; the same command run again after a
+crash or a kill continues where it stopped and computes nothing twice.
+All input is checked before the first simulation.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import click
+
+from mastsway.cli.options import with_mast_options
+from mastsway.errors import MastswayInputError
+
+_common = [
+    click.option("--workers", type=int, default=2, show_default=True,
+                 help="Worker processes (1: in this process)."),
+    click.option("--store", type=click.Path(dir_okay=False), default=None,
+                 help="SQLite store of evaluations (default OUT/evaluations.sqlite)."),
+    click.option("--no-progress", is_flag=True, help="No progress bar."),
+    click.option("--out", "out", required=True, type=click.Path(file_okay=False),
+                 help="Output folder (created)."),
+]
+
+
+def common_options(func):
+    for option in reversed(_common):
+        func = option(func)
+    return func
+
+
+def _out_dir(out: str) -> Path:
+    path = Path(out)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MastswayInputError(f"--out {out}: cannot create the folder ({exc.strerror or exc})") from None
+    return path
+
+
+def _setup(model_file, sets, height, load, params, duration):
+    """(SimConfig, model, base Parameters) after checking the model and the configuration."""
+    from mastsway.identification.batch import SimConfig
+    from mastsway.model.parameters import resolve_parameters
+    from mastsway.model.system import build_system
+
+    if not duration > 0:
+        raise MastswayInputError(f"--duration {duration:g}: must be > 0 s")
+    config = SimConfig(float(height), float(load), float(duration),
+                       None if model_file is None else str(model_file), tuple(sets))
+    model = config.model()
+    build_system(model, height, load)  # checks height and load
+    return config, model, resolve_parameters(model, params, height, load)
+
+
+def _store(store: str | None, out: Path):
+    from mastsway.identification.store import EvaluationStore
+
+    return EvaluationStore(store or out / "evaluations.sqlite")
+
+
+def _sway_duration(model) -> float:
+    from mastsway.simulation.script import parse_script
+
+    steps = parse_script(model.data["script"]["steps"], model.source, model)
+    return float(steps[-1].duration)
+
+
+def _write_json(path: Path, data: dict) -> None:
+    path.write_text(json.dumps(_finite(data), indent=2) + "\n")
+
+
+def _finite(obj):
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    return obj
+
+
+def _values_option(items: tuple[str, ...]) -> dict[str, list[float]]:
+    """``--values NAME=SPEC`` (a comma list or a space value: a:step:b, a:*f:b, ...)."""
+    from mastsway.identification.spaces import parse_values
+
+    out = {}
+    for item in items:
+        name, sep, spec = item.partition("=")
+        name = name.strip()
+        if not sep:
+            raise MastswayInputError(f"--values {item!r}: expected NAME=VALUES")
+        _check_name(name, "--values")
+        parsed = [float(v) for v in spec.split(",")] if "," in spec else spec.strip()
+        try:
+            vs = parse_values(parsed, f"--values {name}")
+        except ValueError:
+            raise MastswayInputError(f"--values {item!r}: not a list of numbers") from None
+        if vs.size is None:
+            raise MastswayInputError(f"--values {item!r}: an interval has no values to sweep")
+        out[name] = list(vs.values)
+    return out
+
+
+def _ranges_option(items: tuple[str, ...]) -> dict[str, tuple[float, float]]:
+    """``--range NAME=LOW..HIGH`` (file units)."""
+    out = {}
+    for item in items:
+        name, sep, spec = item.partition("=")
+        name = name.strip()
+        lo, dots, hi = spec.partition("..")
+        if not sep or not dots:
+            raise MastswayInputError(f"--range {item!r}: expected NAME=LOW..HIGH")
+        _check_name(name, "--range")
+        try:
+            out[name] = (float(lo), float(hi))
+        except ValueError:
+            raise MastswayInputError(f"--range {item!r}: LOW and HIGH must be numbers") from None
+    return out
+
+
+def _check_name(name: str, option: str) -> None:
+    from mastsway.model.loader import PARAMETER_NAMES
+
+    if name not in PARAMETER_NAMES:
+        raise MastswayInputError(f"{option} {name}: unknown parameter (known: {', '.join(PARAMETER_NAMES)})")
+
+
+# ------------------------------------------------------------------- fit --
+@click.command()
+@click.argument("measurement", type=click.Path(dir_okay=False))
+@with_mast_options
+@click.option("--marker-map", default=None, metavar="MODEL=NAME,...",
+              help="Recorded marker for each model marker, e.g. mast_frame=MF1,inner_guide=IG.")
+@click.option("--axis", default="x", show_default=True, help="Sway direction in the capture frame.")
+@click.option("--release-time", type=float, default=None,
+              help="Release, s from the recording's start (default: detected).")
+@click.option("--sway-csv", is_flag=True,
+              help="MEASUREMENT is a sway trace CSV (time s since release, one column per marker, mm).")
+@click.option("--space", default="table-7.1", show_default=True,
+              help="Parameter space file (TOML) or 'table-7.1'.")
+@click.option("--method", type=click.Choice(["grid", "refine", "grid+refine", "global"]),
+              default="grid+refine", show_default=True)
+@click.option("--markers", default=None, metavar="NAME[=W],...",
+              help="Markers in J with weights (default: the model's [criterion], the mast frame).")
+@click.option("--window", type=float, default=None, help="Seconds after release in J (default 6).")
+@click.option("--max-shift", type=float, default=0.0, show_default=True,
+              help="Fit a time shift within +-S seconds too.")
+@click.option("--max-candidates", type=int, default=1_000_000, show_default=True,
+              help="Refuse larger grids unless --yes.")
+@click.option("--yes", is_flag=True, help="Run a grid larger than --max-candidates.")
+@click.option("--max-evals", type=int, default=2000, show_default=True,
+              help="Simulations of the global search (CMA-ES).")
+@click.option("--ci-factor", type=float, default=2.0, show_default=True,
+              help="A parameter whose confidence interval is wider than this factor "
+                   "either way is reported undetermined.")
+@click.option("--confidence", type=float, default=0.95, show_default=True,
+              help="Level of the confidence intervals.")
+@click.option("--seed", type=int, default=1, show_default=True, help="Seed of the global search.")
+@click.option("--jac-step", type=float, default=1e-2, show_default=True,
+              help="Finite-difference step of the Jacobian in log-parameters.")
+@common_options
+def fit(measurement, height, load, model_file, sets, params, marker_map, axis, release_time,
+        sway_csv, space, method, markers, window, max_shift, max_candidates, yes, max_evals,
+        ci_factor, confidence, seed, jac_step, workers, store, no_progress, out):
+    """Fit stiffness and damping to a measured sway test (thesis chapter 7, eq. 7.1)."""
+    from mastsway.identification.batch import BatchEvaluator
+    from mastsway.identification.criterion import Criterion
+    from mastsway.identification.measurement import load_measurement
+    from mastsway.identification.search import fit as run_fit
+    from mastsway.identification.spaces import check_size, load_space
+
+    start = time.perf_counter()
+    if not 0 < confidence < 1:
+        raise MastswayInputError(f"--confidence {confidence:g}: must be between 0 and 1")
+    if not ci_factor > 1:
+        raise MastswayInputError(f"--ci-factor {ci_factor:g}: must be > 1")
+    if not 0 < jac_step < 1:
+        raise MastswayInputError(f"--jac-step {jac_step:g}: must be between 0 and 1")
+    outdir = _out_dir(out)
+    from mastsway.model.loader import load_model
+
+    model0 = load_model(model_file, sets)
+    crit_defaults = model0.data.get("criterion", {})
+    criterion = Criterion.from_options(markers or crit_defaults.get("marker"),
+                                       window if window is not None else crit_defaults.get("window_s", 6.0),
+                                       max_shift)
+    config, model, base = _setup(model_file, sets, height, load, params, criterion.sim_duration)
+    meas = load_measurement(measurement, marker_map, axis, release_time, sway_csv)
+    objective = criterion.bind(meas)
+    resolved = load_space(space, model, height, load).resolve(base)
+    if not resolved.free:
+        raise MastswayInputError(f"--space {space}: no parameter takes more than one value")
+    if method in ("grid", "grid+refine"):
+        n = resolved.count()
+        check_size(n, max_candidates, yes, f"--space {space}")
+        click.echo(f"space {resolved.source}: {n:,} candidates, free "
+                   f"{', '.join(resolved.free)}; method {method}", err=True)
+    else:
+        budget = f"up to {max_evals:,} CMA-ES simulations, then " if method == "global" else ""
+        click.echo(f"space {resolved.source}: free {', '.join(resolved.free)} in "
+                   + ", ".join(f"{k} {lo:.3g}..{hi:.3g}" for k, (lo, hi) in resolved.bounds().items())
+                   + f"; method {method} ({budget}least squares)", err=True)
+    with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress) as ev:
+        before = st.count(config.fingerprint)
+        result = run_fit(ev, objective, resolved, method, jac_step=jac_step, max_evals=max_evals,
+                         ci_factor=ci_factor, confidence=confidence, seed=seed,
+                         progress=not no_progress)
+    data = result.to_dict()
+    data.update({"measurement": str(measurement), "height": height, "load": load,
+                 "window": criterion.window, "markers": dict(criterion.weights),
+                 "max_shift": criterion.max_shift, "space": resolved.describe(),
+                 "stored_before": before, "config": config.describe(),
+                 "total_wall_time_s": time.perf_counter() - start})
+    _write_json(outdir / "result.json", data)
+    _fit_plots(result, meas, criterion, outdir, height, load)
+    _print_fit(result, outdir)
+
+
+def _fit_plots(result, meas, criterion, outdir: Path, height, load) -> None:
+    from mastsway.identification.plots import plot_fit, plot_grid
+
+    title = (f"Fit, h = {height / 1000:g} m, load = {load:g} kg: J = {result.criterion:.4g} mm², "
+             f"RMS {result.rms:.3g} mm ({result.method})")
+    plot_fit(meas, result.trace, outdir / "fit.png", dict(criterion.weights), criterion.window,
+             result.shift, title)
+    if result.grid is not None:
+        plot_grid(result.grid, outdir / "grid.png", result.parameters, result.criterion)
+
+
+def _print_fit(result, outdir: Path) -> None:
+    idf = result.identifiability
+    click.echo(f"J = {result.criterion:.6g} mm², RMS residual {result.rms:.4g} mm, "
+               f"{result.evaluations} evaluations ({result.computed} computed, "
+               f"{result.cached} from the store, {result.failed} failed), "
+               f"{result.wall_time:.1f} s")
+    click.echo(f"{'parameter':<10}{'value':>12}   {f'{idf.confidence:.0%} interval':>26}")
+    for n in result.free:
+        lo, hi = idf.intervals.get(n, (math.nan, math.nan))
+        flag = "  undetermined" if n in idf.undetermined else ""
+        flag += "  at bound" if n in result.at_bound else ""
+        click.echo(f"{n:<10}{result.parameters[n]:>12.4g}   [{lo:>11.4g}, {hi:>11.4g}]{flag}")
+    if result.shift:
+        click.echo(f"time shift {result.shift * 1000:.2f} ms")
+    click.echo(f"-> {outdir / 'result.json'}, {outdir / 'fit.png'}"
+               + (f", {outdir / 'grid.png'}" if result.grid is not None else ""))
+
+
+# ----------------------------------------------------------------- sweep --
+@click.command()
+@with_mast_options
+@click.option("--parameter", "parameters", multiple=True,
+              help="Parameter to sweep (repeatable; default: all of Table 6.3).")
+@click.option("--values", "values", multiple=True, metavar="NAME=VALUES",
+              help="Values of a parameter: a comma list or a space value "
+                   "(1e8:2e8:2e9, 1:*10:1e10, geomspace(a,b,n)).")
+@click.option("--duration", type=float, default=None,
+              help="Seconds after release (default: the script's).")
+@common_options
+def sweep(height, load, model_file, sets, params, parameters, values, duration, workers, store,
+          no_progress, out):
+    """One-at-a-time parameter analysis (thesis chapter 6, Table 6.3, Appendix B)."""
+    from mastsway.identification.analysis import one_at_a_time, table_6_3
+    from mastsway.identification.batch import BatchEvaluator
+    from mastsway.identification.plots import plot_sweep
+    from mastsway.model.loader import load_model
+
+    outdir = _out_dir(out)
+    model0 = load_model(model_file, sets)
+    config, model, base = _setup(model_file, sets, height, load, params,
+                                 duration or _sway_duration(model0))
+    table = {**table_6_3(model), **_values_option(values)}
+    for name in parameters:
+        _check_name(name, "--parameter")
+        if name not in table:
+            raise MastswayInputError(f"--parameter {name}: no values (give --values {name}=...)")
+    chosen = {n: table[n] for n in (parameters or table)}
+    n_sims = 1 + sum(sum(v != base.as_dict()[n] for v in vs) for n, vs in chosen.items())
+    around = ", ".join(f"{k}={v:.3g}" for k, v in base.as_dict().items())
+    click.echo(f"sweeping {', '.join(chosen)} around {around}: {n_sims} simulations", err=True)
+    with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress) as ev:
+        analysis = one_at_a_time(ev, base.as_dict(), chosen)
+        counts = (ev.evaluations, ev.computed, ev.cached, ev.failed)
+    for s in analysis.sweeps:
+        plot_sweep(s, analysis.base_evaluation.trace, outdir / f"sweep_{s.parameter}.png",
+                   analysis.markers,
+                   f"{s.parameter} at h = {height / 1000:g} m, load = {load:g} kg")
+    rows = analysis.rows()
+    _write_csv(outdir / "sweep.csv", rows)
+    _write_json(outdir / "sweep.json", {
+        "height": height, "load": load, "base": analysis.base, "values": chosen,
+        "base_characteristics": analysis.base_characteristics, "rows": rows,
+        "summary": analysis.summary(),
+        "evaluations": counts[0], "computed": counts[1], "cached": counts[2], "failed": counts[3]})
+    _print_sweep(analysis, counts, outdir)
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    import csv
+
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else ["parameter"])
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _print_sweep(analysis, counts, outdir: Path) -> None:
+    click.echo(f"{counts[0]} simulations ({counts[1]} computed, {counts[2]} from the store, "
+               f"{counts[3]} failed)")
+    click.echo(f"{'parameter':<9} {'marker':<13}{'f [Hz]':>17}{'zeta':>17}{'A [mm]':>19}"
+               f"   largest change f / zeta / A")
+    for r in analysis.summary():
+        click.echo(f"{r['parameter']:<9} {r['marker']:<13}"
+                   f"{r['frequency_min']:>8.3f}-{r['frequency_max']:<8.3f}"
+                   f"{r['damping_ratio_min']:>8.4f}-{r['damping_ratio_max']:<8.4f}"
+                   f"{r['deflection_min']:>9.2f}-{r['deflection_max']:<9.2f}"
+                   f"   {r['frequency_max_change_pct']:.3g} % / {r['damping_ratio_max_change_pct']:.3g} %"
+                   f" / {r['deflection_max_change_pct']:.3g} %"
+                   + (f"  ({r['failed']} failed)" if r["failed"] else ""))
+    click.echo(f"-> {outdir / 'sweep.csv'}, {outdir / 'sweep.json'}, {outdir}/sweep_*.png")
+
+
+# ----------------------------------------------------------- sensitivity --
+@click.command()
+@with_mast_options
+@click.option("--parameter", "parameters", multiple=True,
+              help="Parameter to include (repeatable; default: those of Table 6.3).")
+@click.option("--range", "ranges", multiple=True, metavar="NAME=LOW..HIGH",
+              help="Range of a parameter, sampled log-uniformly (default: Table 6.3's).")
+@click.option("--output", "output", default="rms:mast_frame", show_default=True,
+              help="rms:MARKER (difference from the base run), deflection:MARKER, "
+                   "frequency:MARKER, damping:MARKER or criterion (needs --measurement).")
+@click.option("--method", type=click.Choice(["morris", "sobol"]), default="morris", show_default=True)
+@click.option("--samples", type=int, default=10, show_default=True,
+              help="Morris trajectories r, or Sobol base samples N (a power of 2).")
+@click.option("--threshold", type=float, default=0.01, show_default=True,
+              help="Below this index (Morris: mu* / max mu*; Sobol: ST) a parameter has no effect.")
+@click.option("--seed", type=int, default=1, show_default=True)
+@click.option("--duration", type=float, default=None, help="Seconds after release (default 6).")
+@click.option("--measurement", default=None, type=click.Path(dir_okay=False),
+              help="Recording for --output criterion.")
+@click.option("--marker-map", default=None)
+@click.option("--release-time", type=float, default=None)
+@click.option("--sway-csv", is_flag=True)
+@click.option("--markers", default=None, help="Markers of the criterion.")
+@common_options
+def sensitivity(height, load, model_file, sets, params, parameters, ranges, output, method,
+                samples, threshold, seed, duration, measurement, marker_map, release_time,
+                sway_csv, markers, workers, store, no_progress, out):
+    """Global sensitivity (Morris or Sobol, SALib): which parameters an output cannot see."""
+    from mastsway.identification.analysis import (output_function, parse_output, sample_count,
+                                                  sensitivity as run, table_6_3)
+    from mastsway.identification.batch import BatchEvaluator
+    from mastsway.identification.criterion import Criterion
+    from mastsway.identification.measurement import load_measurement
+    from mastsway.identification.plots import plot_sensitivity
+
+    if samples < 2:
+        raise MastswayInputError(f"--samples {samples}: need at least 2")
+    outdir = _out_dir(out)
+    window = duration or 6.0
+    objective = None
+    if measurement:
+        criterion = Criterion.from_options(markers, window)
+        objective = criterion.bind(load_measurement(measurement, marker_map, "x", release_time, sway_csv))
+        window = criterion.sim_duration
+    config, model, base = _setup(model_file, sets, height, load, params, window)
+    table = {n: (min(v), max(v)) for n, v in table_6_3(model).items()}
+    table.update(_ranges_option(ranges))
+    for name in parameters:
+        _check_name(name, "--parameter")
+        if name not in table:
+            raise MastswayInputError(f"--parameter {name}: no range (give --range {name}=LOW..HIGH)")
+    bounds = {n: table[n] for n in (parameters or table)}
+    parse_output(output, objective is not None)
+    n = sample_count(method, len(bounds), samples)
+    click.echo(f"{method} sensitivity of {output} over {', '.join(bounds)}: {n} simulations", err=True)
+    with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress) as ev:
+        ref = ev.evaluate([base.as_dict()])[0]
+        if not ref.ok:
+            raise MastswayInputError(f"the base parameter set fails: {ref.message}")
+        fn = output_function(output, ref.trace, objective)
+        result = run(ev, base.as_dict(), bounds, fn, output, method, samples, seed, threshold)
+        counts = (ev.evaluations, ev.computed, ev.cached)
+    data = result.to_dict()
+    data.update({"height": height, "load": load, "base": base.as_dict(),
+                 "simulations": counts[0], "computed": counts[1], "cached": counts[2]})
+    _write_json(outdir / "sensitivity.json", data)
+    plot_sensitivity(result, outdir / "sensitivity.png")
+    if result.failed:
+        click.echo(f"{result.failed} samples failed (first: {result.failures[0][1]}); "
+                   f"{result.dropped} {'trajectories' if method == 'morris' else 'sample blocks'} "
+                   f"left out of the analysis", err=True)
+    key = "relative" if method == "morris" else "ST"
+    click.echo(f"{'parameter':<10}{'index':>12}  ({'mu*/max mu*' if method == 'morris' else 'ST'})")
+    for name in result.names:
+        flag = "  no effect" if name in result.no_effect else ""
+        click.echo(f"{name:<10}{result.indices[name][key]:>12.4g}{flag}")
+    click.echo(f"no effect on {output}: {', '.join(result.no_effect) or 'none'} -> "
+               f"{outdir / 'sensitivity.json'}, {outdir / 'sensitivity.png'}")
+
+
+COMMANDS = [sweep, fit, sensitivity]

@@ -1,0 +1,96 @@
+"""Parameter analysis (chapter 6): one-at-a-time sweeps and global sensitivity."""
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from mastsway.cli import main
+from mastsway.identification.analysis import (one_at_a_time, output_function, sensitivity,
+                                              table_6_3)
+from mastsway.identification.batch import BatchEvaluator, SimConfig
+from mastsway.model.parameters import resolve_parameters
+
+H, M = 11000.0, 1000.0
+SETS = ("solver.rtol=1e-4",)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    config = SimConfig(H, M, 4.0, None, SETS)
+    base = resolve_parameters(config.model(), "table-7.2", H, M).as_dict()
+    with BatchEvaluator(config, None, workers=2) as ev:
+        yield config, base, ev
+
+
+def test_table_6_3_is_the_default_sweep(setup):
+    values = table_6_3(setup[0].model())
+    assert list(values) == ["kappa1", "kappa2", "kappa3", "c1", "c2", "c3"]
+    assert all(len(v) == 11 for v in values.values())
+    assert values["c1"][0] == 1.0 and values["c1"][-1] == 1e10
+
+
+def test_one_at_a_time_changes_against_the_base(setup):
+    config, base, ev = setup
+    analysis = one_at_a_time(ev, base, {"kappa1": [3e9, 4e9, 5e9], "c1": [1.0, 1e3]})
+    rows = analysis.rows()
+    assert len(rows) == 5 * 3
+    at_base = [r for r in rows if r["parameter"] == "kappa1" and r["value"] == base["kappa1"]]
+    assert all(r["change_frequency_pct"] == 0 and r["change_deflection_pct"] == 0 for r in at_base)
+    for m in analysis.markers:
+        k = [r for r in rows if r["parameter"] == "kappa1" and r["marker"] == m]
+        assert k[0]["frequency"] < k[1]["frequency"] < k[2]["frequency"]   # section 8.3
+        assert k[0]["deflection"] > k[1]["deflection"] > k[2]["deflection"]
+        c = [r for r in rows if r["parameter"] == "c1" and r["marker"] == m]
+        assert abs(c[1]["change_frequency_pct"]) < 1e-3 and abs(c[1]["change_damping_ratio_pct"]) < 1e-2
+    summary = {(r["parameter"], r["marker"]): r for r in analysis.summary()}
+    assert summary[("kappa1", "mast_frame")]["frequency_max_change_pct"] > 5
+
+
+def test_morris_finds_the_parameters_the_output_cannot_see(setup):
+    config, base, ev = setup
+    bounds = {"kappa1": (3e9, 5e9), "kappa2": (1.5e9, 2.5e9), "c1": (1.0, 1e4), "c4": (1.0, 1e6)}
+    ref = ev.evaluate([base])[0].trace
+    out = output_function("rms:mast_frame", ref)
+    result = sensitivity(ev, base, bounds, out, "rms:mast_frame", "morris", samples=4, seed=2)
+    assert result.evaluations == 4 * 5 and result.failed == 0
+    assert sorted(result.no_effect) == ["c1", "c4"]
+    # checked independently: across its whole range a no-effect parameter moves the
+    # trace by less than 1 % of what the strongest parameter does, the others by more
+    change = {}
+    for name, (lo, hi) in bounds.items():
+        a, b = ev.evaluate([{**base, name: lo}, {**base, name: hi}])
+        change[name] = np.max(np.abs(a.trace.deflection["mast_frame"] - b.trace.deflection["mast_frame"]))
+    top = max(change.values())
+    assert sorted(n for n, c in change.items() if c < 0.01 * top) == ["c1", "c4"], change
+
+
+def test_sobol_total_indices_agree(setup):
+    config, base, ev = setup
+    bounds = {"kappa1": (3e9, 5e9), "c1": (1.0, 1e4), "c4": (1.0, 1e6)}
+    out = output_function("deflection:inner_guide")
+    result = sensitivity(ev, base, bounds, out, "deflection:inner_guide", "sobol", samples=8)
+    assert result.evaluations == 8 * 5
+    assert result.indices["kappa1"]["ST"] > 0.5
+    assert sorted(result.no_effect) == ["c1", "c4"]
+
+
+def test_sweep_and_sensitivity_commands_write_their_files(tmp_path):
+    runner = CliRunner()
+    args = ["--height", str(H), "--load", str(M), "--set", "solver.rtol=1e-4", "--params",
+            "table-7.2", "--duration", "2", "--no-progress"]
+    res = runner.invoke(main, ["sweep", *args, "--values", "kappa2=1.5e9,2.1e9",
+                               "--parameter", "kappa2", "--out", str(tmp_path / "s")])
+    assert res.exit_code == 0, res.output + res.stderr
+    data = json.loads((tmp_path / "s" / "sweep.json").read_text())
+    assert data["evaluations"] == 3 and len(data["rows"]) == 2 * 3
+    assert (tmp_path / "s" / "sweep_kappa2.png").stat().st_size > 10_000
+    res = runner.invoke(main, ["sensitivity", *args, "--range", "kappa1=3e9..5e9",
+                               "--range", "c1=1..1e3", "--parameter", "kappa1", "--parameter", "c1",
+                               "--samples", "3", "--out", str(tmp_path / "g")])
+    assert res.exit_code == 0, res.output + res.stderr
+    data = json.loads((tmp_path / "g" / "sensitivity.json").read_text())
+    assert data["no_effect"] == ["c1"] and data["evaluations"] == 3 * 3
+    assert data["simulations"] == data["computed"] <= 1 + 3 * 3   # Morris repeats some points
+    res = runner.invoke(main, ["sweep", *args, "--values", "kappa9=1,2", "--out", str(tmp_path / "x")])
+    assert res.exit_code == 2 and "unknown parameter" in res.stderr

@@ -1,0 +1,96 @@
+"""Batch evaluation and the crash-safe store."""
+import os
+
+import numpy as np
+import pytest
+
+from mastsway.identification import batch
+from mastsway.identification.batch import (BatchEvaluator, SimConfig, candidate_key,
+                                           evaluate_batch)
+from mastsway.identification.store import EvaluationStore
+from mastsway.model.parameters import Parameters, resolve_parameters
+from mastsway.model.system import build_system
+from mastsway.simulation.sway_test import SwayTest
+from mastsway.trace import SwayTrace
+
+SETS = ("solver.rtol=1e-4",)
+
+
+@pytest.fixture(scope="module")
+def config():
+    return SimConfig(11000.0, 1000.0, 2.0, None, SETS)
+
+
+@pytest.fixture(scope="module")
+def base(config):
+    return resolve_parameters(config.model(), "table-7.2", 11000.0, 1000.0).as_dict()
+
+
+def test_batch_reports_failures_and_matches_direct_runs(config, base, tmp_path):
+    cands = [{**base, "kappa3": k} for k in (1.5e9, 100.0, 2.5e9, 3e9)]
+    with EvaluationStore(tmp_path / "e.sqlite") as store:
+        evs = evaluate_batch(config, cands, store, workers=2)
+        assert [e.ok for e in evs] == [True, False, True, True]
+        assert "tips over" in evs[1].message and evs[1].trace is None
+        assert store.count() == 4            # the failure is stored with its reason
+    direct = SwayTest(build_system(config.model(), 11000.0, 1000.0))
+    for cand, ev in zip(cands, evs):
+        if ev.ok:
+            tr = direct.run(Parameters.from_dict(cand, Parameters((1,) * 4, (1,) * 4)), duration=2.0)
+            assert np.array_equal(tr.deflection["inner_guide"], ev.trace.deflection["inner_guide"])
+
+
+def test_store_resumes_without_recomputing(config, base, tmp_path):
+    path = tmp_path / "e.sqlite"
+    first = [{**base, "kappa2": k} for k in (1.6e9, 1.8e9)]
+    with EvaluationStore(path) as store, BatchEvaluator(config, store, workers=1) as ev:
+        a = ev.evaluate(first)
+        assert ev.computed == 2
+    with EvaluationStore(path) as store, BatchEvaluator(config, store, workers=1) as ev:
+        b = ev.evaluate(first + [{**base, "kappa2": 2.0e9}] + first)
+        assert (ev.computed, ev.cached, ev.evaluations) == (1, 2, 3)
+        assert [e.cached for e in b] == [True, True, False, True, True]
+        assert np.array_equal(a[0].trace.deflection["mast_frame"], b[0].trace.deflection["mast_frame"])
+        assert np.array_equal(a[1].trace.time, b[1].trace.time)
+        assert store.count() == 3
+
+
+def test_keys_depend_on_configuration_and_exact_values(config, base):
+    other = SimConfig(11000.0, 1000.0, 3.0, None, SETS)
+    assert config.fingerprint != other.fingerprint
+    assert config.fingerprint == SimConfig(11000.0, 1000.0, 2.0, None, SETS).fingerprint
+    k = candidate_key(config.fingerprint, base)
+    assert k != candidate_key(other.fingerprint, base)
+    assert k != candidate_key(config.fingerprint, {**base, "c3": base["c3"] * (1 + 1e-15)})
+
+
+class _DyingTest:
+    """Stands in for a SwayTest: kills its process for kappa3 == 123."""
+
+    def run(self, parameters, duration):
+        if parameters.kappa[2] == 123.0:
+            os._exit(3)
+        t = np.arange(5) / 60.0
+        return SwayTrace(t, {"mast_frame": np.full(5, parameters.kappa[0])})
+
+
+def test_a_dying_worker_fails_only_its_candidate_and_is_retried_later(config, base, tmp_path,
+                                                                      monkeypatch):
+    monkeypatch.setattr(batch, "sway_test", lambda cfg: _DyingTest())
+    cands = [{**base, "kappa1": float(i + 1), "kappa3": 123.0 if i == 3 else 1.0} for i in range(8)]
+    with EvaluationStore(tmp_path / "e.sqlite") as store:
+        evs = evaluate_batch(config, cands, store, workers=2)
+        assert [e.ok for e in evs] == [i != 3 for i in range(8)]
+        assert "worker process died" in evs[3].message
+        assert [e.trace.deflection["mast_frame"][0] for e in evs if e.ok] == [1, 2, 3, 5, 6, 7, 8]
+        assert store.count() == 7            # the crash is not stored: a rerun tries again
+        with BatchEvaluator(config, store, workers=1) as ev:
+            monkeypatch.setattr(batch, "sway_test", lambda cfg: _SafeTest())
+            again = ev.evaluate(cands)
+            assert ev.computed == 1 and again[3].ok
+
+
+class _SafeTest(_DyingTest):
+    def run(self, parameters, duration):
+        t = np.arange(5) / 60.0
+        return SwayTrace(t, {"mast_frame": np.full(5, parameters.kappa[0])})

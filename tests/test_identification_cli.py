@@ -1,0 +1,138 @@
+"""``mastsway fit``: killed and resumed runs, and one-line errors for bad input."""
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from mastsway.cli import main
+from mastsway.identification.batch import SimConfig, evaluate_one
+from mastsway.model.parameters import resolve_parameters
+from mastsway.trace import SwayTrace
+
+H, M = 11000.0, 1000.0
+SETS = ["--set", "solver.rtol=1e-4"]
+SPACE = """fixed = { c1 = 1.0, c2 = 1.0 }
+[theta1]
+kappa1 = [3.8e9, 4.2e9, 4.6e9]
+kappa2 = "1.5e9:2e8:1.9e9"
+kappa3 = [1.8e9, 2.4e9]
+c3 = [5e8, 2e9]
+"""
+
+
+@pytest.fixture(scope="module")
+def measurement(tmp_path_factory):
+    """A noisy simulated sway trace as a sway CSV (time s since release, mm)."""
+    folder = tmp_path_factory.mktemp("fitcli")
+    config = SimConfig(H, M, 3.2, None, ("solver.rtol=1e-4",))
+    base = resolve_parameters(config.model(), None, H, M).as_dict()
+    truth = {**base, "c1": 1.0, "c2": 1.0, "kappa1": 4.2e9, "kappa2": 1.75e9,
+             "kappa3": 2.1e9, "c3": 1e9}
+    sim = evaluate_one(config, truth).trace
+    rng = np.random.default_rng(11)
+    SwayTrace(sim.time, {m: v + rng.normal(0, 0.1, v.size) for m, v in sim.deflection.items()}
+              ).to_csv(folder / "meas.csv")
+    (folder / "space.toml").write_text(SPACE)
+    return folder
+
+
+def _fit_args(folder, out):
+    return ["fit", str(folder / "meas.csv"), "--sway-csv", "--height", str(H), "--load", str(M),
+            *SETS, "--space", str(folder / "space.toml"), "--window", "3",
+            "--markers", "mast_frame,middle_guide,inner_guide", "--workers", "2",
+            "--no-progress", "--out", str(out)]
+
+
+def _command(args):
+    return [sys.executable, "-c", "from mastsway.cli import main; main()", *args]
+
+
+def _rows(db) -> int:
+    if not db.exists():
+        return 0
+    try:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as con:
+            return con.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0]
+    except sqlite3.OperationalError:   # created but no table yet
+        return 0
+
+
+@pytest.mark.slow
+def test_killed_fit_resumes_to_the_uninterrupted_result(measurement):
+    killed_out, full_out = measurement / "killed", measurement / "full"
+    db = killed_out / "evaluations.sqlite"
+    proc = subprocess.Popen(_command(_fit_args(measurement, killed_out)), start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while _rows(db) < 5 and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.005)
+    os.killpg(proc.pid, signal.SIGKILL)        # the fit and its worker processes
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the fit ended before it could be killed"
+    stored = _rows(db)
+    assert stored >= 5 and not (killed_out / "result.json").exists()
+
+    resumed = subprocess.run(_command(_fit_args(measurement, killed_out)), capture_output=True,
+                             text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    full = subprocess.run(_command(_fit_args(measurement, full_out)), capture_output=True,
+                          text=True, timeout=300)
+    assert full.returncode == 0, full.stderr
+    a = json.loads((killed_out / "result.json").read_text())
+    b = json.loads((full_out / "result.json").read_text())
+    assert a["parameters"] == b["parameters"] and a["criterion"] == b["criterion"]
+    assert a["confidence_intervals"] == b["confidence_intervals"]
+    assert a["evaluations"] == b["evaluations"] == b["computed"] > stored
+    # nothing computed twice: what the first run stored was read back, the rest computed once
+    assert a["stored_before"] == stored and a["cached"] == stored
+    assert a["computed"] == a["evaluations"] - stored
+    assert _rows(db) == a["evaluations"] == _rows(full_out / "evaluations.sqlite")
+    assert (killed_out / "fit.png").stat().st_size > 10_000
+
+    # a bad rerun into the same folder fails in one line and loses nothing
+    bad = CliRunner().invoke(main, _fit_args(measurement, killed_out)[:-2] + [
+        "--window", "30", "--out", str(killed_out)])
+    assert bad.exit_code == 2 and "shorter than the 30 s window" in bad.stderr
+    assert _rows(db) == a["evaluations"]
+
+
+def _error(args) -> str:
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr
+    return lines[0]
+
+
+def test_bad_input_gives_one_line_errors(measurement, tmp_path):
+    meas = str(measurement / "meas.csv")
+    args = ["fit", meas, "--sway-csv", "--height", str(H), "--load", str(M), *SETS,
+            "--window", "3", "--out", str(tmp_path / "o")]
+    (tmp_path / "unknown.toml").write_text('[theta1]\nkappa1 = [1e9, 2e9]\nkapa2 = [1e9]\n')
+    assert "unknown parameter 'kapa2'" in _error(args + ["--space", str(tmp_path / "unknown.toml")])
+    (tmp_path / "rev.toml").write_text('[theta1]\nkappa1 = "5e9:1e8:4e9"\n')
+    assert "empty" in _error(args + ["--space", str(tmp_path / "rev.toml")])
+    err = _error(["fit", meas, "--sway-csv", "--height", str(H), "--load", "500", *SETS,
+                  "--window", "3", "--out", str(tmp_path / "o"), "--space", "table-7.1"])
+    assert "theta1.kappa1" in err and "empty" in err
+    (tmp_path / "big.toml").write_text('[theta1]\n' + "".join(
+        f'{n} = "1:1:1000"\n' for n in ("kappa1", "kappa2", "kappa3", "c3")))
+    assert "1,000,000,000,000 candidates" in _error(args + ["--space", str(tmp_path / "big.toml")])
+    assert "shorter than the 6 s window" in _error(args + ["--space", str(measurement / "space.toml"),
+                                                           "--window", "6"])
+    only = tmp_path / "ig.csv"
+    only.write_text("time,inner_guide\n" + "".join(f"{k / 60:.6f},{np.sin(k / 9):.4f}\n"
+                                                   for k in range(400)))
+    err = _error(["fit", str(only), "--sway-csv", "--height", str(H), "--load", str(M), *SETS,
+                  "--space", str(measurement / "space.toml"), "--out", str(tmp_path / "o")])
+    assert "no marker in common" in err
+    err = _error(args + ["--space", str(measurement / "space.toml"), "--markers", "top"])
+    assert "not a model marker" in err
+    assert not (tmp_path / "o" / "evaluations.sqlite").exists()
