@@ -100,8 +100,13 @@ def lu_solve(lu, piv, b):
 
 
 @nb.njit(cache=True, _nrt=False)
-def _jacobian(t, y, f0, args, scale, jac, work, tmp):
+def _jacobian(t, y, f0, args, scale, jac, dfdt, work, tmp):
+    """Forward-difference df/dy into jac and df/dt into dfdt (f0 = f(t, y))."""
     n = y.shape[0]
+    dt = 1.49e-8 * max(1.0, abs(t))
+    fun(t + dt, y, args, work)
+    for i in range(n):
+        dfdt[i] = (work[i] - f0[i]) / dt
     for j in range(n):
         d = 1.49e-8 * max(abs(y[j]), scale[j])
         for i in range(n):
@@ -157,11 +162,7 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacob
         fun(t, y, args, f0)
         n_fev += 1
         if (jac_age >= JAC_MAX_AGE or exact_jacobian) and not zero_jacobian:
-            dt = 1.49e-8 * max(1.0, abs(t))
-            fun(t + dt, y, args, work)
-            for i in range(n):
-                dfdt[i] = (work[i] - f0[i]) / dt
-            _jacobian(t, y, f0, args, scale, jac, work, tmp)
+            _jacobian(t, y, f0, args, scale, jac, dfdt, work, tmp)
             n_fev += n + 1
             jac_age = 0
         rejected = False
@@ -234,11 +235,7 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacob
             h *= fac
             if jac_age >= JAC_STALE_AGE and not zero_jacobian:
                 # a stale Jacobian may be why: refresh it before retrying
-                dt = 1.49e-8 * max(1.0, abs(t))
-                fun(t + dt, y, args, work)
-                for i in range(n):
-                    dfdt[i] = (work[i] - f0[i]) / dt
-                _jacobian(t, y, f0, args, scale, jac, work, tmp)
+                _jacobian(t, y, f0, args, scale, jac, dfdt, work, tmp)
                 n_fev += n + 1
                 jac_age = 0
         if status != STATUS_OK:
