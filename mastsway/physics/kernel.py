@@ -276,14 +276,6 @@ def joint_torques_into(q, qd, km, par, tc, tau):
         tau[j] = bistop_scalar(q[j], qd[j], -tc[j], tc[j], par[j], km.tq_exp, par[4 + j], km.tq_chi)
 
 
-@nb.njit(cache=True)
-def joint_torques(q, qd, slides, km, par):
-    """BISTOP torsion torques on j1..j4, N m (a new (4,) array)."""
-    tau = np.empty(4)
-    joint_torques_into(q, qd, km, par, theta_c(km, slides), tau)
-    return tau
-
-
 @nb.njit(cache=True, _nrt=False)
 def points_into(km, o, cs, pos):
     """Global (x, z) of every model point into pos (n_points, 2), m."""
@@ -378,14 +370,6 @@ def chain_tensions_into(lengths, km, sw, t):
     for c in range(lengths.shape[0]):
         ratio = 1.0 - ch_l0[c] / max(1e-3, lengths[c])
         t[c] = ch_ea[c] * ratio if (ratio > 0.0 and sw[SW_CHAIN0 + c] > 0.5) else 0.0
-
-
-@nb.njit(cache=True)
-def chain_tensions(lengths, km, sw):
-    """Chain tensions, N (a new array)."""
-    t = np.empty(lengths.shape[0])
-    chain_tensions_into(lengths, km, sw, t)
-    return t
 
 
 @nb.njit(cache=True, _nrt=False)
@@ -541,14 +525,6 @@ def accelerations_into(t, q, qd, km, par, sw, ws):
     qdd[:] = 0.0
     for i in range(n):
         qdd[idx[i]] = sol[i]
-
-
-@nb.njit(cache=True)
-def accelerations(t, q, qd, km, par, sw):
-    """q_ddot (5,) (a new array), see :func:`accelerations_into`."""
-    ws = make_workspace(km)
-    accelerations_into(t, q, qd, km, par, sw, ws)
-    return ws.qdd.copy()
 
 
 @nb.njit(cache=True, _nrt=False)

@@ -12,7 +12,7 @@ import numpy as np
 
 from mastsway.errors import MastswayInputError, NoEquilibriumError
 from mastsway.model.parameters import Parameters
-from mastsway.model.system import MM, MastSystem, initial_state
+from mastsway.model.system import MastSystem, initial_state
 from mastsway.physics import kernel as K
 from mastsway.simulation.script import Step, parse_script
 from mastsway.solvers.rosenbrock import integrate
@@ -51,10 +51,6 @@ def initial_switches(system: MastSystem) -> np.ndarray:
     for j in range(4):
         sw[K.SW_LOCK0 + j] = 1.0 if f"j{j + 1}" in locks else 0.0
     return sw
-
-
-def mast_rhs_args(system: MastSystem, params: np.ndarray, sw: np.ndarray):
-    return (system.km, params, sw)
 
 
 class Simulation:
@@ -133,8 +129,3 @@ def _switch(system: MastSystem, sw: np.ndarray, step: Step) -> None:
     else:
         sw[K.SW_CHAIN0 + system.chains.index(step.element)] = value
 
-
-def marker_x_mm(system: MastSystem, q: np.ndarray, t: float, sw: np.ndarray) -> dict[str, float]:
-    """Global x of each marker, mm, at coordinates q (SI)."""
-    pos = K.point_positions(q, K.motion_values(t, system.km, sw), system.km)
-    return {name: pos[i, 0] / MM for name, i in system.markers.items()}
