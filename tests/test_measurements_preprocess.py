@@ -93,7 +93,7 @@ def test_release_detected_within_one_sample(tmp_path, frequency, zeta):
     for seed in range(3):
         info = write_synthetic_recording(res, tmp_path / "s.tsv", noise=0.2, seed=seed)
         ev = extract_sway(read_recording(info.path), axis="auto").events
-        assert ev.method == "fit"
+        assert ev.method == "kink"
         assert abs(ev.release_time - info.release_time) <= 1 / info.rate
 
 

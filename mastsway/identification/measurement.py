@@ -11,8 +11,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from mastsway.errors import MastswayInputError
 from mastsway.trace import MODEL_MARKERS, SwayTrace
 
@@ -35,30 +33,28 @@ def load_measurement(path: str | Path, marker_map: str | dict | None = None, axi
 
 
 def read_sway_csv(path: str | Path, marker_map: str | dict | None = None) -> SwayTrace:
-    """A sway-trace CSV: header ``time,<marker>,...`` (s since release, mm)."""
-    path = Path(path)
-    try:
-        lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
-    except OSError as exc:
-        raise MastswayInputError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if len(lines) < 3:
-        raise MastswayInputError(f"{path}: not a sway trace (need a header and data rows)")
-    names = [c.strip() for c in lines[0].split(",")]
-    if names[0].lower() not in ("time", "t"):
-        raise MastswayInputError(f"{path}: line 1: the first column must be 'time' (s since release)")
+    """A sway-trace CSV: header ``time,<marker>,...`` (s since release, mm), read by
+    the measurement CSV reader and cut by :func:`trace_from_recording` from the
+    release (time 0) on; columns renamed by ``marker_map`` ("model=NAME,...").
+    Declared a trace by the caller, so :func:`is_sway_trace` is not asked."""
+    from dataclasses import replace
+
+    from mastsway.measurements.io import read_recording
+    from mastsway.measurements.preprocess import trace_from_recording
+
+    rec = read_recording(path)
     rename = _rename(marker_map)
-    columns = [rename.get(n, n) for n in names[1:]]
-    try:
-        data = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
-    except ValueError as exc:
-        raise MastswayInputError(f"{path}: not a number in the data rows ({exc})") from None
-    if data.shape[1] != len(names) or not np.all(np.isfinite(data)):
-        raise MastswayInputError(f"{path}: every row needs {len(names)} numbers")
-    t = data[:, 0]
-    if np.any(np.diff(t) <= 0):
-        raise MastswayInputError(f"{path}: the time column must increase")
-    deflection = {c: data[:, i + 1] for i, c in enumerate(columns) if c in MODEL_MARKERS}
-    return SwayTrace(t, deflection, str(path), {"columns": names[1:]})
+    columns = list(rec.markers)
+    models = {rename.get(n, n): n for n in columns if rename.get(n, n) in MODEL_MARKERS}
+    rec = replace(rec, markers=list(models), positions={m: rec.positions[n]
+                                                        for m, n in models.items()})
+    if rec.kind != "1d" or not models:  # declared a trace: no is_sway_trace guess
+        raise MastswayInputError(f"{path}: not a sway trace (need a 'time' column in s "
+                                 f"since the release and one column per model marker: "
+                                 f"{', '.join(MODEL_MARKERS)})")
+    trace = trace_from_recording(rec, window=None)
+    trace.meta["columns"] = columns
+    return trace
 
 
 def _rename(marker_map: str | dict | None) -> dict[str, str]:

@@ -9,7 +9,8 @@ The steps, each a function of its own:
    a rotation of the capture frame about its vertical axis, or automatic (the
    principal direction of motion);
 4. :func:`detect_events` -- the pull (step 6) and the release (step 7), found
-   in the trace of the marker that moves most;
+   in the trace of the marker that moves most, the release refined by one
+   hold-then-kink fit of all mapped markers;
 5. the reference: the equilibrium before the pull (step 4), the mean position
    over a quiet second before the pull starts;
 6. :func:`resample` -- to the model's output rate (60 Hz, table 5.1) when the
@@ -29,7 +30,7 @@ import numpy as np
 from scipy import interpolate, ndimage, optimize, signal
 
 from mastsway.errors import MastswayInputError
-from mastsway.measurements.characteristics import dominant_frequency, free_decay, noise_level
+from mastsway.measurements.characteristics import noise_level
 from mastsway.measurements.recording import Recording, find_gaps
 from mastsway.trace import MODEL_MARKERS, SwayTrace
 
@@ -48,7 +49,7 @@ class SwayEvents:
 
     release_time is the refined (sub-sample) estimate; release_index the sample
     nearest to it, where the sway trace starts.  ``detected`` is False when the
-    release time was given by the user.  plateau is the held deflection (mm) of
+    release time was given by the user (method "given"; else "kink").  plateau is the held deflection (mm) of
     the detection marker relative to the start of the recording, with sign.
     """
 
@@ -59,7 +60,7 @@ class SwayEvents:
     plateau: float
     detection_marker: str
     detected: bool = True
-    method: str = "fit"
+    method: str = "kink"
 
 
 @dataclass
@@ -237,22 +238,17 @@ def sway_axis(spec: str | float, displacements: np.ndarray | None = None) -> np.
 
 # ---------------------------------------------------------------------- events
 
-def _free_response(t: np.ndarray, hold: float, centre: float, t_release: float,
-                   freq: float, zeta: float) -> np.ndarray:
-    """Held at ``hold`` (mm) before ``t_release`` (s), then the free response of a
-    damped oscillator released from rest (damped frequency ``freq`` Hz) about ``centre``."""
-    return centre + (hold - centre) * free_decay(np.maximum(t - t_release, 0.0), freq, zeta)
-
-
 def detect_events(time: np.ndarray, x: np.ndarray, source: str, marker: str,
-                  release_time: float | None = None) -> SwayEvents:
+                  release_time: float | None = None,
+                  others: dict[str, np.ndarray] | None = None) -> SwayEvents:
     """Find the pull and the release in the sway coordinate ``x`` (mm) of one marker.
 
     The pull is held (thesis 5.3 step 6), so the held deflection is the largest
     value of a 1 s running median; the release is where the signal leaves that
-    plateau, refined by fitting a hold followed by a free damped response over
-    the first swing (:func:`_free_response`).  ``release_time`` (s, file time
-    base) overrides the release.
+    plateau, refined by a hold-then-kink fit (:func:`_release_by_kink`) of ``x``
+    together with ``others`` (the sway coordinates, mm, of the other mapped
+    markers on the same time base), which share the release instant.
+    ``release_time`` (s, file time base) overrides the release.
     """
     rate = 1.0 / np.median(np.diff(time))
     n = len(x)
@@ -262,6 +258,7 @@ def detect_events(time: np.ndarray, x: np.ndarray, source: str, marker: str,
     win = max(int(round(1.0 * rate)) | 1, 5)
     running = ndimage.median_filter(x0, size=win, mode="nearest")
     smooth = signal.savgol_filter(x0, max(int(0.1 * rate) | 1, 5), 2)
+    hint = "; give the release with --release-time SECONDS"
     if release_time is not None:
         k_rel = int(np.argmin(np.abs(time - release_time)))
         if not 0 < k_rel < n - 1:
@@ -286,15 +283,25 @@ def detect_events(time: np.ndarray, x: np.ndarray, source: str, marker: str,
         raise MastswayInputError(
             f"{source}: marker {marker!r}: no release found: the deflection of "
             f"{sign * plateau:.1f} mm at t = {time[k_pk]:.2f} s never returns towards "
-            f"equilibrium")
+            f"equilibrium{hint}")
     k_cross = k_pk + int(after[0])
     if (time[-1] - time[k_cross]) < 0.5:
         raise MastswayInputError(f"{source}: marker {marker!r}: the recording ends "
                                  f"{time[-1] - time[k_cross]:.2f} s after the release")
-    t_rel, method = _refine_release(time, x0, smooth, sign, plateau, sigma, k_pk, k_cross, rate)
+    traces = [x0] + [v - np.median(v[:max(int(0.5 * rate), 3)]) for v in (others or {}).values()]
+    try:
+        t_rel = _release_by_kink(time, np.column_stack(traces), sign * smooth, plateau,
+                                 k_pk, k_cross)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        t_rel, why = None, str(exc)
+    else:
+        why = "the hold-then-kink fit does not find it"
+    if t_rel is None:
+        raise MastswayInputError(f"{source}: marker {marker!r}: cannot locate the release "
+                                 f"near t = {time[k_cross] - time[0]:.2f} s ({why}){hint}")
     k_rel = int(np.argmin(np.abs(time - t_rel)))
     return SwayEvents(k_pull, float(time[k_pull]), k_rel, float(t_rel), sign * plateau,
-                      marker, method=method)
+                      marker, method="kink")
 
 
 def _pull_onset(x0: np.ndarray, sign: float, plateau: float, sigma: float, k_pk: int,
@@ -314,87 +321,81 @@ def _pull_onset(x0: np.ndarray, sign: float, plateau: float, sigma: float, k_pk:
     return k
 
 
-def _refine_release(time, x0, smooth, sign, plateau, sigma, k_pk, k_cross, rate):
-    """Sub-sample release time (s) and the method that found it, the first that works of:
+KINK_COARSE = 0.05  #: fall (fraction of the held deflection) ending the coarse kink fit
+KINK_FINE = 0.35    #: fall ending the fine kink fit
+KINK_HOLD = 1.0     #: s of hold in the kink fits
+KINK_SEARCH = 2.0   #: samples either side of the coarse release searched by the fine fit
 
-    "fit": least-squares fit of :func:`_free_response` (hold, then one damped
-    mode from rest) from the plateau to the first turning point, accepted when
-    its residual is within 5 noise std - robust to noise, exact for one mode;
-    "kink": the release removes the pull at once, so the acceleration jumps
-    while position and velocity (zero, at rest) stay continuous: a constant
-    before t_r and a polynomial in u = t - t_r without a linear term after it,
-    fitted over t_r up to the fall to 80 % of the plateau - unbiased when
-    higher modes ride on the sway (large, multi-mode deflections), accepted
-    within 3 noise std or 0.2 % of the plateau;
-    "change": the sample where the held signal changes most abruptly
-    (:func:`_release_by_change`), for holds that are not at equilibrium.
+
+def _release_by_kink(time: np.ndarray, traces: np.ndarray, held: np.ndarray, plateau: float,
+                     k_pk: int, k_cross: int) -> float | None:
+    """Release time (s) from the kink the release leaves in every marker, or None.
+
+    The release removes the pull at once: position and velocity (zero, the
+    mast is at rest) stay continuous, the acceleration jumps.  Each column of
+    ``traces`` (N, M) mm is fitted, with one common release t_r, by a constant
+    before t_r and a polynomial in u = t - t_r without a linear term after it
+    (:func:`_kink_sse`).  A coarse fit (u^2, up to a fall of
+    :data:`KINK_COARSE` of the ``plateau``, mm) locates it robustly; a fine fit
+    (u^2, u^4, up to a fall of :data:`KINK_FINE`) within :data:`KINK_SEARCH`
+    samples of it removes the bias of a constant acceleration when higher
+    modes ride on the sway.  ``held`` is the smoothed detection trace (mm,
+    signed so the hold is positive); ``k_pk`` an index on the hold and
+    ``k_cross`` one after the release (the fall to half the plateau).
     """
-    held = np.flatnonzero(sign * smooth[:k_cross + 1] >= 0.9 * plateau)
-    k_hold = int(held[-1])
-    t_fit = _release_by_one_mode(time, x0, sign, plateau, sigma, held, k_cross, rate)
-    if t_fit is not None:
-        return t_fit, "fit"
-    start = max(int(held[0]), k_hold - int(round(rate)))
-    fallen = np.flatnonzero(sign * smooth[k_hold:k_cross + 1] < 0.8 * plateau)
-    stop = max(k_hold + (int(fallen[0]) if fallen.size else 0), k_hold + 4) + 1
-    t, y = time[start:stop], x0[start:stop]
-    if len(t) >= 8:
-        def sse(t_r: float) -> float:
-            return float(np.sum(_kink_fit(t, y, t_r) ** 2))
-        grid = t[1:-2]
-        best = grid[int(np.argmin([sse(tr) for tr in grid]))]
-        dt = 1.0 / rate
-        opt = optimize.minimize_scalar(sse, bounds=(best - dt, best + dt), method="bounded",
-                                       options={"xatol": 1e-4 * dt})
-        rms = float(np.sqrt(opt.fun / len(t)))
-        if opt.success and rms <= max(3 * sigma, 0.002 * plateau):
-            return float(opt.x), "kink"
-    return float(time[_release_by_change(x0, sigma, k_pk, k_cross)]), "change"
+    dt = float(np.median(np.diff(time)))
+    coarse = _kink_window(held, plateau, k_pk, k_cross, KINK_COARSE, round(KINK_HOLD / dt), 6)
+    fine = _kink_window(held, plateau, k_pk, k_cross, KINK_FINE, round(KINK_HOLD / dt), 10)
+    if coarse is None or fine is None:
+        return None
+    t_c = _kink_minimum(time[coarse], traces[coarse], (2,), time[coarse][1],
+                        time[coarse][-5], dt)
+    t_f = _kink_minimum(time[fine], traces[fine], (2, 4), t_c - KINK_SEARCH * dt,
+                        t_c + KINK_SEARCH * dt, dt)
+    if not time[fine][0] < t_f < time[k_cross]:
+        return None
+    return t_f
 
 
-def _release_by_one_mode(time, x0, sign, plateau, sigma, held, k_cross, rate) -> float | None:
-    """Release time (s) from a hold-then-one-damped-mode fit, or None if it does not fit."""
-    tail = x0[k_cross:k_cross + int(10 * rate)]
-    freq = dominant_frequency(tail, rate, fmin=0.2) if len(tail) > rate else 1.0
-    period = 1.0 / max(freq, 0.05)
-    k_hold = int(held[-1])
-    # the window starts on the plateau
-    start = max(int(held[0]), k_cross - int(round(rate * max(0.5, 0.5 * period))))
-    stop = min(len(x0), k_cross + int(round(rate * 0.6 * period)) + 1)
-    t, y = time[start:stop], x0[start:stop]
-    hold = float(np.median(x0[start:k_hold + 1]))
-    p0 = [hold, 0.0, time[k_cross] - period / 6, freq, 0.05]
-    lower = [hold - plateau, -plateau, time[start], 0.3 * freq, 0.0]
-    upper = [hold + plateau, plateau, time[k_cross], 3.0 * freq, 0.9]
-    p0 = np.clip(p0, np.add(lower, 1e-9), np.subtract(upper, 1e-9))
-    fit = optimize.least_squares(lambda p: _free_response(t, *p) - y, p0,
-                                 bounds=(lower, upper), x_scale="jac")
-    t_rel = float(fit.x[2])
-    rms = float(np.sqrt(np.mean(fit.fun ** 2)))
-    if fit.success and time[start] < t_rel < time[k_cross] and rms <= 5 * sigma:
-        return t_rel
-    return None
+def _kink_window(held: np.ndarray, plateau: float, k_pk: int, k_cross: int, fall: float,
+                 n_hold: int, n_min: int) -> slice | None:
+    """The samples of a kink fit: from ``n_hold`` before the release (the last sample
+    between ``k_pk`` and ``k_cross`` above 1 - ``fall`` / 2 of the ``plateau``, mm),
+    but not before the pull reaches 99 % of it, to the fall below 1 - ``fall``;
+    at least ``n_min`` samples either side of the release; None if too short."""
+    on = k_pk + np.flatnonzero(held[k_pk:k_cross + 1] >= (1 - 0.5 * fall) * plateau)
+    if not on.size:
+        return None
+    k_end = int(on[-1])
+    full = np.flatnonzero(held[:k_end + 1] >= 0.99 * plateau)
+    reached = int(full[0]) if full.size else k_pk
+    start = min(max(k_end - n_hold, reached), k_end - n_min)
+    down = np.flatnonzero(held[k_end:] < (1 - fall) * plateau)
+    stop = k_end + max(int(down[0]) if down.size else 0, n_min) + 1
+    if start < 0 or stop > len(held):
+        return None
+    return slice(start, stop)
 
 
-def _kink_fit(t: np.ndarray, y: np.ndarray, t_r: float) -> np.ndarray:
-    """Residuals of the best constant-then-quartic fit with the kink at t_r (s)."""
+def _kink_sse(t: np.ndarray, y: np.ndarray, t_r: float, powers: tuple[int, ...]) -> float:
+    """Sum of squared residuals (mm^2) of the best fit of every column of ``y`` (n, M)
+    by a constant before ``t_r`` (s) and constant + sum a_j (t - t_r)^j after it."""
     u = np.maximum(t - t_r, 0.0)
-    basis = np.column_stack([np.ones_like(u), u ** 2, u ** 3, u ** 4])
+    basis = np.column_stack([np.ones_like(u)] + [u ** j for j in powers])
     coef, *_ = np.linalg.lstsq(basis, y, rcond=None)
-    return basis @ coef - y
+    return float(np.sum((basis @ coef - y) ** 2))
 
 
-def _release_by_change(x0: np.ndarray, sigma: float, k_lo: int, k_hi: int) -> int:
-    """Index of the first sample after the release between ``k_lo`` and ``k_hi``: after
-    a step in position if there is one (a sample-to-sample change of more than 20
-    noise std and 10 times the median change), else at the largest change of slope
-    (second difference of the 5-point smoothed signal)."""
-    d1 = np.diff(x0[k_lo:k_hi + 1])
-    jump = int(np.argmax(np.abs(d1)))
-    if abs(d1[jump]) > max(20 * sigma, 10 * np.median(np.abs(d1))):
-        return k_lo + jump + 1
-    d2 = np.diff(signal.savgol_filter(x0, 5, 2)[k_lo:k_hi + 1], 2)
-    return k_lo + int(np.argmax(np.abs(d2))) + 1
+def _kink_minimum(t: np.ndarray, y: np.ndarray, powers: tuple[int, ...], lo: float,
+                  hi: float, dt: float) -> float:
+    """The t_r (s) in [lo, hi] minimising :func:`_kink_sse`: the best sample, then a
+    bounded scalar search within one sample of it."""
+    grid = np.append(t[(t >= lo) & (t <= hi)], [lo, hi])
+    best = grid[int(np.argmin([_kink_sse(t, y, g, powers) for g in grid]))]
+    opt = optimize.minimize_scalar(lambda tr: _kink_sse(t, y, tr, powers), method="bounded",
+                                   bounds=(max(best - dt, lo), min(best + dt, hi)),
+                                   options={"xatol": 1e-4 * dt})
+    return float(opt.x)
 
 
 # -------------------------------------------------------------------- resample
@@ -459,7 +460,8 @@ def extract_sway(recording: Recording, marker_map: dict[str, str] | None = None,
     raw = {m: v @ direction for m, v in xyz.items()}
     detect = max(raw, key=lambda m: np.ptp(raw[m]))
     t_override = None if release_time is None else float(release_time) + recording.time[0]
-    events = detect_events(time, raw[detect], src, f"{mapping[detect]} ({detect})", t_override)
+    events = detect_events(time, raw[detect], src, f"{mapping[detect]} ({detect})", t_override,
+                           others={m: v for m, v in raw.items() if m != detect})
 
     ref_window = _reference_window(time, events, reference, src)
     if ref_window is None:
