@@ -181,14 +181,18 @@ class BatchEvaluator:
     """Evaluate candidates of one :class:`SimConfig` with a persistent pool.
 
     ``store``: an :class:`EvaluationStore` (or None); ``workers``: processes (<= 1
-    evaluates in this process); ``progress``: show a progress bar with ETA.
+    evaluates in this process); ``scheduler``: run on Dask distributed instead
+    ("local" for a local cluster, or ``tcp://HOST:PORT``; see
+    :mod:`mastsway.identification.dask_backend`); ``progress``: show a progress bar with ETA.
     Counters: ``requested`` (distinct keys asked for), ``computed`` (simulated in
     this session), ``cached`` (found in the store), ``failed`` (distinct failed keys).
     """
 
     def __init__(self, config: SimConfig, store=None, workers: int = 2, progress: bool = False,
-                 memo_size: int = 512):
+                 memo_size: int = 512, scheduler: str | None = None):
         self.config = config
+        self.scheduler = scheduler
+        self._dask = None
         self.store = store
         self.workers = int(workers)
         self.progress = progress
@@ -245,6 +249,9 @@ class BatchEvaluator:
         if self._executor is not None:
             self._executor.shutdown(wait=True, cancel_futures=True)
             self._executor = None
+        if self._dask is not None:
+            self._dask.close()
+            self._dask = None
 
     def __enter__(self) -> "BatchEvaluator":
         return self
@@ -276,7 +283,10 @@ class BatchEvaluator:
             disable=not self.progress or len(todo) < PROGRESS_MIN, dynamic_ncols=True)
         if n_cached and outer is None:
             bar.set_postfix_str(f"{n_cached} from store")
-        source = self._serial(todo) if self.workers <= 1 else self._parallel(todo)
+        if self.scheduler is not None:
+            source = self._on_dask(todo)
+        else:
+            source = self._serial(todo) if self.workers <= 1 else self._parallel(todo)
         try:
             for ev in source:
                 if self.store is not None and not ev.transient:
@@ -287,6 +297,13 @@ class BatchEvaluator:
         finally:
             if outer is None:
                 bar.close()
+
+    def _on_dask(self, todo):
+        if self._dask is None:
+            from mastsway.identification.dask_backend import DaskEvaluations
+
+            self._dask = DaskEvaluations(None if self.scheduler == "local" else self.scheduler)
+        return self._dask(self.config, todo)
 
     def _serial(self, todo):
         for key, p in todo:

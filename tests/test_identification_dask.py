@@ -1,0 +1,75 @@
+"""A grid on real `dask scheduler` / `dask worker` processes, one worker killed mid-run."""
+import os
+import signal
+import subprocess
+
+import numpy as np
+import pytest
+
+from mastsway.identification.batch import BatchEvaluator, SimConfig
+from mastsway.identification.store import EvaluationStore
+from mastsway.model.loader import PARAMETER_NAMES
+from test_campaign_distributed import DASK, free_port, start, wait_port
+
+CONFIG = SimConfig(11000.0, 1000.0, 2.0)
+BASE = dict(zip(PARAMETER_NAMES, (4e9, 1.8e9, 2e9, 5e8, 1.0, 1.0, 1e9, 1.0)))
+CANDIDATES = [{**BASE, "kappa1": 3.6e9 + 4e7 * i, "kappa2": 1.5e9 + 2e7 * (i % 7)} for i in range(96)]
+
+
+class KillOnFirstResult:
+    """A progress 'bar' that SIGKILLs a busy worker when the first result arrives."""
+
+    def __init__(self, address, workers):
+        from distributed import Client
+
+        self.watcher = Client(address, timeout=30)
+        self.workers = workers
+        self.victim = None
+
+    def update(self, n):
+        if self.victim is None and n:
+            busy = sorted(w for w, keys in self.watcher.processing().items() if keys)
+            if busy:
+                self.victim = busy[0]
+                os.kill(self.workers[self.victim].pid, signal.SIGKILL)
+
+    def close(self):
+        self.watcher.close()
+
+
+@pytest.mark.skipif(DASK is None, reason="the `dask` command (package distributed) is not installed")
+def test_grid_on_dask_survives_a_killed_worker(tmp_path):
+    port, ports = free_port(), (free_port(), free_port())
+    procs = [start("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")]
+    try:
+        wait_port(port)
+        address = f"tcp://127.0.0.1:{port}"
+        workers = {f"tcp://127.0.0.1:{p}": start("worker", address, "--no-nanny", "--nthreads", "1", "--host",
+                                                 "127.0.0.1", "--worker-port", str(p), "--no-dashboard")
+                   for p in ports}
+        procs += workers.values()
+        killer = KillOnFirstResult(address, workers)
+        killer.watcher.wait_for_workers(2, timeout=60)
+        with EvaluationStore(tmp_path / "grid.sqlite") as store, \
+                BatchEvaluator(CONFIG, store, scheduler=address) as evaluator:
+            on_dask = evaluator.evaluate(CANDIDATES, bar=killer)
+            assert store.count() == len(CANDIDATES)           # every candidate stored ...
+            assert evaluator.computed == len(CANDIDATES)      # ... and computed once
+        killer.close()
+        assert killer.victim is not None, "no worker was busy when the first result arrived"
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.kill(p.pid, signal.SIGKILL)
+    assert all(ev.ok for ev in on_dask)
+    with BatchEvaluator(CONFIG, None, workers=1) as local:
+        here = local.evaluate([CANDIDATES[0], CANDIDATES[-1]])
+    for a, b in zip(here, (on_dask[0], on_dask[-1])):
+        for m in a.trace.deflection:
+            assert np.array_equal(a.trace.deflection[m], b.trace.deflection[m])   # bit for bit
+    assert not np.array_equal(on_dask[0].trace.deflection["mast_frame"], on_dask[-1].trace.deflection["mast_frame"])
