@@ -12,7 +12,7 @@ from mastsway.errors import MastswayInputError
 CALLS = []
 
 
-def fake_fit(campaign_path: str, key: str) -> dict:
+def fake_fit(campaign_path: str, key: str, out: str) -> dict:
     """Parameters from a known law of (h, m); raises for keys listed in FAIL."""
     CALLS.append(key)
     if key in FAIL:

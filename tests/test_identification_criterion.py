@@ -68,3 +68,26 @@ def test_sway_csv_measurement_with_renamed_columns(tmp_path):
     meas = load_measurement(path, "mast_frame=MF,inner_guide=IG", sway_csv=True)
     assert set(meas.markers) == {"mast_frame", "inner_guide"}
     assert np.allclose(meas.deflection["mast_frame"], tr.deflection["MF"], atol=1e-6)
+
+
+def test_fit_offset_profiles_a_constant_reference_error_out_of_J():
+    """J with a nuisance offset per marker = min over b of sum w (yhat + b - y)^2: a
+    measurement shifted by a constant gives the same J, and b is that constant."""
+    sim = _trace(6.1)
+    rng = np.random.default_rng(2)
+    noisy = _trace(8.0)
+    for m in noisy.deflection:
+        noisy.deflection[m] = noisy.deflection[m] + rng.normal(0, 0.1, noisy.time.size)
+    shifted = SwayTrace(noisy.time, {m: v + {"mast_frame": 0.04, "inner_guide": -0.03}.get(m, 0.0)
+                                     for m, v in noisy.deflection.items()}, "m")
+    crit = Criterion.from_options("mast_frame,inner_guide=0.5", 6.0, fit_offset=True)
+    a, b = crit.bind(noisy).value(sim), crit.bind(shifted).value(sim)
+    assert b.J == pytest.approx(a.J, rel=1e-9)
+    assert b.offsets["mast_frame"] - a.offsets["mast_frame"] == pytest.approx(0.04, abs=1e-9)
+    assert b.offsets["inner_guide"] - a.offsets["inner_guide"] == pytest.approx(-0.03, abs=1e-9)
+    obj = crit.bind(shifted)
+    r = obj.residuals(sim)
+    n = len(obj.time)
+    assert abs(r[:n].mean()) < 1e-12 and abs(r[n:].mean()) < 1e-12 and obj.n_nuisance == 2
+    plain = Criterion.from_options("mast_frame,inner_guide=0.5", 6.0).bind(shifted).value(sim)
+    assert plain.J > b.J and plain.offsets == {}

@@ -14,6 +14,11 @@ from mastsway.simulation.sway_test import SwayTest
 from mastsway.trace import SwayTrace
 
 SETS = ("solver.rtol=1e-4",)
+#: recovery tests: recordings from the whole script integrated tightly, fits at a
+#: tolerance whose error (< 0.003 mm) is far below the 0.1 mm noise (the model's
+#: fit_rtol = 1e-2 errs by up to 0.3 mm, which would bias every fit)
+SYNTH_SETS = ("solver.rtol=1e-8",)
+FIT_SETS = ("solver.rtol=1e-4", "solver.fit_rtol=1e-5")
 H, M = 11000.0, 1000.0
 ALL_MARKERS = "mast_frame,middle_guide,inner_guide"
 
@@ -25,9 +30,10 @@ def _base():
 
 def measure(rec):
     """The measured trace of a synthetic recording, through the QTM reader and the
-    measurement pipeline (the release time given: the pipeline's detector is not
-    what these tests check)."""
-    return load_measurement(rec.path, release_time=rec.release_time)
+    whole measurement pipeline, the release detected (on the true sample)."""
+    meas = load_measurement(rec.path)
+    assert meas.meta["release_time"] == pytest.approx(rec.release_time, abs=0.5 / rec.rate)
+    return meas
 
 
 def test_grid_returns_the_lowest_J_of_all_candidates_by_brute_force():
@@ -64,11 +70,12 @@ def test_grid_returns_the_lowest_J_of_all_candidates_by_brute_force():
 
 def _recover(tmp_path, truth_free, c3_values, seed):
     """Synthesise a QTM recording at ``truth_free`` (+ c1 = c2 = 1), fit
-    kappa1..3 and c3 by grid+refine on a 16-candidate space around it."""
+    kappa1..3 and c3 by grid+refine on a 16-candidate space around it, the
+    reference offset of each marker profiled out of J."""
     base = _base()
     truth = {**base.as_dict(), "c1": 1.0, "c2": 1.0, **truth_free}
-    rec = synthesize_recording(tmp_path / "synth.tsv", H, M, truth, SETS, noise=0.1, seed=seed)
-    criterion = Criterion.from_options(ALL_MARKERS, 6.0)
+    rec = synthesize_recording(tmp_path / "synth.tsv", H, M, truth, SYNTH_SETS, noise=0.1, seed=seed)
+    criterion = Criterion.from_options(ALL_MARKERS, 6.0, fit_offset=True)
     objective = criterion.bind(measure(rec))
     space = parse_space({"fixed": {"c1": 1.0, "c2": 1.0},
                          "theta1": {"kappa1": [3.5e9, 5e9], "kappa2": [1.5e9, 2e9],
@@ -76,11 +83,11 @@ def _recover(tmp_path, truth_free, c3_values, seed):
     for name, value in truth_free.items():   # inside the space, off its grid
         lo, hi = space.bounds()[name]
         assert lo < value < hi and value not in space.subspaces[0].values[name].values
-    config = SimConfig(H, M, criterion.sim_duration, None, SETS)
+    config = SimConfig(H, M, criterion.sim_duration, None, FIT_SETS)
     with BatchEvaluator(config, None, workers=2) as ev:
-        # 99 %: the capture pipeline (rotated frame, reference from 1 s of noisy
-        # samples) leaves systematic errors of the order of one standard error
-        result = fit(ev, objective, space, "grid+refine", confidence=0.99)
+        result = fit(ev, objective, space, "grid+refine", confidence=0.95)
+    assert set(result.offsets) == set(ALL_MARKERS.split(","))
+    assert all(abs(b) < 0.1 for b in result.offsets.values())   # mm: 1 s of 0.1 mm noise
     return truth, result
 
 

@@ -222,3 +222,62 @@ def write_report(data: ReportData, path: str | Path) -> Path:
     path = Path(path)
     path.write_text(render_html(data), encoding="utf-8")
     return path
+
+
+def loo_statements(loo_files: dict[str, dict]) -> list[str]:
+    """One line per map form and left-out configuration: the RMS sway error (mm) of that
+    configuration simulated with the map built without it, e.g.
+    ``"interpolation map without h = 9.5 m, m = 500 kg: RMS sway error 0.512 mm (mast_frame, 0-6 s)"``."""
+    lines = []
+    for form, d in loo_files.items():
+        where = f"{', '.join(d.get('sway_markers', []))}, 0-{d.get('sway_window_s', float('nan')):g} s"
+        errs = [p["sway_rms_mm"] for p in d["predictions"] if p.get("sway_rms_mm") is not None]
+        for p in d["predictions"]:
+            if p.get("sway_rms_mm") is not None:
+                lines.append(f"{form} map without h = {p['height'] / 1000:g} m, m = {p['load']:g} kg: "
+                             f"RMS sway error {p['sway_rms_mm']:.3f} mm ({where})")
+        if errs:
+            lines.append(f"{form} map: mean leave-one-out RMS sway error {np.mean(errs):.3f} mm "
+                         f"over {len(errs)} configurations")
+    return lines
+
+
+def report_data(folder: Path) -> ReportData:
+    """Everything a campaign results folder (``mastsway campaign run --out``) holds, for the report."""
+    import json
+
+    from mastsway.campaign.maps import LooPrediction, LooSummary, load_map
+    from mastsway.errors import MastswayInputError
+
+    fits = [json.loads(f.read_text(encoding="utf-8")) for f in sorted((folder / "fits").glob("*.json"))]
+    if not fits:
+        raise MastswayInputError(f"report {folder}: no fits/*.json (run `mastsway campaign run` first)")
+    fits.sort(key=lambda d: (d["height"], d["load"]))
+    from mastsway.campaign.runner import row_from_json
+
+    rows = [row_from_json(d) for d in fits]
+    traces, chars = [], []
+    for d in fits:
+        tr = d.get("traces")
+        if tr:
+            meas, sim = tr["measured"], tr["simulated"]
+            traces.append(FitTraces(d["key"], f"h = {d['height'] / 1000:g} m, m = {d['load']:g} kg: "
+                                    f"J = {d['criterion']:.4g} mm², RMS = {d['rms']:.3g} mm",
+                                    np.asarray(meas["time"]), {m: np.asarray(v) for m, v in meas.items() if m != "time"},
+                                    np.asarray(sim["time"]), {m: np.asarray(v) for m, v in sim.items() if m != "time"}))
+        ch = d.get("characteristics")
+        if ch:
+            chars += [Characteristics(d["key"], d["height"], d["load"], m, tuple(ch["measured"][m]),
+                                      tuple(ch["simulated"][m])) for m in ch["simulated"] if m in ch["measured"]]
+    maps, loo, loo_files = {}, {}, {}
+    for f in sorted((folder / "maps").glob("*.json")):
+        if f.name.endswith(".loo.json"):
+            continue
+        maps[f.stem] = load_map(f)
+        loo_file = f.with_suffix(".loo.json")
+        if loo_file.is_file():
+            j = json.loads(loo_file.read_text(encoding="utf-8"))
+            loo_files[f.stem] = j
+            loo[f.stem] = LooSummary(f.stem, tuple(LooPrediction(p["height"], p["load"], p["predicted"], p["actual"])
+                                                   for p in j["predictions"]), tuple(j["skipped"]))
+    return ReportData(f"mastsway campaign {folder.name}", rows, traces, maps, loo, chars, loo_statements(loo_files))

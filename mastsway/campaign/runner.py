@@ -2,14 +2,18 @@
 
 Layout of the output folder ``DIR``::
 
-    DIR/fits/<key>.json     one finished fit per configuration (kept across runs and errors)
+    DIR/fits/<key>.json     one finished fit per configuration (kept across runs and errors),
+                            with measured and simulated traces and f, zeta, A of both
+    DIR/evaluations/        the simulations of each fit (resumed fits compute nothing twice)
     DIR/table.csv, DIR/table.md   the campaign table (parameters, 95 % intervals, J, RMS)
     DIR/maps/<form>.json    parameter maps (:mod:`mastsway.campaign.maps`), one per form
+    DIR/maps/<form>.loo.json  leave-one-configuration-out errors: log10 parameters and sway
 
-``fit_func(campaign_path, key) -> row dict`` is a module-level function (so Dask
-workers can import it) that fits one configuration and returns
-``{"key", "height", "load", "parameters", "intervals", "criterion", "rms"}``;
-the identification package provides it (see the report of issue 5).
+``fit_func(campaign_path, key, out) -> row dict`` is a module-level function (so
+Dask workers can import it) that fits one configuration and returns
+``{"key", "height", "load", "parameters", "intervals", "criterion", "rms"}``
+and optionally ``"traces"``, ``"characteristics"``;
+:func:`mastsway.identification.campaign.fit_configuration` is the real one.
 """
 from __future__ import annotations
 
@@ -19,12 +23,15 @@ import os
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+
 from mastsway.campaign.distributed import run_tasks
-from mastsway.campaign.maps import FittedPoint, build_map, check_support, fixed_values, leave_one_out
+from mastsway.campaign.maps import FittedPoint, LooSummary, build_map, check_support, fixed_values, leave_one_out
 from mastsway.campaign.report import CampaignRow
 from mastsway.campaign.spec import Campaign
+from mastsway.campaign.tasks import simulate_sway
 
-FitFunc = Callable[[str, str], dict[str, Any]]
+FitFunc = Callable[[str, str, str], dict[str, Any]]
 
 
 def row_from_json(d: dict) -> CampaignRow:
@@ -62,7 +69,7 @@ def run_campaign(campaign: Campaign, out: str | Path, fit_func: FitFunc, schedul
     for form in campaign.maps.forms:
         check_support(fake, form, campaign.maps.degree)
     done = finished_fits(campaign, out)
-    todo = {c.key: (str(campaign.path), c.key) for c in campaign.configurations if c.key not in done}
+    todo = {c.key: (str(campaign.path), c.key, str(out)) for c in campaign.configurations if c.key not in done}
 
     def store(key: str, row: dict) -> None:
         _write_atomic(out / "fits" / f"{key}.json", json.dumps(row, indent=2) + "\n")
@@ -73,7 +80,7 @@ def run_campaign(campaign: Campaign, out: str | Path, fit_func: FitFunc, schedul
     run_tasks(fit_func, todo, scheduler, on_result=store)
     rows = [done[c.key] for c in campaign.configurations]
     write_tables(rows, out)
-    write_maps(campaign, rows, out)
+    write_maps(campaign, rows, out, scheduler)
     return rows
 
 
@@ -104,8 +111,49 @@ def points_of(rows: list[CampaignRow]) -> list[FittedPoint]:
     return [FittedPoint(r.height, r.load, r.parameters, r.intervals) for r in rows]
 
 
-def write_maps(campaign: Campaign, rows: list[CampaignRow], out: Path) -> dict[str, Path]:
-    """One map file per form of the campaign, with its leave-one-out errors alongside (``*.loo.json``)."""
+def measured_traces(out: Path) -> dict[str, dict[str, np.ndarray]]:
+    """``{key: {"time": s, marker: mm}}``: the measured sway stored with each fit (if any)."""
+    traces = {}
+    for f in sorted((out / "fits").glob("*.json")):
+        tr = json.loads(f.read_text(encoding="utf-8")).get("traces", {}).get("measured")
+        if tr:
+            traces[f.stem] = {k: np.asarray(v, float) for k, v in tr.items()}
+    return traces
+
+
+def sway_rms(measured: dict[str, np.ndarray], simulated: dict[str, np.ndarray], markers, window: float) -> float:
+    """RMS (mm) of simulated - measured over the markers and 0 <= t <= ``window`` s after release
+    (sqrt of eq. 7.1 per sample); the simulation is sampled at the measured times."""
+    t = measured["time"]
+    sel = (t >= -1e-9) & (t <= window + 1e-9)
+    res = [np.interp(t[sel], simulated["time"], simulated[m]) - measured[m][sel] for m in markers if m in measured]
+    return float(np.sqrt(np.mean(np.concatenate(res) ** 2)))
+
+
+def loo_sway_errors(campaign: Campaign, loo: LooSummary, rows: list[CampaignRow], out: Path,
+                    scheduler: str | None) -> dict[str, float]:
+    """RMS sway error (mm, fit window, fit markers) of each left-out configuration simulated with the
+    parameters the map built without it predicts (unmapped ones: median of the others)."""
+    measured = measured_traces(out)
+    by_hm = {(r.height, r.load): r for r in rows}
+    tasks = {}
+    for p in loo.predictions:
+        row = by_hm[(p.height, p.load)]
+        if row.key not in measured:
+            continue
+        others = [q for q in points_of(rows) if (q.height, q.load) != (p.height, p.load)]
+        values = {**fixed_values(others, campaign.maps.parameters), **p.predicted}
+        duration = float(measured[row.key]["time"][-1])
+        tasks[row.key] = (p.height, p.load, values, duration, tuple(campaign.sets),
+                          None if campaign.model is None else str(campaign.model), campaign.base_parameters)
+    sims = run_tasks(simulate_sway, tasks, "serial")  # a few 0.1 s simulations: cheaper here than a cluster
+    return {k: sway_rms(measured[k], sims[k], campaign.fit.markers, campaign.fit.window) for k in tasks}
+
+
+def write_maps(campaign: Campaign, rows: list[CampaignRow], out: Path,
+               scheduler: str | None = "serial") -> dict[str, Path]:
+    """One map file per form of the campaign, with its leave-one-out errors alongside (``*.loo.json``):
+    log10 parameter errors and, where the fits stored their measured sway, the RMS sway error (mm)."""
     pts, names = points_of(rows), campaign.maps.parameters
     (out / "maps").mkdir(exist_ok=True)
     paths = {}
@@ -113,9 +161,13 @@ def write_maps(campaign: Campaign, rows: list[CampaignRow], out: Path) -> dict[s
         pmap = build_map(pts, form, names, campaign.maps.degree, fixed_values(pts, names))
         pmap.save(out / "maps" / f"{form}.json")
         loo = leave_one_out(pts, lambda r, f=form: build_map(r, f, names, campaign.maps.degree), form)
+        sway = loo_sway_errors(campaign, loo, rows, out, scheduler)
+        keys = {(r.height, r.load): r.key for r in rows}
         _write_atomic(out / "maps" / f"{form}.loo.json", json.dumps(
             {"rms_log10_error": loo.rms_log_error(), "skipped": list(loo.skipped),
-             "predictions": [{"height": p.height, "load": p.load, "predicted": p.predicted, "actual": p.actual}
+             "sway_window_s": campaign.fit.window, "sway_markers": list(campaign.fit.markers),
+             "predictions": [{"height": p.height, "load": p.load, "predicted": p.predicted, "actual": p.actual,
+                              "sway_rms_mm": sway.get(keys[(p.height, p.load)])}
                              for p in loo.predictions]}, indent=2) + "\n")
         paths[form] = out / "maps" / f"{form}.json"
     return paths

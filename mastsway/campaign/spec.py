@@ -9,10 +9,11 @@ A campaign is a TOML file (paths are relative to the file)::
     base_parameters = "table-6.1"       # parameter set the fitted ones replace
 
     [fit]
-    method = "refine"                   # grid | refine | global (mastsway fit --method)
+    method = "refine"                   # grid | refine | grid+refine | global (mastsway fit --method)
     space = "thesis"                    # parameter space (mastsway fit --space)
     markers = ["mast_frame"]            # markers in criterion eq. 7.1
     window = 6.0                        # s after release (section 8.4: 6 s)
+    fit_offset = true                   # profile out a reference offset per marker (mastsway fit --fit-offset)
 
     [maps]
     parameters = ["kappa1", "kappa2", "kappa3", "c3"]
@@ -24,6 +25,7 @@ A campaign is a TOML file (paths are relative to the file)::
     load = 1000.0                       # kg
     measurement = "recordings/h11000_m1000.tsv"
     markers = { mast_frame = "MF_top" } # optional: model marker -> recording marker
+    release_time = 6.0                  # optional: s from the recording's start (else detected)
 """
 from __future__ import annotations
 
@@ -35,19 +37,23 @@ from pathlib import Path
 from mastsway.errors import MastswayInputError
 from mastsway.model.loader import PARAMETER_NAMES
 
-FIT_METHODS = ("grid", "refine", "global")
+FIT_METHODS = ("grid", "refine", "grid+refine", "global")
 MAP_FORMS = ("interpolation", "polynomial")
 MODEL_MARKERS = ("mast_frame", "middle_guide", "inner_guide")
 
 
 @dataclass(frozen=True)
 class Configuration:
-    """One mast configuration: fork height (mm), load (kg) and its measured sway test."""
+    """One mast configuration: fork height (mm), load (kg) and its measured sway test.
+
+    ``release_time`` (s from the recording's start) overrides the detected release.
+    """
 
     height: float
     load: float
     measurement: Path
     markers: dict[str, str] = field(default_factory=dict)
+    release_time: float | None = None
 
     @property
     def key(self) -> str:
@@ -57,12 +63,19 @@ class Configuration:
 
 @dataclass(frozen=True)
 class FitSettings:
-    """How each configuration is fitted (criterion eq. 7.1 over ``window`` s after release)."""
+    """How each configuration is fitted (criterion eq. 7.1 over ``window`` s after release).
+
+    ``fit_offset``: a constant reference offset per marker is a nuisance parameter of
+    the criterion (:mod:`mastsway.identification.criterion`); on by default, since a
+    campaign fits recordings, whose zero (the pre-pull equilibrium, averaged over
+    about 1 s of noisy samples) is uncertain.
+    """
 
     method: str = "refine"
     space: str = "thesis"
     markers: tuple[str, ...] = ("mast_frame",)
     window: float = 6.0
+    fit_offset: bool = True
 
 
 @dataclass(frozen=True)
@@ -162,7 +175,7 @@ def _configurations(entries, path: Path) -> tuple[Configuration, ...]:
     configs = []
     for i, entry in enumerate(entries):
         where = f"{path.name}: configuration[{i}]"
-        _known_keys(entry, {"height", "load", "measurement", "markers"}, where)
+        _known_keys(entry, {"height", "load", "measurement", "markers", "release_time"}, where)
         height, load = _number(entry, "height", where, 1.0), _number(entry, "load", where, 0.0)
         if (height, load) in seen:
             raise MastswayInputError(f"{where}: height = {height:g} mm, load = {load:g} kg duplicates "
@@ -179,13 +192,14 @@ def _configurations(entries, path: Path) -> tuple[Configuration, ...]:
         if bad:
             raise MastswayInputError(f"{where}.markers: unknown model marker {bad[0]!r} "
                                      f"(known: {', '.join(MODEL_MARKERS)})")
-        configs.append(Configuration(height, load, measurement, dict(markers)))
+        release = _number(entry, "release_time", where, 0.0) if "release_time" in entry else None
+        configs.append(Configuration(height, load, measurement, dict(markers), release))
     return tuple(configs)
 
 
 def _fit(table: dict, path: Path) -> FitSettings:
     where = f"{path.name}: fit"
-    _known_keys(table, {"method", "space", "markers", "window"}, where)
+    _known_keys(table, {"method", "space", "markers", "window", "fit_offset"}, where)
     method = str(table.get("method", FitSettings.method))
     if method not in FIT_METHODS:
         raise MastswayInputError(f"{where}.method = {method!r}: must be one of {', '.join(FIT_METHODS)}")
@@ -194,7 +208,10 @@ def _fit(table: dict, path: Path) -> FitSettings:
     if bad or not markers:
         raise MastswayInputError(f"{where}.markers = {list(markers)!r}: must name some of {', '.join(MODEL_MARKERS)}")
     window = _number(table, "window", where, 0.1) if "window" in table else FitSettings.window
-    return FitSettings(method, str(table.get("space", FitSettings.space)), markers, window)
+    fit_offset = table.get("fit_offset", FitSettings.fit_offset)
+    if not isinstance(fit_offset, bool):
+        raise MastswayInputError(f"{where}.fit_offset = {fit_offset!r}: must be true or false")
+    return FitSettings(method, str(table.get("space", FitSettings.space)), markers, window, fit_offset)
 
 
 def _maps(table: dict, path: Path) -> MapSettings:

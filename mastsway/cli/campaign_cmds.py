@@ -90,26 +90,9 @@ def predict(height, load, map_file, model_file, sets, out, plot, as_json):
 @click.option("--out", "out", type=click.Path(dir_okay=False), default=None, help="HTML file (default DIR/report.html).")
 def report(campaign_dir, out):
     """Write one self-contained HTML report of a campaign's results folder."""
-    from mastsway.campaign.maps import LooPrediction, LooSummary, load_map
-    from mastsway.campaign.report import ReportData, write_report
-    from mastsway.campaign.runner import row_from_json
-    from mastsway.errors import MastswayInputError
+    from mastsway.campaign.report import report_data, write_report
 
-    d = Path(campaign_dir)
-    fits = sorted((d / "fits").glob("*.json"))
-    if not fits:
-        raise MastswayInputError(f"report {d}: no fits/*.json (run `mastsway campaign run` first)")
-    rows = sorted((row_from_json(json.loads(f.read_text())) for f in fits), key=lambda r: (r.height, r.load))
-    maps, loo = {}, {}
-    for f in sorted((d / "maps").glob("*.json")):
-        if f.name.endswith(".loo.json"):
-            continue
-        maps[f.stem] = load_map(f)
-        loo_file = f.with_suffix(".loo.json")
-        if loo_file.is_file():
-            j = json.loads(loo_file.read_text())
-            loo[f.stem] = LooSummary(f.stem, tuple(LooPrediction(**p) for p in j["predictions"]), tuple(j["skipped"]))
-    path = write_report(ReportData(f"mastsway campaign {d.name}", rows, maps=maps, loo=loo), out or d / "report.html")
+    path = write_report(report_data(Path(campaign_dir)), out or Path(campaign_dir) / "report.html")
     click.echo(f"report -> {path}")
 
 

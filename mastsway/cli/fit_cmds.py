@@ -131,6 +131,13 @@ def _check_name(name: str, option: str) -> None:
         raise MastswayInputError(f"{option} {name}: unknown parameter (known: {', '.join(PARAMETER_NAMES)})")
 
 
+def default_fit_offset(fit_offset: bool | None, sway_csv: bool) -> bool:
+    """``--fit-offset``: as given, else on for a recording (its zero is the pre-pull
+    equilibrium averaged over about 1 s of noisy samples, uncertain by a few
+    hundredths of a mm) and off for a sway-trace CSV (a given zero)."""
+    return (not sway_csv) if fit_offset is None else bool(fit_offset)
+
+
 # ------------------------------------------------------------------- fit --
 @click.command()
 @click.argument("measurement", type=click.Path(dir_okay=False))
@@ -151,6 +158,10 @@ def _check_name(name: str, option: str) -> None:
 @click.option("--window", type=float, default=None, help="Seconds after release in J (default 6).")
 @click.option("--max-shift", type=float, default=0.0, show_default=True,
               help="Fit a time shift within +-S seconds too.")
+@click.option("--fit-offset/--no-fit-offset", default=None,
+              help="Profile a constant reference offset per marker out of J (a nuisance "
+                   "parameter: the pre-pull equilibrium of a recording is uncertain). "
+                   "Default: on for a recording, off for --sway-csv.")
 @click.option("--max-candidates", type=int, default=1_000_000, show_default=True,
               help="Refuse larger grids unless --yes.")
 @click.option("--yes", is_flag=True, help="Run a grid larger than --max-candidates.")
@@ -166,7 +177,7 @@ def _check_name(name: str, option: str) -> None:
               help="Finite-difference step of the Jacobian in log-parameters.")
 @common_options
 def fit(measurement, height, load, model_file, sets, params, marker_map, axis, release_time,
-        sway_csv, space, method, markers, window, max_shift, max_candidates, yes, max_evals,
+        sway_csv, space, method, markers, window, max_shift, fit_offset, max_candidates, yes, max_evals,
         ci_factor, confidence, seed, jac_step, workers, store, no_progress, out):
     """Fit stiffness and damping to a measured sway test (thesis chapter 7, eq. 7.1)."""
     from mastsway.identification.batch import BatchEvaluator
@@ -189,7 +200,7 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
     crit_defaults = model0.data.get("criterion", {})
     criterion = Criterion.from_options(markers or crit_defaults.get("marker"),
                                        window if window is not None else crit_defaults.get("window_s", 6.0),
-                                       max_shift)
+                                       max_shift, default_fit_offset(fit_offset, sway_csv))
     config, model, base = _setup(model_file, sets, height, load, params, criterion.sim_duration)
     meas = load_measurement(measurement, marker_map, axis, release_time, sway_csv)
     objective = criterion.bind(meas)
@@ -215,6 +226,7 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
     data.update({"measurement": str(measurement), "height": height, "load": load,
                  "window": criterion.window, "markers": dict(criterion.weights),
                  "max_shift": criterion.max_shift, "space": resolved.describe(),
+                 "fit_offset": criterion.fit_offset,
                  "stored_before": before, "config": config.describe(),
                  "total_wall_time_s": time.perf_counter() - start})
     _write_json(outdir / "result.json", data)
@@ -228,7 +240,7 @@ def _fit_plots(result, meas, criterion, outdir: Path, height, load) -> None:
     title = (f"Fit, h = {height / 1000:g} m, load = {load:g} kg: J = {result.criterion:.4g} mm², "
              f"RMS {result.rms:.3g} mm ({result.method})")
     plot_fit(meas, result.trace, outdir / "fit.png", dict(criterion.weights), criterion.window,
-             result.shift, title)
+             result.shift, title, result.offsets)
     if result.grid is not None:
         plot_grid(result.grid, outdir / "grid.png", result.parameters, result.criterion)
 
@@ -247,6 +259,8 @@ def _print_fit(result, outdir: Path) -> None:
         click.echo(f"{n:<10}{result.parameters[n]:>12.4g}   [{lo:>11.4g}, {hi:>11.4g}]{flag}")
     if result.shift:
         click.echo(f"time shift {result.shift * 1000:.2f} ms")
+    if result.offsets:
+        click.echo("reference offsets " + ", ".join(f"{m} {b:+.4f} mm" for m, b in result.offsets.items()))
     click.echo(f"-> {outdir / 'result.json'}, {outdir / 'fit.png'}"
                + (f", {outdir / 'grid.png'}" if result.grid is not None else ""))
 

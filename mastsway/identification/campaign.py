@@ -2,33 +2,68 @@
 
 :func:`fit_configuration` is the module-level, picklable function the campaign
 runner hands to Dask: it fits one configuration of a campaign file with the
-campaign's settings and returns the row of the campaign table.  Each Dask task
-runs in one process (workers=1; Dask spreads the configurations), and stores
-its simulations in ``<campaign folder>/<campaign stem>-evaluations/<key>.sqlite``
-so that a retried or resumed task computes nothing twice.
+campaign's settings and returns the row of the campaign table, with the
+measured and simulated sway (every marker, for the report's fit plots) and the
+characteristics f, zeta, A of both (section 8.2).  Each Dask task runs in one
+process (workers=1; Dask spreads the configurations), and stores its
+simulations in ``<out>/evaluations/<key>.sqlite`` (``out``: the campaign's
+output folder; without one, ``<campaign folder>/<stem>-evaluations/``) so that a
+retried or resumed task computes nothing twice.
 """
 from __future__ import annotations
 
 from pathlib import Path
+
+import numpy as np
 
 from mastsway.errors import MastswayInputError
 
 THESIS_SPACES = ("thesis", "table-7.1", "table_7_1")
 
 
-def store_path(campaign_path: str | Path, key: str) -> Path:
+def store_path(campaign_path: str | Path, key: str, out: str | Path | None = None) -> Path:
     """Where the simulations of configuration ``key`` are stored."""
+    if out is not None:
+        return Path(out) / "evaluations" / f"{key}.sqlite"
     path = Path(campaign_path)
     return path.parent / f"{path.stem}-evaluations" / f"{key}.sqlite"
 
 
-def fit_configuration(campaign_path: str, key: str) -> dict:
+def trace_json(time, deflection: dict) -> dict[str, list[float]]:
+    """``{"time": [s], marker: [mm], ...}`` (exact float round trip through JSON)."""
+    return {"time": [float(t) for t in time], **{m: [float(x) for x in v] for m, v in deflection.items()}}
+
+
+def characteristics_json(trace: dict[str, list[float]], held: dict[str, float] | None = None) -> dict:
+    """Per marker ``[f Hz, zeta -, A mm]`` (damped frequency, damping ratio, deflection before
+    release; section 8.2, eqs. 8.1-8.4) of a :func:`trace_json` trace; NaN where the fit fails."""
+    from mastsway.measurements.characteristics import characterize_marker
+
+    out = {}
+    t = np.asarray(trace["time"])
+    for marker, x in trace.items():
+        if marker == "time":
+            continue
+        try:
+            c = characterize_marker(t, np.asarray(x), (held or {}).get(marker), marker)
+            out[marker] = [float(c.frequency), float(c.damping_ratio), float(c.deflection)]
+        except (ValueError, RuntimeError, FloatingPointError):
+            out[marker] = [float("nan")] * 3
+    return out
+
+
+def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> dict:
     """Fit configuration ``key`` of the campaign file: returns ``{"key", "height",
-    "load", "parameters", "intervals", "criterion", "rms", "undetermined",
-    "evaluations"}`` (file units, J in mm^2, RMS in mm).  The fit's ``space`` is
-    "thesis" (Table 7.1 of the model file) or a space file relative to the
-    campaign file."""
+    "load", "parameters", "intervals", "criterion", "rms", "fit_offset", "offsets",
+    "undetermined", "evaluations", "release_time", "traces": {"measured", "simulated"},
+    "characteristics": {"measured", "simulated"}}`` (file units, J in mm^2 (eq.
+    7.1), RMS in mm, offsets: the fitted reference offsets in mm per fit marker
+    (``[fit] fit_offset``), release s from the recording's start).  The fit's ``space``
+    is "thesis" (Table 7.1 of the model file) or a space file relative to the
+    campaign file.  The simulated trace is the whole measured duration at the
+    fitted parameters."""
     from mastsway.campaign.spec import load_campaign
+    from mastsway.campaign.tasks import simulate_sway
     from mastsway.identification.batch import BatchEvaluator, SimConfig
     from mastsway.identification.criterion import Criterion
     from mastsway.identification.measurement import load_measurement
@@ -41,21 +76,33 @@ def fit_configuration(campaign_path: str, key: str) -> dict:
     conf = next((c for c in campaign.configurations if c.key == key), None)
     if conf is None:
         raise MastswayInputError(f"campaign {campaign_path}: no configuration {key!r}")
-    criterion = Criterion.from_options({m: 1.0 for m in campaign.fit.markers}, campaign.fit.window)
-    objective = criterion.bind(load_measurement(conf.measurement, conf.markers or None))
-    config = SimConfig(conf.height, conf.load, criterion.sim_duration,
-                       None if campaign.model is None else str(campaign.model), tuple(campaign.sets))
+    criterion = Criterion.from_options({m: 1.0 for m in campaign.fit.markers}, campaign.fit.window,
+                                       fit_offset=campaign.fit.fit_offset)
+    measured = load_measurement(conf.measurement, conf.markers or None, release_time=conf.release_time)
+    objective = criterion.bind(measured)
+    model_file = None if campaign.model is None else str(campaign.model)
+    config = SimConfig(conf.height, conf.load, criterion.sim_duration, model_file, tuple(campaign.sets))
     model = config.model()
     base = resolve_parameters(model, campaign.base_parameters, conf.height, conf.load)
     spec = campaign.fit.space
     space = "table-7.1" if spec.lower() in THESIS_SPACES else campaign.folder / spec
     resolved = load_space(space, model, conf.height, conf.load).resolve(base)
-    with EvaluationStore(store_path(campaign.path, key)) as store, \
+    with EvaluationStore(store_path(campaign.path, key, out)) as store, \
             BatchEvaluator(config, store, workers=1) as evaluator:
         result = fit(evaluator, objective, resolved, campaign.fit.method)
+    sim = simulate_sway(conf.height, conf.load, result.parameters, float(measured.time[-1]),
+                        tuple(campaign.sets), model_file, campaign.base_parameters)
+    traces = {"measured": trace_json(measured.time, measured.deflection),
+              "simulated": trace_json(sim["time"], {m: v for m, v in sim.items() if m != "time"})}
+    held = measured.meta.get("deflection_before_release")
     return {"key": key, "height": conf.height, "load": conf.load,
             "parameters": result.parameters,
             "intervals": {n: list(v) for n, v in result.identifiability.intervals.items()
                           if n in result.free},
             "criterion": result.criterion, "rms": result.rms,
-            "undetermined": result.undetermined, "evaluations": result.evaluations}
+            "fit_offset": result.fit_offset, "offsets": result.offsets,
+            "undetermined": result.undetermined, "evaluations": result.evaluations,
+            "release_time": measured.meta.get("release_time"),
+            "traces": traces,
+            "characteristics": {"measured": characteristics_json(traces["measured"], held),
+                                "simulated": characteristics_json(traces["simulated"])}}

@@ -9,10 +9,27 @@ uses the mast frame alone, Table 7.2); delta: an optional time shift (s) within
 +-``max_shift``, fitted per candidate, for a release time known only to a
 sample or so.  The simulation is evaluated between its samples by a cubic
 spline; before the release it stays at its held deflection.
+
+Reference offset (``fit_offset``).  A measured deflection is relative to the
+pre-pull equilibrium, the mean of about 1 s of noisy samples (section 5.3), so
+its zero carries an error b_m common to every sample of marker m (0.01-0.05 mm
+at 0.1 mm noise).  With ``fit_offset`` the criterion treats b_m as a nuisance
+parameter and minimises over it:
+
+    J = min_b sum_m w_m sum_i (yhat_m(t_i - delta) + b_m - y_m(t_i))^2
+      = sum_m w_m sum_i (e_mi - mean_i e_mi)^2,     e_mi = yhat_m(t_i - delta) - y_m(t_i)
+
+b_m = mean_i (y_m(t_i) - yhat_m(t_i - delta)) (mm) in closed form: the
+residuals are the plain ones minus their per-marker mean (variable projection,
+Golub and Pereyra 1973).  The projection is linear and fixed, so the Jacobian of
+the projected residuals is the projected Jacobian, and the covariance from it
+is that of the parameters with the offsets estimated jointly (the Schur
+complement); :attr:`Objective.n_nuisance` offsets are taken off the degrees of
+freedom.  Without ``fit_offset`` it is eq. 7.1 as the thesis states it.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import interpolate, optimize
@@ -54,22 +71,25 @@ def parse_markers(text: str | dict[str, float] | None) -> dict[str, float]:
 
 @dataclass(frozen=True)
 class Criterion:
-    """What J compares: marker weights, window T (s), largest time shift (s)."""
+    """What J compares: marker weights, window T (s), largest time shift (s), and
+    whether a constant reference offset per marker is profiled out (``fit_offset``;
+    off: eq. 7.1 as the thesis states it)."""
 
     weights: tuple[tuple[str, float], ...] = tuple(DEFAULT_MARKERS.items())
     window: float = DEFAULT_WINDOW
     max_shift: float = 0.0
+    fit_offset: bool = False
 
     @classmethod
     def from_options(cls, markers: str | dict | None = None, window: float = DEFAULT_WINDOW,
-                     max_shift: float = 0.0) -> "Criterion":
-        """From a ``--markers`` string (or a dict), window s, max shift s."""
+                     max_shift: float = 0.0, fit_offset: bool = False) -> "Criterion":
+        """From a ``--markers`` string (or a dict), window s, max shift s, ``--fit-offset``."""
         weights = parse_markers(markers)
         if not window > 0:
             raise MastswayInputError(f"--window {window:g}: must be > 0 s")
         if not 0 <= max_shift < window:
             raise MastswayInputError(f"--max-shift {max_shift:g}: must be >= 0 and below the window")
-        return cls(tuple(weights.items()), float(window), float(max_shift))
+        return cls(tuple(weights.items()), float(window), float(max_shift), bool(fit_offset))
 
     @property
     def markers(self) -> list[str]:
@@ -107,11 +127,13 @@ class Criterion:
 
 @dataclass
 class CriterionValue:
-    """J (mm^2, eq. 7.1), weighted RMS residual (mm), the fitted shift (s)."""
+    """J (mm^2, eq. 7.1), weighted RMS residual (mm), the fitted shift (s) and,
+    with ``fit_offset``, the fitted reference offsets b_m (mm, per marker)."""
 
     J: float
     rms: float
     shift: float = 0.0
+    offsets: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -126,6 +148,11 @@ class Objective:
     @property
     def n_residuals(self) -> int:
         return len(self.time) * len(self.targets)
+
+    @property
+    def n_nuisance(self) -> int:
+        """Parameters profiled out of J: one reference offset per marker with ``fit_offset``."""
+        return len(self.targets) if self.criterion.fit_offset else 0
 
     @property
     def total_weight(self) -> float:
@@ -145,11 +172,25 @@ class Objective:
             out[m] = y[:len(tq)].copy() if same else interpolate.CubicSpline(t_sim, y)(tq)
         return out
 
-    def residuals(self, sim: SwayTrace, shift: float = 0.0) -> np.ndarray:
-        """sqrt(w_m) (yhat_m - y_m), all markers concatenated (mm); sum of squares = J."""
+    def errors(self, sim: SwayTrace, shift: float = 0.0) -> dict[str, np.ndarray]:
+        """e_m = yhat_m(t_i - shift) - y_m(t_i) per marker (mm), before any offset."""
         yhat = self.simulated(sim, shift)
-        return np.concatenate([np.sqrt(w) * (yhat[m] - self.targets[m])
-                               for m, w in self.criterion.weights])
+        return {m: yhat[m] - self.targets[m] for m in self.targets}
+
+    def offsets(self, sim: SwayTrace, shift: float = 0.0) -> dict[str, float]:
+        """The reference offsets b_m = mean_i (y_m - yhat_m) (mm) that minimise J;
+        empty without ``fit_offset``."""
+        if not self.criterion.fit_offset:
+            return {}
+        return {m: -float(np.mean(e)) for m, e in self.errors(sim, shift).items()}
+
+    def residuals(self, sim: SwayTrace, shift: float = 0.0) -> np.ndarray:
+        """sqrt(w_m) (yhat_m + b_m - y_m), all markers concatenated (mm), b_m the
+        fitted offsets (0 without ``fit_offset``); sum of squares = J."""
+        err = self.errors(sim, shift)
+        if self.criterion.fit_offset:
+            err = {m: e - np.mean(e) for m, e in err.items()}
+        return np.concatenate([np.sqrt(w) * err[m] for m, w in self.criterion.weights])
 
     def value(self, sim: SwayTrace, shift: float | None = None) -> CriterionValue:
         """J, RMS and shift for one simulated trace; the shift is fitted (bounded
@@ -162,4 +203,5 @@ class Objective:
             shift = float(res.x)
         shift = 0.0 if shift is None else float(shift)
         J = float(np.sum(self.residuals(sim, shift) ** 2))
-        return CriterionValue(J, float(np.sqrt(J / self.total_weight)), shift)
+        return CriterionValue(J, float(np.sqrt(J / self.total_weight)), shift,
+                              self.offsets(sim, shift))

@@ -25,9 +25,11 @@ def _pretty(name: str) -> str:
 
 
 def plot_fit(measurement: SwayTrace, simulated: SwayTrace, path, weights: dict[str, float],
-             window: float, shift: float = 0.0, title: str = "") -> None:
+             window: float, shift: float = 0.0, title: str = "",
+             offsets: dict[str, float] | None = None) -> None:
     """Measured against simulated deflection (mm) of every marker both have, the
-    window of the criterion shaded, the markers in J named with their weight."""
+    window of the criterion shaded, the markers in J named with their weight;
+    ``offsets``: fitted reference offsets b_m (mm), added to the simulation."""
     markers = [m for m in MODEL_MARKERS if m in measurement.deflection and m in simulated.deflection]
     fig, axes = plt.subplots(len(markers), 1, figsize=(10, 2.6 * len(markers) + 0.6),
                              sharex=True, squeeze=False, constrained_layout=True)
@@ -36,8 +38,9 @@ def plot_fit(measurement: SwayTrace, simulated: SwayTrace, path, weights: dict[s
         sel = measurement.time <= t_end
         ax.plot(measurement.time[sel], measurement.deflection[m][sel], color="0.15", lw=0.9,
                 label="measured")
-        ax.plot(simulated.time + shift, simulated.deflection[m], color="tab:red", lw=1.3,
-                label="simulated")
+        b = (offsets or {}).get(m, 0.0)
+        ax.plot(simulated.time + shift, simulated.deflection[m] + b, color="tab:red", lw=1.3,
+                label="simulated" + (f" {b:+.3f} mm" if b else ""))
         ax.axvspan(0, window, color="tab:blue", alpha=0.06, lw=0)
         used = f"in J, w = {weights[m]:g}" if m in weights else "not in J"
         ax.set_title(f"{LABELS.get(m, m)} ({used})", fontsize=10, loc="left")

@@ -4,7 +4,10 @@
   arg-min (the thesis' method, section 7.1);
 * :func:`refine` -- bounded least squares (:func:`scipy.optimize.least_squares`,
   trust-region reflective) in log-parameters from a start point (the best grid
-  point), with the Jacobian by finite differences computed as one parallel batch;
+  point), with the Jacobian by central finite differences computed as one
+  parallel batch (forward differences of a 1 % step bias the gradient enough to
+  stop the iteration short of the minimum in the flat valleys of weakly
+  determined parameters);
 * :func:`global_search` -- CMA-ES (:mod:`cma`) over the log-parameter box of a
   space, for spaces without a grid, followed by :func:`refine`;
 * :func:`identify` -- covariance, 95 % confidence intervals and correlations of
@@ -142,16 +145,20 @@ class Identifiability:
 
 def identify(jac: np.ndarray, residuals: np.ndarray, names: list[str], x: np.ndarray,
              ci_factor: float = 2.0, shift: bool = False, confidence: float = 0.95,
-             box: tuple[np.ndarray, np.ndarray] | None = None) -> Identifiability:
+             box: tuple[np.ndarray, np.ndarray] | None = None, nuisance: int = 0
+             ) -> Identifiability:
     """Covariance s^2 (J^T J)^-1 (via the SVD; directions of zero singular value get
-    an effectively infinite variance), s^2 = sum r^2 / (N - k); ``confidence``
+    an effectively infinite variance), s^2 = sum r^2 / (N - k - q), q = ``nuisance``:
+    parameters already profiled out of the residuals (the reference offsets of
+    the criterion; ``jac`` is then the projected Jacobian, so (J^T J)^-1 is their
+    marginal covariance with the offsets estimated jointly); ``confidence``
     intervals with Student's t; ``x``: log-parameters (then the shift, s) at the
     solution.  A parameter whose interval is wider than ``ci_factor`` either way
     is undetermined: the linearisation no longer describes it, and its interval
     is widened to cover at least the search ``box`` (lower, upper log-parameters),
     none of which the data can exclude."""
     n, k = jac.shape
-    dof = max(n - k, 1)
+    dof = max(n - k - nuisance, 1)
     s2 = float(residuals @ residuals) / dof
     _, sv, vt = np.linalg.svd(jac, full_matrices=False)
     floor = max(sv[0], 1e-300) * 1e-12 if sv.size else 1.0
@@ -256,11 +263,13 @@ class _Residuals:
 def refine(evaluator: BatchEvaluator, objective: Objective, start: dict[str, float],
            free: list[str], bounds: dict[str, tuple[float, float]], shift0: float = 0.0,
            jac_step: float = JAC_STEP, max_nfev: int = 100, ci_factor: float = 2.0,
-           confidence: float = 0.95) -> LocalResult:
+           confidence: float = 0.95, central: bool = True) -> LocalResult:
     """Bounded least squares (trust-region reflective) in log-parameters from
     ``start`` (8 parameters), within ``bounds`` (file units) of the ``free`` ones;
-    the time shift is fitted too when the criterion allows one.  The statistics
-    come from a central-difference Jacobian at the solution."""
+    the time shift is fitted too when the criterion allows one.  The iteration's
+    Jacobian is by central differences (2k simulations) unless ``central`` is
+    False (forward: k); the statistics come from a central-difference Jacobian
+    at the solution."""
     fit_shift = objective.criterion.max_shift > 0
     r = _Residuals(evaluator, objective, start, free, fit_shift, shift0, jac_step)
     lo, hi = _box(objective, free, bounds)
@@ -270,7 +279,8 @@ def refine(evaluator: BatchEvaluator, objective: Objective, start: dict[str, flo
     if not first.ok:
         raise MastswayInputError(f"the start point of the refinement fails: {first.message}")
     if x0.size:
-        sol = optimize.least_squares(r, x0, jac=lambda x: r.jacobian(x, lo, hi), bounds=(lo, hi),
+        sol = optimize.least_squares(r, x0, jac=lambda x: r.jacobian(x, lo, hi, central),
+                                     bounds=(lo, hi),
                                      method="trf", x_scale=1.0, ftol=1e-8, xtol=1e-6, gtol=1e-8,
                                      max_nfev=max_nfev)
         x, nfev, njev, status, message = sol.x, sol.nfev, sol.njev or 0, sol.status, sol.message
@@ -300,7 +310,8 @@ def _statistics(r: _Residuals, x, lo, hi, ci_factor, confidence) -> tuple[Identi
     if not names:
         return identify(np.zeros((1, 0)), np.zeros(1), [], x, ci_factor), at_bound
     jac = r.jacobian(x, lo, hi, central=True)
-    return identify(jac, r(x), names, x, ci_factor, r.fit_shift, confidence, (lo, hi)), at_bound
+    return identify(jac, r(x), names, x, ci_factor, r.fit_shift, confidence, (lo, hi),
+                    r.objective.n_nuisance), at_bound
 
 
 def statistics_at(evaluator: BatchEvaluator, objective: Objective, params: dict[str, float],
@@ -379,6 +390,8 @@ class FitResult:
 
     parameters: the 8 best parameters (file units); free: the fitted ones;
     criterion: J (mm^2, eq. 7.1); rms: weighted RMS residual (mm); shift (s);
+    offsets: the fitted reference offsets b_m (mm, per marker, added to the
+    simulation; empty unless ``fit_offset``, the criterion's option);
     evaluations: distinct candidates the fit used (computed here or read from the
     store), computed / cached / failed: of those; wall_time (s);
     identifiability: intervals, correlations, undetermined parameters (for
@@ -405,6 +418,8 @@ class FitResult:
     global_: GlobalResult | None = None
     failures: list[tuple[dict, str]] = field(default_factory=list)
     at_bound: list[str] = field(default_factory=list)
+    offsets: dict[str, float] = field(default_factory=dict)
+    fit_offset: bool = False
 
     @property
     def undetermined(self) -> list[str]:
@@ -416,6 +431,7 @@ class FitResult:
         out = {
             "method": self.method, "parameters": self.parameters, "free": self.free,
             "criterion": self.criterion, "rms": self.rms, "shift": self.shift,
+            "fit_offset": self.fit_offset, "offsets": self.offsets,
             "evaluations": self.evaluations, "computed": self.computed,
             "cached": self.cached, "failed": self.failed, "wall_time_s": self.wall_time,
             "confidence_intervals": {n: list(v) for n, v in idf.intervals.items()},
@@ -487,4 +503,5 @@ def fit(evaluator: BatchEvaluator, objective: Objective, space: ResolvedSpace,
     return FitResult(method, params, free, value.J, value.rms, value.shift,
                      evaluator.evaluations, evaluator.computed, evaluator.cached,
                      evaluator.failed, time.perf_counter() - t0, idf, ev.trace, grid, local,
-                     glob, failures, at_bound)
+                     glob, failures, at_bound, dict(value.offsets),
+                     objective.criterion.fit_offset)

@@ -1,0 +1,157 @@
+"""The shipped demo campaign, fitted for real: recovery, leave-one-out sway errors, scale-out.
+
+The demo's recordings are synthetic (examples/make_demo.py) with known
+generating parameters (examples/demo_campaign/truth.json).
+"""
+import dataclasses
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mastsway.campaign.maps import build_map, fixed_values, load_map
+from mastsway.campaign.runner import points_of, run_campaign
+from mastsway.campaign.spec import load_campaign
+from mastsway.campaign.tasks import simulate_sway
+from mastsway.identification.campaign import fit_configuration
+from mastsway.identification.measurement import load_measurement
+
+from test_campaign_distributed import DASK, free_port, start, wait_port
+
+DEMO = Path(__file__).resolve().parents[1] / "examples" / "demo_campaign"
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """The demo campaign fitted in this process; (campaign, results folder, rows, truth)."""
+    folder = tmp_path_factory.mktemp("demo") / "demo_campaign"
+    shutil.copytree(DEMO, folder)
+    campaign = load_campaign(folder / "campaign.toml")
+    rows = run_campaign(campaign, folder / "results", fit_configuration, "serial")
+    return campaign, folder / "results", rows, json.loads((folder / "truth.json").read_text())
+
+
+def test_demo_recovers_the_generating_parameters_within_the_intervals(demo):
+    """Every configuration's truth lies inside its confidence intervals, read as a statement about
+    the whole campaign: 36 intervals at 95 % each would all hold only with probability 0.95**36
+    = 16 % even if exact, so the campaign-wide claim uses simultaneous (Bonferroni) intervals,
+    95 % for all 36 together (each the reported 95 % log-interval widened by z(1-0.025/36)/z(0.975));
+    the per-interval coverage must also be plausible for 95 % intervals (at most 6 misses of 36,
+    the binomial 99.5th percentile)."""
+    from scipy.stats import binom, norm
+
+    campaign, _, rows, truth = demo
+    assert len(rows) == 9 and all(set(r.intervals) == set(campaign.maps.parameters) for r in rows)
+    n = sum(len(r.intervals) for r in rows)
+    widen = norm.ppf(1 - 0.025 / n) / norm.ppf(0.975)
+    outside, simultaneous_misses = 0, []
+    for r in rows:
+        for name, (lo, hi) in r.intervals.items():
+            true = truth[r.key]["parameters"][name]
+            outside += not lo <= true <= hi
+            centre, half = np.sqrt(lo * hi), 0.5 * np.log(hi / lo) * widen
+            if not centre * np.exp(-half) <= true <= centre * np.exp(half):
+                simultaneous_misses.append(f"{r.key} {name}: truth {true:.3g}, fit {centre:.3g}")
+    assert not simultaneous_misses, "; ".join(simultaneous_misses)
+    assert outside <= binom.ppf(0.995, n, 0.05)
+
+
+def test_demo_fits_reach_the_noise_level_and_are_stored(demo):
+    campaign, out, rows, truth = demo
+    assert [r.key for r in rows] == list(truth)
+    good = [r for r in rows if r.rms < 0.15]        # recordings carry 0.1 mm noise
+    assert len(good) >= 8
+    for r in good:
+        assert abs(r.parameters["kappa1"] / truth[r.key]["parameters"]["kappa1"] - 1) < 0.01
+        fit = json.loads((out / "fits" / f"{r.key}.json").read_text())
+        assert set(fit["traces"]["measured"]) == set(fit["traces"]["simulated"]) == \
+            {"time", "mast_frame", "middle_guide", "inner_guide"}
+        f_meas, _, a_meas = fit["characteristics"]["measured"]["mast_frame"]
+        f_sim, _, a_sim = fit["characteristics"]["simulated"]["mast_frame"]
+        assert f_sim == pytest.approx(f_meas, rel=0.01) and a_sim == pytest.approx(a_meas, rel=0.05)
+
+
+def test_report_states_the_leave_one_out_sway_error_and_it_is_right(demo, tmp_path):
+    from click.testing import CliRunner
+
+    from mastsway.cli import main
+
+    campaign, out, rows, _ = demo
+    res = CliRunner().invoke(main, ["report", str(out), "--out", str(tmp_path / "r.html")])
+    assert res.exit_code == 0, res.output
+    page = (tmp_path / "r.html").read_text()
+    left = next(r for r in rows if (r.height, r.load) == (9500.0, 500.0))
+    stated = re.search(r"interpolation map without h = 9.5 m, m = 500 kg: RMS sway error ([0-9.]+) mm "
+                       r"\(mast_frame, 0-6 s\)", page)
+    assert stated, "the report does not state the leave-one-out sway error"
+    # recompute independently: the map without (9.5 m, 500 kg), its sway, against the recording
+    others = [p for p in points_of(rows) if (p.height, p.load) != (left.height, left.load)]
+    pmap = build_map(others, "interpolation", campaign.maps.parameters, campaign.maps.degree,
+                     fixed_values(others, campaign.maps.parameters))
+    conf = next(c for c in campaign.configurations if c.key == left.key)
+    meas = load_measurement(conf.measurement, conf.markers)
+    sim = simulate_sway(left.height, left.load, pmap.predict(left.height, left.load), 6.5, campaign.sets,
+                        None, campaign.base_parameters)
+    sel = meas.time <= 6.0 + 1e-9
+    err = np.interp(meas.time[sel], sim["time"], sim["mast_frame"]) - meas.deflection["mast_frame"][sel]
+    assert float(stated.group(1)) == pytest.approx(float(np.sqrt(np.mean(err ** 2))), abs=1e-3)
+    # and the map built without it is worse there than the fit itself
+    assert float(stated.group(1)) > left.rms
+    assert load_map(out / "maps" / "interpolation.json").outside(left.height, left.load) is None
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(DASK is None, reason="the `dask` command (package distributed) is not installed")
+def test_real_campaign_on_dask_processes_survives_a_killed_worker(demo, tmp_path):
+    """The demo campaign on a `dask scheduler` + two `dask worker` processes; a worker that holds
+    fits is SIGKILLed when the first fit arrives; every fit comes back once, bit for bit as in-process."""
+    from distributed import Client
+
+    _, _, serial_rows, _ = demo
+    shutil.copytree(DEMO, tmp_path / "demo")
+    campaign = load_campaign(tmp_path / "demo" / "campaign.toml")
+    # four configurations keep the test short; the kill and the bookkeeping are the same as for nine
+    campaign = dataclasses.replace(campaign, configurations=campaign.configurations[:4])
+    port, wports = free_port(), (free_port(), free_port())
+    procs = [start("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")]
+    arrived, killed = [], []
+    try:
+        wait_port(port)
+        address = f"tcp://127.0.0.1:{port}"
+        workers = {f"tcp://127.0.0.1:{p}": start("worker", address, "--no-nanny", "--nthreads", "1", "--host",
+                                                 "127.0.0.1", "--worker-port", str(p), "--no-dashboard")
+                   for p in wports}
+        procs += workers.values()
+        with Client(address, timeout=30) as watcher:
+            watcher.wait_for_workers(2, timeout=60)
+
+            def on_row(row):
+                arrived.append(row.key)
+                if not killed:
+                    busy = sorted(w for w, keys in watcher.processing().items() if keys)
+                    if busy:
+                        killed.append(busy[0])
+                        os.kill(workers[busy[0]].pid, signal.SIGKILL)
+
+            rows = run_campaign(campaign, tmp_path / "out", fit_configuration, address, on_row=on_row)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.kill(p.pid, signal.SIGKILL)
+    assert killed, "no worker was busy when the first fit arrived"
+    assert sorted(arrived) == sorted(c.key for c in campaign.configurations)   # every fit, none twice
+    reference = {r.key: r for r in serial_rows}
+    for r in rows:
+        assert r.parameters == reference[r.key].parameters and r.criterion == reference[r.key].criterion
+        assert r.intervals == reference[r.key].intervals
