@@ -20,6 +20,9 @@ from mastsway.errors import MastswayInputError
 _common = [
     click.option("--workers", type=int, default=2, show_default=True,
                  help="Worker processes (1: in this process)."),
+    click.option("--scheduler", default=None, metavar="ADDRESS",
+                 help="Run the simulations on Dask distributed: 'local' (a local cluster) or "
+                      "tcp://HOST:PORT (an existing cluster); default: --workers processes here."),
     click.option("--store", type=click.Path(dir_okay=False), default=None,
                  help="SQLite store of evaluations (default OUT/evaluations.sqlite)."),
     click.option("--no-progress", is_flag=True, help="No progress bar."),
@@ -178,7 +181,7 @@ def default_fit_offset(fit_offset: bool | None, sway_csv: bool) -> bool:
 @common_options
 def fit(measurement, height, load, model_file, sets, params, marker_map, axis, release_time,
         sway_csv, space, method, markers, window, max_shift, fit_offset, max_candidates, yes, max_evals,
-        ci_factor, confidence, seed, jac_step, workers, store, no_progress, out):
+        ci_factor, confidence, seed, jac_step, workers, scheduler, store, no_progress, out):
     """Fit stiffness and damping to a measured sway test (thesis chapter 7, eq. 7.1)."""
     from mastsway.identification.batch import BatchEvaluator
     from mastsway.identification.criterion import Criterion
@@ -217,7 +220,7 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
         click.echo(f"space {resolved.source}: free {', '.join(resolved.free)} in "
                    + ", ".join(f"{k} {lo:.3g}..{hi:.3g}" for k, (lo, hi) in resolved.bounds().items())
                    + f"; method {method} ({budget}least squares)", err=True)
-    with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress) as ev:
+    with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress, scheduler=scheduler) as ev:
         before = st.count(config.fingerprint)
         result = run_fit(ev, objective, resolved, method, jac_step=jac_step, max_evals=max_evals,
                          ci_factor=ci_factor, confidence=confidence, seed=seed,
@@ -276,7 +279,7 @@ def _print_fit(result, outdir: Path) -> None:
 @click.option("--duration", type=float, default=None,
               help="Seconds after release (default: the script's).")
 @common_options
-def sweep(height, load, model_file, sets, params, parameters, values, duration, workers, store,
+def sweep(height, load, model_file, sets, params, parameters, values, duration, workers, scheduler, store,
           no_progress, out):
     """One-at-a-time parameter analysis (thesis chapter 6, Table 6.3, Appendix B)."""
     from mastsway.identification.analysis import one_at_a_time, table_6_3
@@ -297,7 +300,7 @@ def sweep(height, load, model_file, sets, params, parameters, values, duration, 
     n_sims = 1 + sum(sum(v != base.as_dict()[n] for v in vs) for n, vs in chosen.items())
     around = ", ".join(f"{k}={v:.3g}" for k, v in base.as_dict().items())
     click.echo(f"sweeping {', '.join(chosen)} around {around}: {n_sims} simulations", err=True)
-    with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress) as ev:
+    with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress, scheduler=scheduler) as ev:
         analysis = one_at_a_time(ev, base.as_dict(), chosen)
         counts = (ev.evaluations, ev.computed, ev.cached, ev.failed)
     for s in analysis.sweeps:
@@ -365,7 +368,7 @@ def _print_sweep(analysis, counts, outdir: Path) -> None:
 @common_options
 def sensitivity(height, load, model_file, sets, params, parameters, ranges, output, method,
                 samples, threshold, seed, duration, measurement, marker_map, release_time,
-                sway_csv, markers, workers, store, no_progress, out):
+                sway_csv, markers, workers, scheduler, store, no_progress, out):
     """Global sensitivity (Morris or Sobol, SALib): which parameters an output cannot see."""
     from mastsway.identification.analysis import (output_function, parse_output, sample_count,
                                                   sensitivity as run, table_6_3)
@@ -394,7 +397,7 @@ def sensitivity(height, load, model_file, sets, params, parameters, ranges, outp
     parse_output(output, objective is not None)
     n = sample_count(method, len(bounds), samples)
     click.echo(f"{method} sensitivity of {output} over {', '.join(bounds)}: {n} simulations", err=True)
-    with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress) as ev:
+    with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress, scheduler=scheduler) as ev:
         ref = ev.evaluate([base.as_dict()])[0]
         if not ref.ok:
             raise MastswayInputError(f"the base parameter set fails: {ref.message}")
