@@ -15,6 +15,7 @@ from pathlib import Path
 import click
 
 from mastsway.cli.options import with_mast_options
+from mastsway.jsonsafe import json_safe
 from mastsway.errors import MastswayInputError
 
 _common = [
@@ -75,17 +76,9 @@ def _sway_duration(model) -> float:
 
 
 def _write_json(path: Path, data: dict) -> None:
-    path.write_text(json.dumps(_finite(data), indent=2) + "\n")
+    path.write_text(json.dumps(json_safe(data), indent=2) + "\n")
 
 
-def _finite(obj):
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    return obj
 
 
 def _values_option(items: tuple[str, ...]) -> dict[str, list[float]]:

@@ -129,9 +129,9 @@ def characterize(file: str, marker_map: str | None, axis: str, release_time: flo
 
         plot_characteristics(trace, results, plot, extraction, title=file)
     if as_json:
-        from mastsway.measurements.characteristics import _json_safe
+        from mastsway.jsonsafe import json_safe
 
-        _json_dump(_json_safe(summary))
+        _json_dump(json_safe(summary))
         return
     click.echo(f"{file}: release at {rel:.3f} s"
                + (f" (frame {summary['release_frame']})" if summary["release_frame"] else "")

@@ -28,6 +28,7 @@ from typing import Iterable
 import numpy as np
 from scipy import optimize, stats
 
+from mastsway.jsonsafe import json_safe
 from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import BatchEvaluator, Evaluation
 from mastsway.identification.criterion import CriterionValue, Objective
@@ -453,17 +454,9 @@ class FitResult:
             out["global"] = {"nfev": self.global_.nfev, "iterations": self.global_.iterations,
                              "best": self.global_.parameters, "criterion": self.global_.value.J,
                              "message": self.global_.message}
-        return _finite(out)
+        return json_safe(out)
 
 
-def _finite(obj):
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
 
 
 def fit(evaluator: BatchEvaluator, objective: Objective, space: ResolvedSpace,

@@ -24,6 +24,8 @@ import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+
+from mastsway.jsonsafe import json_safe
 from scipy import optimize, signal, stats
 
 from mastsway.trace import SwayTrace
@@ -369,19 +371,9 @@ class SwayCharacteristics:
         out["fit"] = {k: v for k, v in asdict(self.fit).items()}
         out["peaks"] = {"time": self.logdec.peak_times.tolist(),
                         "value": self.logdec.peak_values.tolist()}
-        return _json_safe(out)
+        return json_safe(out)
 
 
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        return None if not math.isfinite(obj) else float(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
 
 
 def characterize_marker(t: np.ndarray, x: np.ndarray, deflection: float | None = None,
