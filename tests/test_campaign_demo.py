@@ -9,7 +9,6 @@ import os
 import re
 import shutil
 import signal
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,7 @@ from mastsway.campaign.tasks import simulate_sway
 from mastsway.identification.campaign import fit_configuration
 from mastsway.identification.measurement import load_measurement
 
-from test_campaign_distributed import DASK, free_port, start, wait_port
+from dask_cluster import DASK, dask_processes
 
 DEMO = Path(__file__).resolve().parents[1] / "examples" / "demo_campaign"
 
@@ -118,37 +117,19 @@ def test_real_campaign_on_dask_processes_survives_a_killed_worker(demo, tmp_path
     campaign = load_campaign(tmp_path / "demo" / "campaign.toml")
     # four configurations keep the test short; the kill and the bookkeeping are the same as for nine
     campaign = dataclasses.replace(campaign, configurations=campaign.configurations[:4])
-    port, wports = free_port(), (free_port(), free_port())
-    procs = [start("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")]
     arrived, killed = [], []
-    try:
-        wait_port(port)
-        address = f"tcp://127.0.0.1:{port}"
-        workers = {f"tcp://127.0.0.1:{p}": start("worker", address, "--no-nanny", "--nthreads", "1", "--host",
-                                                 "127.0.0.1", "--worker-port", str(p), "--no-dashboard")
-                   for p in wports}
-        procs += workers.values()
-        with Client(address, timeout=30) as watcher:
-            watcher.wait_for_workers(2, timeout=60)
+    with dask_processes(2) as (address, workers), Client(address, timeout=30) as watcher:
+        watcher.wait_for_workers(2, timeout=60)
 
-            def on_row(row):
-                arrived.append(row.key)
-                if not killed:
-                    busy = sorted(w for w, keys in watcher.processing().items() if keys)
-                    if busy:
-                        killed.append(busy[0])
-                        os.kill(workers[busy[0]].pid, signal.SIGKILL)
+        def on_row(row):
+            arrived.append(row.key)
+            if not killed:
+                busy = sorted(w for w, keys in watcher.processing().items() if keys)
+                if busy:
+                    killed.append(busy[0])
+                    os.kill(workers[busy[0]].pid, signal.SIGKILL)
 
-            rows = run_campaign(campaign, tmp_path / "out", fit_configuration, address, on_row=on_row)
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                os.kill(p.pid, signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.kill(p.pid, signal.SIGKILL)
+        rows = run_campaign(campaign, tmp_path / "out", fit_configuration, address, on_row=on_row)
     assert killed, "no worker was busy when the first fit arrived"
     assert sorted(arrived) == sorted(c.key for c in campaign.configurations)   # every fit, none twice
     reference = {r.key: r for r in serial_rows}

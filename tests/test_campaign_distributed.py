@@ -2,13 +2,8 @@
 import collections
 import math
 import os
-import shutil
 import signal
-import socket
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,30 +11,7 @@ import pytest
 from mastsway.campaign.distributed import run_tasks
 from mastsway.campaign.tasks import simulate_sway
 from mastsway.errors import MastswayInputError
-
-DASK = shutil.which("dask", path=str(Path(sys.executable).parent)) or shutil.which("dask")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_port(port: int, timeout: float = 30.0) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.2)
-    raise TimeoutError(f"nothing listens on 127.0.0.1:{port}")
-
-
-def start(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([DASK, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-
+from dask_cluster import DASK, dask_processes, free_port
 
 TASKS = {f"k{i}": (11000.0, 1000.0, {"kappa1": 3.5e9 + 1e8 * i, "c3": 1e9}, 2.5, ("solver.rtol=1e-4",),
                    None, "table-7.2") for i in range(8)}
@@ -49,15 +21,7 @@ TASKS = {f"k{i}": (11000.0, 1000.0, {"kappa1": 3.5e9 + 1e8 * i, "c3": 1e9}, 2.5,
 def test_killed_worker_campaign_finishes_with_every_result_once():
     from distributed import Client
 
-    port, ports = free_port(), (free_port(), free_port())
-    procs = [start("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")]
-    try:
-        wait_port(port)
-        address = f"tcp://127.0.0.1:{port}"
-        workers = {f"tcp://127.0.0.1:{p}": start("worker", address, "--no-nanny", "--nthreads", "1", "--host",
-                                                 "127.0.0.1", "--worker-port", str(p), "--no-dashboard")
-                   for p in ports}
-        procs += workers.values()
+    with dask_processes(2) as (address, workers):
         watcher = Client(address, timeout=30)
         watcher.wait_for_workers(2, timeout=60)
         calls, killed = collections.Counter(), {}
@@ -77,15 +41,6 @@ def test_killed_worker_campaign_finishes_with_every_result_once():
         lost = [k for keys in killed.values() for k in keys]
         assert lost and all(k.startswith("mastsway-") for k in lost)
         assert len(watcher_workers_left(address)) == 1
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                os.kill(p.pid, signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.kill(p.pid, signal.SIGKILL)
     assert set(results) == set(TASKS) and set(calls.values()) == {1}
     serial = run_tasks(simulate_sway, {k: TASKS[k] for k in ("k0", "k5")}, "serial")
     for k, ref in serial.items():

@@ -1,7 +1,6 @@
 """A grid on real `dask scheduler` / `dask worker` processes, one worker killed mid-run."""
 import os
 import signal
-import subprocess
 
 import numpy as np
 import pytest
@@ -9,7 +8,7 @@ import pytest
 from mastsway.identification.batch import BatchEvaluator, SimConfig
 from mastsway.identification.store import EvaluationStore
 from mastsway.model.loader import PARAMETER_NAMES
-from test_campaign_distributed import DASK, free_port, start, wait_port
+from dask_cluster import DASK, dask_processes
 
 CONFIG = SimConfig(11000.0, 1000.0, 2.0)
 BASE = dict(zip(PARAMETER_NAMES, (4e9, 1.8e9, 2e9, 5e8, 1.0, 1.0, 1e9, 1.0)))
@@ -39,15 +38,7 @@ class KillOnFirstResult:
 
 @pytest.mark.skipif(DASK is None, reason="the `dask` command (package distributed) is not installed")
 def test_grid_on_dask_survives_a_killed_worker(tmp_path):
-    port, ports = free_port(), (free_port(), free_port())
-    procs = [start("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")]
-    try:
-        wait_port(port)
-        address = f"tcp://127.0.0.1:{port}"
-        workers = {f"tcp://127.0.0.1:{p}": start("worker", address, "--no-nanny", "--nthreads", "1", "--host",
-                                                 "127.0.0.1", "--worker-port", str(p), "--no-dashboard")
-                   for p in ports}
-        procs += workers.values()
+    with dask_processes(2) as (address, workers):
         killer = KillOnFirstResult(address, workers)
         killer.watcher.wait_for_workers(2, timeout=60)
         with EvaluationStore(tmp_path / "grid.sqlite") as store, \
@@ -57,15 +48,6 @@ def test_grid_on_dask_survives_a_killed_worker(tmp_path):
             assert evaluator.computed == len(CANDIDATES)      # ... and computed once
         killer.close()
         assert killer.victim is not None, "no worker was busy when the first result arrived"
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                os.kill(p.pid, signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.kill(p.pid, signal.SIGKILL)
     assert all(ev.ok for ev in on_dask)
     with BatchEvaluator(CONFIG, None, workers=1) as local:
         here = local.evaluate([CANDIDATES[0], CANDIDATES[-1]])
