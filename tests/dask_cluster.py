@@ -1,4 +1,6 @@
 """Real Dask processes on loopback for the scale-out tests: one `dask scheduler`, n `dask worker`s."""
+import functools
+import inspect
 import os
 import shutil
 import signal
@@ -9,6 +11,8 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[1]
+CHILD = "MASTSWAY_ISOLATED_TEST"
 DASK = shutil.which("dask", path=str(Path(sys.executable).parent)) or shutil.which("dask")
 
 
@@ -55,3 +59,28 @@ def dask_processes(n_workers: int = 2):
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 os.kill(p.pid, signal.SIGKILL)
+
+
+def isolated(test):
+    """Run a Dask test alone in a fresh interpreter (pytest on just that test).
+
+    distributed keeps per-process event-loop state: after one test's clusters
+    and clients are gone, the next one's in the same process can fail with
+    "bound to a different event loop".  Fixtures the test asks for are set up
+    in the child; the parent only starts it and reports its outcome.
+    """
+    @functools.wraps(test)
+    def wrapper(*args, **kwargs):
+        if os.environ.get(CHILD) == test.__name__:
+            return test(*args, **kwargs)
+        node = f"{inspect.getsourcefile(test)}::{test.__name__}"
+        proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:xdist", "-p", "no:cacheprovider",
+                               "-x", node], env={**os.environ, CHILD: test.__name__}, cwd=ROOT,
+                              capture_output=True, text=True, timeout=1500)
+        if proc.returncode != 0:
+            import pytest
+
+            pytest.fail(f"{node} failed in its own process:\n{proc.stdout[-6000:]}\n{proc.stderr[-2000:]}")
+    if os.environ.get(CHILD) != test.__name__:
+        wrapper.__signature__ = inspect.Signature()     # the parent needs no fixtures
+    return wrapper

@@ -21,7 +21,7 @@ from mastsway.campaign.tasks import simulate_sway
 from mastsway.identification.campaign import fit_configuration
 from mastsway.identification.measurement import load_measurement
 
-from dask_cluster import DASK, dask_processes
+from dask_cluster import DASK, dask_processes, isolated
 
 DEMO = Path(__file__).resolve().parents[1] / "examples" / "demo_campaign"
 
@@ -105,6 +105,7 @@ def test_report_states_the_leave_one_out_sway_error_and_it_is_right(demo, tmp_pa
     assert load_map(out / "maps" / "interpolation.json").outside(left.height, left.load) is None
 
 
+@isolated  # its own interpreter: distributed's event-loop state is per process
 @pytest.mark.slow
 @pytest.mark.skipif(DASK is None, reason="the `dask` command (package distributed) is not installed")
 def test_real_campaign_on_dask_processes_survives_a_killed_worker(demo, tmp_path):

@@ -11,12 +11,13 @@ import pytest
 from mastsway.campaign.distributed import run_tasks
 from mastsway.campaign.tasks import simulate_sway
 from mastsway.errors import MastswayInputError
-from dask_cluster import DASK, dask_processes, free_port
+from dask_cluster import DASK, dask_processes, free_port, isolated
 
 TASKS = {f"k{i}": (11000.0, 1000.0, {"kappa1": 3.5e9 + 1e8 * i, "c3": 1e9}, 2.5, ("solver.rtol=1e-4",),
                    None, "table-7.2") for i in range(8)}
 
 
+@isolated  # its own interpreter: distributed's event-loop state is per process
 @pytest.mark.skipif(DASK is None, reason="the `dask` command (package distributed) is not installed")
 def test_killed_worker_campaign_finishes_with_every_result_once():
     from distributed import Client
@@ -55,16 +56,14 @@ def watcher_workers_left(address: str) -> list[str]:
 
     with Client(address, timeout=10) as c:
         return list(c.scheduler_info()["workers"])
-
-
+@isolated  # its own interpreter: distributed's event-loop state is per process
 def test_local_cluster_and_serial_agree():
     tasks = {f"t{i}": (2.0, 0.5 + i) for i in range(4)}
     seen = []
     local = run_tasks(math.pow, tasks, on_result=lambda k, v: seen.append(k))
     assert local == run_tasks(math.pow, tasks, "serial") == {k: math.pow(*a) for k, a in tasks.items()}
     assert sorted(seen) == sorted(tasks)
-
-
+@isolated  # its own interpreter: distributed's event-loop state is per process
 def test_scheduler_that_does_not_answer():
     address = f"tcp://127.0.0.1:{free_port()}"
     start_t = time.monotonic()

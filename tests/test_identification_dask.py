@@ -8,7 +8,7 @@ import pytest
 from mastsway.identification.batch import BatchEvaluator, SimConfig
 from mastsway.identification.store import EvaluationStore
 from mastsway.model.loader import PARAMETER_NAMES
-from dask_cluster import DASK, dask_processes
+from dask_cluster import DASK, dask_processes, isolated
 
 CONFIG = SimConfig(11000.0, 1000.0, 2.0)
 BASE = dict(zip(PARAMETER_NAMES, (4e9, 1.8e9, 2e9, 5e8, 1.0, 1.0, 1e9, 1.0)))
@@ -36,6 +36,7 @@ class KillOnFirstResult:
         self.watcher.close()
 
 
+@isolated  # its own interpreter: distributed's event-loop state is per process
 @pytest.mark.skipif(DASK is None, reason="the `dask` command (package distributed) is not installed")
 def test_grid_on_dask_survives_a_killed_worker(tmp_path):
     with dask_processes(2) as (address, workers):

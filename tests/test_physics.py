@@ -274,3 +274,23 @@ def test_fast_sway_test_equals_full_script(mast_11m):
     fast = SwayTest(system, rtol=system.solver["rtol"]).run(parameters)
     for m in full.markers:
         assert np.max(np.abs(full.deflection[m] - fast.deflection[m])) < 1e-4 * np.abs(full.deflection[m]).max()
+
+
+def test_fit_tolerance_calibration_meets_its_accuracy_per_configuration():
+    """The light 11 m mast needs a tighter tolerance than the loaded one; both then meet the
+    accuracy against an rtol 1e-8 reference."""
+    from mastsway.model.parameters import Parameters
+
+    light = {"kappa1": 6.2e9, "kappa2": 1.6e9, "kappa3": 6.4e8, "c3": 1.8e10}
+    tolerances = []
+    for load, values in ((0.0, light), (1000.0, {})):
+        system, base = mast(load=load, params="table-6.1" if load == 0 else "table-7.2")
+        parameters = Parameters.from_dict(values, base)
+        test = SwayTest(system)
+        rtol = test.calibrate(parameters, 0.02, 6.0)
+        reference = SwayTest(system, rtol=1e-8).run(parameters, 6.0)
+        trace = test.run(parameters, 6.0)
+        error = max(np.abs(trace.deflection[m] - reference.deflection[m]).max() for m in trace.markers)
+        assert error < 0.03, (load, rtol, error)
+        tolerances.append(rtol)
+    assert tolerances[0] < tolerances[1] == system.solver["fit_rtol"]

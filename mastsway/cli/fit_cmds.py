@@ -176,7 +176,7 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
         sway_csv, space, method, markers, window, max_shift, fit_offset, max_candidates, yes, max_evals,
         ci_factor, confidence, seed, jac_step, workers, scheduler, store, no_progress, out):
     """Fit stiffness and damping to a measured sway test (thesis chapter 7, eq. 7.1)."""
-    from mastsway.identification.batch import BatchEvaluator
+    from mastsway.identification.batch import BatchEvaluator, calibrated
     from mastsway.identification.criterion import Criterion
     from mastsway.identification.measurement import load_measurement
     from mastsway.identification.search import fit as run_fit
@@ -213,6 +213,7 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
         click.echo(f"space {resolved.source}: free {', '.join(resolved.free)} in "
                    + ", ".join(f"{k} {lo:.3g}..{hi:.3g}" for k, (lo, hi) in resolved.bounds().items())
                    + f"; method {method} ({budget}least squares)", err=True)
+    config = calibrated(config, resolved.centre())
     with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress, scheduler=scheduler) as ev:
         before = st.count(config.fingerprint)
         result = run_fit(ev, objective, resolved, method, jac_step=jac_step, max_evals=max_evals,
@@ -276,7 +277,7 @@ def sweep(height, load, model_file, sets, params, parameters, values, duration, 
           no_progress, out):
     """One-at-a-time parameter analysis (thesis chapter 6, Table 6.3, Appendix B)."""
     from mastsway.identification.analysis import one_at_a_time, table_6_3
-    from mastsway.identification.batch import BatchEvaluator
+    from mastsway.identification.batch import BatchEvaluator, calibrated
     from mastsway.identification.plots import plot_sweep
     from mastsway.model.loader import load_model
 
@@ -293,6 +294,7 @@ def sweep(height, load, model_file, sets, params, parameters, values, duration, 
     n_sims = 1 + sum(sum(v != base.as_dict()[n] for v in vs) for n, vs in chosen.items())
     around = ", ".join(f"{k}={v:.3g}" for k, v in base.as_dict().items())
     click.echo(f"sweeping {', '.join(chosen)} around {around}: {n_sims} simulations", err=True)
+    config = calibrated(config, base)
     with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress, scheduler=scheduler) as ev:
         analysis = one_at_a_time(ev, base.as_dict(), chosen)
         counts = (ev.evaluations, ev.computed, ev.cached, ev.failed)
@@ -365,7 +367,7 @@ def sensitivity(height, load, model_file, sets, params, parameters, ranges, outp
     """Global sensitivity (Morris or Sobol, SALib): which parameters an output cannot see."""
     from mastsway.identification.analysis import (output_function, parse_output, sample_count,
                                                   sensitivity as run, table_6_3)
-    from mastsway.identification.batch import BatchEvaluator
+    from mastsway.identification.batch import BatchEvaluator, calibrated
     from mastsway.identification.criterion import Criterion
     from mastsway.identification.measurement import load_measurement
     from mastsway.identification.plots import plot_sensitivity
@@ -390,6 +392,7 @@ def sensitivity(height, load, model_file, sets, params, parameters, ranges, outp
     parse_output(output, objective is not None)
     n = sample_count(method, len(bounds), samples)
     click.echo(f"{method} sensitivity of {output} over {', '.join(bounds)}: {n} simulations", err=True)
+    config = calibrated(config, base)
     with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress, scheduler=scheduler) as ev:
         ref = ev.evaluate([base.as_dict()])[0]
         if not ref.ok:

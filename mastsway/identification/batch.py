@@ -119,6 +119,22 @@ def to_parameters(values: Mapping[str, float] | Parameters) -> Parameters:
                       tuple(float(values[f"c{i}"]) for i in range(1, 5)))
 
 
+def calibrated(config: SimConfig, parameters: Mapping[str, float] | Parameters) -> SimConfig:
+    """``config`` with ``[solver].fit_rtol`` set to the loosest tolerance (from the model's
+    ``fit_rtol`` down) whose sway at ``parameters`` is within ``[solver].fit_accuracy`` mm of a
+    ten times tighter run (:meth:`SwayTest.calibrate`).  Run once, in the process that starts
+    a search: the workers then all integrate at the same, written-down tolerance."""
+    from mastsway.model.system import build_system
+    from mastsway.simulation.sway_test import SwayTest
+
+    model = config.model()
+    test = SwayTest(build_system(model, config.height, config.load))
+    rtol = test.calibrate(to_parameters(parameters), model.data["solver"]["fit_accuracy"],
+                          config.duration)
+    return SimConfig(config.height, config.load, config.duration, config.model_file,
+                     (*config.sets, f"solver.fit_rtol={rtol!r}"))
+
+
 def candidate_key(fingerprint: str, parameters: Mapping[str, float]) -> str:
     """Store key: hash of the configuration fingerprint and the exact 8 floats."""
     text = fingerprint + "|" + ";".join(f"{n}={float(parameters[n])!r}" for n in PARAMETER_NAMES)

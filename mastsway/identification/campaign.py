@@ -64,7 +64,7 @@ def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> d
     fitted parameters."""
     from mastsway.campaign.spec import load_campaign
     from mastsway.campaign.tasks import simulate_sway
-    from mastsway.identification.batch import BatchEvaluator, SimConfig
+    from mastsway.identification.batch import BatchEvaluator, SimConfig, calibrated
     from mastsway.identification.criterion import Criterion
     from mastsway.identification.measurement import load_measurement
     from mastsway.identification.search import fit
@@ -87,6 +87,7 @@ def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> d
     spec = campaign.fit.space
     space = "table-7.1" if spec.lower() in THESIS_SPACES else campaign.folder / spec
     resolved = load_space(space, model, conf.height, conf.load).resolve(base)
+    config = calibrated(config, resolved.centre())
     with EvaluationStore(store_path(campaign.path, key, out)) as store, \
             BatchEvaluator(config, store, workers=1) as evaluator:
         result = fit(evaluator, objective, resolved, campaign.fit.method)

@@ -247,6 +247,11 @@ class ResolvedSpace:
         return {n: (min(s.values[n].lower for s in self.subspaces),
                     max(s.values[n].upper for s in self.subspaces)) for n in self.free}
 
+    def centre(self) -> dict[str, float]:
+        """All 8 parameters: the fixed ones, and the geometric middle of each free one's envelope."""
+        return {**self.start, **{n: math.sqrt(lo * hi) if lo > 0 else 0.5 * (lo + hi)
+                                 for n, (lo, hi) in self.bounds().items()}}
+
     def describe(self) -> dict:
         """JSON-ready summary: the values of every subspace as written."""
         return {"source": self.source, "free": self.free,

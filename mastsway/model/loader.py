@@ -197,7 +197,7 @@ def validate(model: MastModel) -> None:
     _check_pull(c)
     _check_markers(c)
     _check_parameters(c, model)
-    for key in ("rtol", "fit_rtol", "atol_angle", "atol_slide", "atol_rate", "max_step", "static_tol"):
+    for key in ("rtol", "fit_rtol", "fit_accuracy", "atol_angle", "atol_slide", "atol_rate", "max_step", "static_tol"):
         c.number(f"solver.{key}", 0.0, strict=True)
     from mastsway.simulation.script import parse_script  # local: script imports model names
 

@@ -79,6 +79,30 @@ class SwayTest:
         pulled = sim.static(self.t_release, pre, sw)
         return pre, pulled
 
+    def calibrate(self, parameters: Parameters, accuracy_mm: float, duration: float | None = None,
+                  rtol_min: float = 1e-7) -> float:
+        """Loosest tolerance whose sway is within ``accuracy_mm`` (mm) of a 10x tighter run.
+
+        Starts at the current ``rtol`` and tightens by sqrt(10) until the
+        marker traces of ``parameters`` (file units) move by no more than
+        ``accuracy_mm`` when the tolerance is cut tenfold.  The integration
+        error depends on the configuration: a light mast's faster modes and
+        its joints crossing their clearance every swing need tighter
+        tolerances than a loaded one.  Sets and returns ``self.rtol``.
+        """
+        def deviation(rtol: float) -> float:
+            self.rtol = rtol / 10
+            fine = self.run(parameters, duration)
+            self.rtol = rtol
+            coarse = self.run(parameters, duration)
+            return max(float(np.max(np.abs(coarse.deflection[m] - fine.deflection[m]))) for m in fine.deflection)
+
+        rtol = self.rtol
+        while rtol > rtol_min and deviation(rtol) > accuracy_mm:
+            rtol /= np.sqrt(10.0)
+        self.rtol = rtol
+        return rtol
+
     def run(self, parameters: Parameters, duration: float | None = None) -> SwayTrace:
         """Marker x deflections (mm) for ``duration`` s after release (default: the script's)."""
         duration = self.sway_duration if duration is None else duration
