@@ -1,6 +1,6 @@
 """Benchmark the grid search of Table 7.1, 11 m / 1000 kg (Theta1 u Theta2, 6820 candidates).
 
-    python benchmarks/bench_grid.py [--limit N] [--workers 2] [--set solver.rtol=1e-4] [--store FILE]
+    python benchmarks/bench_grid.py [--limit N] [--workers 2] [--set solver.fit_rtol=1e-4] [--store FILE]
 
 Times the exhaustive grid (the thesis' method, section 7.1) as ``mastsway fit
 --method grid`` runs it: batch evaluation with a persistent worker pool, each
@@ -53,8 +53,8 @@ def main() -> None:
     truth = resolve_parameters(model, "table-7.2", H, M).as_dict()
     objective = criterion.bind(evaluate_one(config, truth).trace)
     print(f"Table 7.1, {H / 1000:g} m / {M:g} kg: {n_all} candidates; timing {len(chosen)} "
-          f"(every {stride}th), {args.workers} workers, solver rtol "
-          f"{model.data['solver']['rtol']:g}, window {criterion.window:g} s")
+          f"(every {stride}th), {args.workers} workers, solver fit_rtol "
+          f"{model.data['solver']['fit_rtol']:g}, window {criterion.window:g} s")
 
     with tempfile.TemporaryDirectory() as tmp:
         store_path = Path(args.store) if args.store else Path(tmp) / "bench.sqlite"
