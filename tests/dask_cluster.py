@@ -39,7 +39,10 @@ def start(*args: str) -> subprocess.Popen:
 
 @contextmanager
 def dask_processes(n_workers: int = 2):
-    """Yield (scheduler address, {worker address: its process}); everything is stopped afterwards."""
+    """Yield (scheduler address, {worker address: its process}) once every worker listens;
+    everything is stopped afterwards.  Tests then talk to the cluster only through the
+    client of the code under test (``distributed.default_client()``): a second client in
+    the same process can break distributed's event loop."""
     port, ports = free_port(), [free_port() for _ in range(n_workers)]
     procs = [start("scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard")]
     try:
@@ -49,6 +52,8 @@ def dask_processes(n_workers: int = 2):
                                                  "127.0.0.1", "--worker-port", str(p), "--no-dashboard")
                    for p in ports}
         procs += workers.values()
+        for p in ports:
+            wait_port(p, timeout=60)
         yield address, workers
     finally:
         for p in procs:
@@ -84,3 +89,22 @@ def isolated(test):
     if os.environ.get(CHILD) != test.__name__:
         wrapper.__signature__ = inspect.Signature()     # the parent needs no fixtures
     return wrapper
+
+
+def kill_a_busy_worker(workers) -> str | None:
+    """SIGKILL one worker that is computing something right now (seen through the running
+    client); return its address, or None when none is busy."""
+    from distributed import default_client
+
+    busy = sorted(w for w, keys in default_client().processing().items() if keys and w in workers)
+    if not busy:
+        return None
+    os.kill(workers[busy[0]].pid, signal.SIGKILL)
+    return busy[0]
+
+
+def workers_alive() -> int:
+    """Workers the running client's scheduler knows."""
+    from distributed import default_client
+
+    return len(default_client().scheduler_info()["workers"])

@@ -5,10 +5,8 @@ generating parameters (examples/demo_campaign/truth.json).
 """
 import dataclasses
 import json
-import os
 import re
 import shutil
-import signal
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +19,7 @@ from mastsway.campaign.tasks import simulate_sway
 from mastsway.identification.campaign import fit_configuration
 from mastsway.identification.measurement import load_measurement
 
-from dask_cluster import DASK, dask_processes, isolated
+from dask_cluster import DASK, dask_processes, isolated, kill_a_busy_worker
 
 DEMO = Path(__file__).resolve().parents[1] / "examples" / "demo_campaign"
 
@@ -111,24 +109,20 @@ def test_report_states_the_leave_one_out_sway_error_and_it_is_right(demo, tmp_pa
 def test_real_campaign_on_dask_processes_survives_a_killed_worker(demo, tmp_path):
     """The demo campaign on a `dask scheduler` + two `dask worker` processes; a worker that holds
     fits is SIGKILLed when the first fit arrives; every fit comes back once, bit for bit as in-process."""
-    from distributed import Client
-
     _, _, serial_rows, _ = demo
     shutil.copytree(DEMO, tmp_path / "demo")
     campaign = load_campaign(tmp_path / "demo" / "campaign.toml")
     # four configurations keep the test short; the kill and the bookkeeping are the same as for nine
     campaign = dataclasses.replace(campaign, configurations=campaign.configurations[:4])
     arrived, killed = [], []
-    with dask_processes(2) as (address, workers), Client(address, timeout=30) as watcher:
-        watcher.wait_for_workers(2, timeout=60)
+    with dask_processes(2) as (address, workers):
 
         def on_row(row):
             arrived.append(row.key)
             if not killed:
-                busy = sorted(w for w, keys in watcher.processing().items() if keys)
-                if busy:
-                    killed.append(busy[0])
-                    os.kill(workers[busy[0]].pid, signal.SIGKILL)
+                victim = kill_a_busy_worker(workers)
+                if victim:
+                    killed.append(victim)
 
         rows = run_campaign(campaign, tmp_path / "out", fit_configuration, address, on_row=on_row)
     assert killed, "no worker was busy when the first fit arrived"
