@@ -19,8 +19,7 @@ def _free_sway_start(system, parameters, kick):
     """Pre-pull equilibrium at the raised height, pull off, with velocity kick (SI)."""
     test = SwayTest(system)
     pre, _ = test.equilibria(parameters)
-    _, sw = test._raised
-    sw = sw.copy()
+    sw = test.switches
     sw[K.SW_PULL] = 0.0
     y0 = pre.copy()
     y0[K.NDOF:] = kick
@@ -94,7 +93,7 @@ def test_small_pull_deflection_equals_linear_compliance():
     system, parameters = mast(["clearance.alpha=0", "pull.magnitude=1.0"])
     test = SwayTest(system)
     pre, pulled = test.equilibria(parameters)
-    _, sw = test._raised
+    sw = test.switches
     sw_off = sw.copy()
     sw_off[K.SW_PULL] = 0.0
     M, Kmat = linearize(system, parameters, pre[:5], test.t_unlock, sw_off)
@@ -163,8 +162,7 @@ def test_integrator_agrees_with_scipy_radau(mast_11m):
     system, parameters = mast_11m
     test = SwayTest(system)
     _, pulled = test.equilibria(parameters)
-    _, sw = test._raised
-    sw = sw.copy()
+    sw = test.switches
     sw[K.SW_PULL] = 0.0
     t0 = test.t_release
     t_eval = t0 + np.linspace(0, 1.5, 91)

@@ -103,7 +103,7 @@ def static(height, load, model_file, sets, params, as_json):
     system, parameters = _setup(height, load, model_file, sets, params)
     test = SwayTest(system)
     pre, pulled = test.equilibria(parameters)
-    _, sw = test._raised
+    sw = test.switches
     slides = K.motion_values(test.t_unlock, system.km, sw)
     x_pre = K.point_positions(pre[:K.NDOF], slides, system.km)
     x_pull = K.point_positions(pulled[:K.NDOF], slides, system.km)

@@ -71,6 +71,14 @@ class SwayTest:
             self._raised = (y, sw)
         return self._raised
 
+    @property
+    def switches(self) -> np.ndarray:
+        """A copy of the switch vector after the locks are released (pull still on);
+        available once the raise has run (after :meth:`equilibria` or :meth:`run`)."""
+        if self._raised is None:
+            raise RuntimeError("SwayTest.switches: call equilibria() or run() first")
+        return self._raised[1].copy()
+
     def equilibria(self, parameters: Parameters) -> tuple[np.ndarray, np.ndarray]:
         """(pre-pull, full-pull) equilibrium states [q, 0] in SI."""
         y, sw = self._raise(parameters)

@@ -86,8 +86,7 @@ def natural_modes(system: MastSystem, parameters: Parameters) -> ModesResult:
     lin = without_clearance(system)
     test = SwayTest(lin)
     pre, _ = test.equilibria(parameters)
-    _, sw = test._raised
-    sw = sw.copy()
+    sw = test.switches
     sw[K.SW_PULL] = 0.0
     q = pre[:K.NDOF]
     M, Kmat = linearize(lin, parameters, q, test.t_unlock, sw)
