@@ -94,3 +94,15 @@ class _SafeTest(_DyingTest):
     def run(self, parameters, duration):
         t = np.arange(5) / 60.0
         return SwayTrace(t, {"mast_frame": np.full(5, parameters.kappa[0])})
+
+
+def test_calibrated_config_tightens_for_a_light_mast_and_still_loads():
+    """The light 11 m mast needs a tighter fit tolerance than the model's fit_rtol: the
+    calibrated configuration carries it as a --set string the model file accepts."""
+    light = SimConfig(11000.0, 0.0, 2.0, None, SETS)
+    values = {**resolve_parameters(light.model(), "table-6.1", 11000.0, 0.0).as_dict(),
+              "kappa1": 6.2e9, "kappa2": 1.6e9, "kappa3": 6.4e8, "c3": 1.8e10}
+    tight = batch.calibrated(light, values)
+    rtol = tight.model().data["solver"]["fit_rtol"]
+    assert type(rtol) is float and rtol < light.model().data["solver"]["fit_rtol"]
+    assert batch.evaluate_one(tight, values).ok

@@ -107,7 +107,7 @@ class SwayTest:
 
         rtol = self.rtol
         while rtol > rtol_min and deviation(rtol) > accuracy_mm:
-            rtol /= np.sqrt(10.0)
+            rtol = float(rtol / np.sqrt(10.0))
         self.rtol = rtol
         return rtol
 
