@@ -4,7 +4,7 @@ Nine synthetic QTM recordings of the Table 5.1 matrix (7, 9.5, 11 m x 0, 500,
 1000 kg), each simulated at known parameters ("the truth") and written by
 :func:`mastsway.measurements.synth.write_synthetic_recording` (capture-frame
 offset and rotation, 0.1 mm noise, short gaps; the whole script integrated at
-rtol 1e-8).  The fit integrates at fit_rtol 1e-5 (SETS).  The truth is Table 7.2 for
+rtol 1e-8).  Each fit integrates at its calibrated fit tolerance.  The truth is Table 7.2 for
 500 and 1000 kg; Table 7.2 has no 0 kg column, so for 0 kg the stiffnesses are
 extrapolated linearly in load from 1000 and 500 kg (kappa(0) = 2 kappa(500) -
 kappa(1000), at least 0.8 kappa(500)) and c3 keeps its 500 kg value.  kappa4,
@@ -24,14 +24,15 @@ from pathlib import Path
 HEIGHTS = (7000.0, 9500.0, 11000.0)   #: mm, Table 5.1
 LOADS = (0.0, 500.0, 1000.0)          #: kg, Table 5.1
 FITTED = ("kappa1", "kappa2", "kappa3", "c3")
-#: the campaign's model overrides: the fit's integrator tolerance (the model's fit_rtol = 1e-2
-#: errs by up to 0.3 mm at 11 m / 0 kg, above the 0.1 mm noise; 1e-5: below 0.003 mm everywhere)
-SETS = ("solver.rtol=1e-4", "solver.fit_rtol=1e-5")
+#: the campaign's model overrides.  No fit tolerance: each fit calibrates its own to
+#: [solver].fit_accuracy (0.02 mm, far below the 0.1 mm noise), from 1e-2 at 11 m / 1000 kg
+#: down to 3e-5 at 11 m / 0 kg
+SETS = ("solver.rtol=1e-4",)
 SYNTH_SETS = ("solver.rtol=1e-8",)    #: the recordings: the whole script, integrated tightly
 #: the per-configuration grid, factors of the truth (2^4 candidates, none at the truth).  A wider
 #: 3^4 grid (kappa x {0.8, 1.05, 1.3}, c3 x {0.3, 1.1, 4}) was tried: it leads 9.5 m / 500 kg to a
 #: corner minimum of its box and doubles the time; 11 m / 0 kg needed no wider grid once the fit
-#: integrates accurately (SETS)
+#: integrates accurately
 GRID_FACTORS = {"kappa1": (0.85, 1.18), "kappa2": (0.85, 1.18), "kappa3": (0.85, 1.18), "c3": (0.7, 1.43)}
 
 
@@ -71,7 +72,7 @@ def campaign_text(configs: list[tuple[float, float]]) -> str:
             '[fit]\nmethod = "grid+refine"\nspace = "space.toml"\nmarkers = ["mast_frame"]\nwindow = 6.0\n'
             '# the recordings\' zero (pre-pull equilibrium, 1 s of noisy samples) is uncertain:\n'
             'fit_offset = true\n\n'
-            '[maps]\nparameters = ["kappa1", "kappa2", "kappa3", "c3"]\nforms = ["interpolation", "polynomial"]\n'
+            '[maps]\nparameters = ["kappa1", "kappa2", "kappa3", "c3"]\nforms = ["interpolation", "polynomial", "joint"]\n'
             'degree = 1\n')
     body = "".join(f'\n[[configuration]]\nheight = {h!r}\nload = {m!r}\nmeasurement = "recordings/{key(h, m)}.tsv"\n'
                    'markers = { mast_frame = "Mast frame", middle_guide = "Middle guide", '

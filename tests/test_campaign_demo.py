@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mastsway.campaign.maps import build_map, fixed_values, load_map
-from mastsway.campaign.runner import points_of, run_campaign
+from mastsway.campaign.maps import JointFit, build_map, fixed_values, load_map
+from mastsway.campaign.runner import points_of, run_campaign, write_maps
 from mastsway.campaign.spec import load_campaign
 from mastsway.campaign.tasks import simulate_sway
 from mastsway.identification.campaign import fit_configuration
@@ -74,7 +74,22 @@ def test_demo_fits_reach_the_noise_level_and_are_stored(demo):
         assert f_sim == pytest.approx(f_meas, rel=0.01) and a_sim == pytest.approx(a_meas, rel=0.05)
 
 
-def test_report_states_the_leave_one_out_sway_error_and_it_is_right(demo, tmp_path):
+def loo_map_without(campaign, rows, out, form: str, left):
+    """The ``form`` map built without the configuration ``left``: rebuilt independently for the
+    interpolation, read from the campaign's stored joint fit without it for the joint map."""
+    others = [p for p in points_of(rows) if (p.height, p.load) != (left.height, left.load)]
+    if form == "interpolation":
+        return build_map(others, "interpolation", campaign.maps.parameters, campaign.maps.degree,
+                         fixed_values(others, campaign.maps.parameters))
+    stored = json.loads((out / "joint" / f"without-{left.key}.json").read_text())
+    pmap = JointFit.from_json(stored).map
+    assert [(p.height, p.load) for p in pmap.points] == [(p.height, p.load) for p in others]
+    assert stored["criterion"] < stored["start_criterion"]
+    return pmap
+
+
+@pytest.mark.parametrize("form", ["interpolation", "joint"])
+def test_report_states_the_leave_one_out_sway_error_and_it_is_right(demo, tmp_path, form):
     from click.testing import CliRunner
 
     from mastsway.cli import main
@@ -84,13 +99,11 @@ def test_report_states_the_leave_one_out_sway_error_and_it_is_right(demo, tmp_pa
     assert res.exit_code == 0, res.output
     page = (tmp_path / "r.html").read_text()
     left = next(r for r in rows if (r.height, r.load) == (9500.0, 500.0))
-    stated = re.search(r"interpolation map without h = 9.5 m, m = 500 kg: RMS sway error ([0-9.]+) mm "
+    stated = re.search(form + r" map without h = 9.5 m, m = 500 kg: RMS sway error ([0-9.]+) mm "
                        r"\(mast_frame, 0-6 s\)", page)
     assert stated, "the report does not state the leave-one-out sway error"
     # recompute independently: the map without (9.5 m, 500 kg), its sway, against the recording
-    others = [p for p in points_of(rows) if (p.height, p.load) != (left.height, left.load)]
-    pmap = build_map(others, "interpolation", campaign.maps.parameters, campaign.maps.degree,
-                     fixed_values(others, campaign.maps.parameters))
+    pmap = loo_map_without(campaign, rows, out, form, left)
     conf = next(c for c in campaign.configurations if c.key == left.key)
     meas = load_measurement(conf.measurement, conf.markers)
     sim = simulate_sway(left.height, left.load, pmap.predict(left.height, left.load), 6.5, campaign.sets,
@@ -100,7 +113,41 @@ def test_report_states_the_leave_one_out_sway_error_and_it_is_right(demo, tmp_pa
     assert float(stated.group(1)) == pytest.approx(float(np.sqrt(np.mean(err ** 2))), abs=1e-3)
     # and the map built without it is worse there than the fit itself
     assert float(stated.group(1)) > left.rms
-    assert load_map(out / "maps" / "interpolation.json").outside(left.height, left.load) is None
+    assert load_map(out / "maps" / f"{form}.json").outside(left.height, left.load) is None
+
+
+def test_joint_map_is_fitted_to_all_recordings_at_once(demo, tmp_path):
+    """The joint map lowers J summed over the nine recordings below the polynomial through the
+    fitted points (its start), stays above the nine separate fits, and states both in the report;
+    its per-configuration J is recomputed here from the recording."""
+    from click.testing import CliRunner
+    from scipy.interpolate import CubicSpline
+
+    from mastsway.cli import main
+
+    campaign, out, rows, _ = demo
+    joint = load_map(out / "maps" / "joint.json")
+    assert joint.source == "joint" and joint.form == "polynomial" and len(joint.points) == 9
+    summary = json.loads((out / "maps" / "joint.fit.json").read_text())
+    assert summary["criterion_mm2"] < 0.5 * summary["start_criterion_mm2"]
+    assert summary["criterion_mm2"] > summary["point_fits_criterion_mm2"] == pytest.approx(sum(r.criterion for r in rows))
+    assert sum(v["joint_mm2"] for v in summary["per_configuration"].values()) == \
+        pytest.approx(summary["criterion_mm2"])
+    left = next(r for r in rows if (r.height, r.load) == (11000.0, 1000.0))
+    fit = json.loads((out / "fits" / f"{left.key}.json").read_text())
+    conf = next(c for c in campaign.configurations if c.key == left.key)
+    meas = load_measurement(conf.measurement, conf.markers)
+    sim = simulate_sway(left.height, left.load, joint.predict(left.height, left.load), 6.0 + 1 / 60,
+                        tuple(fit["sim_sets"]), None, campaign.base_parameters)
+    t = meas.time[(meas.time >= -1e-9) & (meas.time <= 6.0 + 1e-9)]
+    e = CubicSpline(sim["time"], sim["mast_frame"])(t) - meas.deflection["mast_frame"][np.isin(meas.time, t)]
+    assert summary["per_configuration"][left.key]["joint_mm2"] == \
+        pytest.approx(float(np.sum((e - e.mean()) ** 2)), rel=1e-6)
+    res = CliRunner().invoke(main, ["report", str(out), "--out", str(tmp_path / "r.html")])
+    assert res.exit_code == 0, res.output
+    stated = re.search(r"joint map: J summed over the 9 configurations ([0-9.e+]+) mm²", res.output
+                       + (tmp_path / "r.html").read_text())
+    assert stated and float(stated.group(1)) == pytest.approx(summary["criterion_mm2"], rel=1e-3)
 
 
 @isolated  # its own interpreter: distributed's event-loop state is per process
@@ -108,7 +155,8 @@ def test_report_states_the_leave_one_out_sway_error_and_it_is_right(demo, tmp_pa
 @pytest.mark.skipif(DASK is None, reason="the `dask` command (package distributed) is not installed")
 def test_real_campaign_on_dask_processes_survives_a_killed_worker(demo, tmp_path):
     """The demo campaign on a `dask scheduler` + two `dask worker` processes; a worker that holds
-    fits is SIGKILLed when the first fit arrives; every fit comes back once, bit for bit as in-process."""
+    fits is SIGKILLed when the first fit arrives; every fit comes back once, bit for bit as in-process,
+    and so do the joint maps fitted on the cluster after the fits."""
     _, _, serial_rows, _ = demo
     shutil.copytree(DEMO, tmp_path / "demo")
     campaign = load_campaign(tmp_path / "demo" / "campaign.toml")
@@ -131,3 +179,9 @@ def test_real_campaign_on_dask_processes_survives_a_killed_worker(demo, tmp_path
     for r in rows:
         assert r.parameters == reference[r.key].parameters and r.criterion == reference[r.key].criterion
         assert r.intervals == reference[r.key].intervals
+    # the joint maps (all four, and without each) ran on the cluster too: the same bit for bit here
+    shutil.copytree(tmp_path / "out" / "fits", tmp_path / "serial" / "fits")
+    write_maps(campaign, rows, tmp_path / "serial")
+    for f in ("maps/joint.json", "maps/joint.fit.json", "maps/joint.loo.json"):
+        assert (tmp_path / "serial" / f).read_text() == (tmp_path / "out" / f).read_text(), f
+    assert len(list((tmp_path / "out" / "joint").glob("*.json"))) == 4   # all, and 3 of 4 left out

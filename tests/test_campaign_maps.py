@@ -83,19 +83,55 @@ def test_points_that_do_not_span_a_surface():
 
 
 def test_joint_fit_recovers_coefficients_from_residuals():
-    """Residuals of a toy 'sway' depending on log10 parameters; the joint fit finds the law."""
+    """Residuals of a toy 'sway' depending nonlinearly on log10 parameters, with their Jacobian;
+    the joint fit finds the law from a start 30 % off, J falls to zero and is reported per point."""
     pts = grid(loads=(500.0, 1000.0))
     t = np.linspace(0.0, 3.0, 50)
 
-    def sway(p: FittedPoint, values: dict) -> np.ndarray:
-        return sum(np.sin((k + 1) * t) * np.log10(values[n]) for k, n in enumerate(NAMES))
+    def sway(values: dict) -> tuple[np.ndarray, np.ndarray]:
+        x = np.array([np.log10(values[n]) - 9.5 for n in NAMES])
+        cols = [np.sin((k + 1) * t) * (1.0 + 0.2 * x[k]) for k in range(len(NAMES))]
+        y = sum(c * x[k] for k, c in enumerate(cols))
+        return y, np.column_stack([np.sin((k + 1) * t) * (1.0 + 0.4 * x[k]) for k in range(len(NAMES))])
+
+    calls = []
+
+    def evaluate(batch):
+        calls.append(len(batch))
+        out = []
+        for p, values in batch:
+            y, jac = sway(values)
+            out.append((y - sway(truth(p.height, p.load))[0], jac))
+        return out
 
     perturbed = [FittedPoint(p.height, p.load, {n: v * 1.3 for n, v in p.values.items()}) for p in pts]
     start = build_map(perturbed, "polynomial", NAMES, 1, fixed_values(pts, NAMES))
-    joint = fit_joint(start, lambda p, v: sway(p, v) - sway(p, truth(p.height, p.load)))
-    assert joint.source == "joint"
+    joint = fit_joint(start, evaluate)
+    assert joint.map.source == "joint" and set(calls) == {len(pts)}
+    assert joint.start_criterion > 1.0 and joint.criterion < 1e-12
+    assert len(joint.per_configuration) == len(pts) and sum(joint.per_configuration) == pytest.approx(joint.criterion)
     for n in NAMES:
-        assert joint.predict(10000.0, 700.0)[n] == pytest.approx(truth(10000.0, 700.0)[n], rel=1e-5)
+        assert joint.map.predict(10000.0, 700.0)[n] == pytest.approx(truth(10000.0, 700.0)[n], rel=1e-5)
+    assert type(joint).from_json(joint.as_json()) == joint
+
+
+def test_joint_fit_rejects_steps_into_failing_simulations():
+    """A configuration whose 'simulation' fails beyond a limit: the fit stays where all succeed."""
+    pts = grid(loads=(500.0, 1000.0))
+
+    def evaluate(batch):
+        out = []
+        for p, values in batch:
+            x = np.log10(values["kappa1"]) - np.log10(truth(p.height, p.load)["kappa1"])
+            out.append(None if x < -0.01 else (np.array([x + 0.02]), np.array([[1.0, 0.0, 0.0]])))
+        return out
+
+    start = build_map(pts, "polynomial", NAMES, 1, fixed_values(pts, NAMES))
+    joint = fit_joint(start, evaluate)
+    assert joint.criterion < joint.start_criterion
+    for p in pts:   # the optimum (x = -0.02) lies in the failing region: it stops at its edge
+        x = np.log10(joint.map.predict(p.height, p.load)["kappa1"] / p.values["kappa1"])
+        assert -0.0101 <= x < 0.0
 
 
 CAMPAIGN = """

@@ -18,7 +18,7 @@ retried task gives the same result bit for bit and it is still stored once.
 from __future__ import annotations
 
 import logging
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from typing import Any, Callable, Iterator, Mapping
 
 from mastsway.errors import MastswayInputError
@@ -58,35 +58,66 @@ def task_key(task_id: str, func: Callable, args: tuple) -> str:
     return f"mastsway-{task_id}-{tokenize(getattr(func, '__qualname__', repr(func)), func.__module__, args)}"
 
 
+class TaskRunner:
+    """Runs rounds of tasks (:meth:`run`) on one Dask client, started at the first round
+    that has tasks and closed on exit; ``scheduler`` as for :func:`run_tasks`.
+
+    A campaign runs its fits and then its joint map fits through one runner, so
+    that a local cluster starts once (and not at all when everything is stored).
+    """
+
+    def __init__(self, scheduler: str | None = None, n_workers: int = LOCAL_WORKERS,
+                 connect_timeout: float = CONNECT_TIMEOUT_S):
+        self.scheduler, self.n_workers, self.connect_timeout = scheduler, n_workers, connect_timeout
+        self._stack = ExitStack()
+        self._client = None
+
+    def __enter__(self) -> "TaskRunner":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stack.close()
+        self._client = None
+
+    def run(self, func: Callable[..., Any], tasks: Mapping[str, tuple], *,
+            on_result: Callable[[str, Any], None] | None = None) -> dict[str, Any]:
+        """``{id: func(*args)}`` for every task; ``on_result(id, value)`` once per id as each finishes.
+
+        ``func`` must be importable on the workers (a module-level function of an
+        installed package) and deterministic.  A task that raises re-raises here
+        after the results that finished before it were passed to ``on_result``.
+        """
+        results: dict[str, Any] = {}
+
+        def store(task_id: str, value: Any) -> None:
+            if task_id in results:  # pragma: no cover - Dask reports each future once
+                return
+            results[task_id] = value
+            if on_result is not None:
+                on_result(task_id, value)
+
+        if not tasks:
+            return results
+        if self.scheduler == "serial":
+            for task_id, args in tasks.items():
+                store(task_id, func(*args))
+            return results
+        from distributed import as_completed
+
+        if self._client is None:
+            self._client = self._stack.enter_context(dask_client(self.scheduler, self.n_workers,
+                                                                 self.connect_timeout))
+        futures = {self._client.submit(func, *args, key=task_key(task_id, func, args), pure=True, retries=0):
+                   task_id for task_id, args in tasks.items()}
+        for future in as_completed(futures):
+            store(futures[future], future.result())
+        return results
+
+
 def run_tasks(func: Callable[..., Any], tasks: Mapping[str, tuple], scheduler: str | None = None, *,
               on_result: Callable[[str, Any], None] | None = None, n_workers: int = LOCAL_WORKERS,
               connect_timeout: float = CONNECT_TIMEOUT_S) -> dict[str, Any]:
-    """``{id: func(*args)}`` for every task, computed on Dask (see the module docstring).
-
-    ``func`` must be importable on the workers (a module-level function of an
-    installed package) and deterministic.  A task that raises re-raises here
-    after the results that finished before it were passed to ``on_result``.
-    """
-    results: dict[str, Any] = {}
-
-    def store(task_id: str, value: Any) -> None:
-        if task_id in results:  # pragma: no cover - Dask reports each future once
-            return
-        results[task_id] = value
-        if on_result is not None:
-            on_result(task_id, value)
-
-    if not tasks:
-        return results
-    if scheduler == "serial":
-        for task_id, args in tasks.items():
-            store(task_id, func(*args))
-        return results
-    from distributed import as_completed
-
-    with dask_client(scheduler, n_workers, connect_timeout) as client:
-        futures = {client.submit(func, *args, key=task_key(task_id, func, args), pure=True, retries=0): task_id
-                   for task_id, args in tasks.items()}
-        for future in as_completed(futures):
-            store(futures[future], future.result())
-    return results
+    """``{id: func(*args)}`` for every task, computed on Dask (see the module docstring):
+    one round of a :class:`TaskRunner`."""
+    with TaskRunner(scheduler, n_workers, connect_timeout) as runner:
+        return runner.run(func, tasks, on_result=on_result)

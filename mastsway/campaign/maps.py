@@ -10,9 +10,11 @@ log10-parameter space (the parameters span decades, Table 7.2: c3 from 8e8 to
   linear polynomial tail (:class:`scipy.interpolate.RBFInterpolator`); exact at
   the points, needs >= 3 configurations not on one line.
 * ``polynomial``: per parameter ``log10 p = sum a_ij u^i v^j`` (i + j <= degree)
-  by least squares on the fitted points (:func:`numpy.linalg.lstsq`), or fitted
-  jointly to all measurements at once (:func:`fit_joint`); needs degree + 1
-  distinct heights and loads and at least as many configurations as terms.
+  by least squares on the fitted points (:func:`numpy.linalg.lstsq`); needs
+  degree + 1 distinct heights and loads and at least as many configurations as terms.
+* ``joint``: the same polynomial fitted jointly to all measurements at once
+  (:func:`fit_joint`, simulations in :mod:`mastsway.campaign.joint`), starting
+  from the ``polynomial`` map.
 
 Each map's leave-one-configuration-out error (:func:`leave_one_out`) tells which
 map to trust.  Map files are JSON (:meth:`ParameterMap.save`, :func:`load_map`).
@@ -138,6 +140,14 @@ class ParameterMap:
                 else None, "scaling": vars(self.scaling), "coefficients": self.coefficients,
                 "points": [p.as_json() for p in self.points]}
 
+    @classmethod
+    def from_json(cls, d: dict) -> "ParameterMap":
+        """The map of :meth:`as_json` (KeyError, TypeError or ValueError when malformed)."""
+        return cls(d["form"], tuple(d["parameters"]), tuple(FittedPoint.from_json(p) for p in d["points"]),
+                   {k: float(v) for k, v in d["fixed"].items()}, int(d["degree"]),
+                   {k: [float(x) for x in v] for k, v in d.get("coefficients", {}).items()},
+                   d.get("source", "points"))
+
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(self.as_json(), indent=2) + "\n", encoding="utf-8")
 
@@ -156,10 +166,7 @@ def load_map(path: str | Path) -> ParameterMap:
     if d.get("version") != MAP_VERSION:
         raise MastswayInputError(f"--map {path}: version = {d.get('version')!r}: this mastsway reads {MAP_VERSION}")
     try:
-        return ParameterMap(d["form"], tuple(d["parameters"]), tuple(FittedPoint.from_json(p) for p in d["points"]),
-                            {k: float(v) for k, v in d["fixed"].items()}, int(d["degree"]),
-                            {k: [float(x) for x in v] for k, v in d.get("coefficients", {}).items()},
-                            d.get("source", "points"))
+        return ParameterMap.from_json(d)
     except (KeyError, TypeError, ValueError) as exc:
         raise MastswayInputError(f"--map {path}: malformed map file ({type(exc).__name__}: {exc})") from None
 
@@ -174,12 +181,12 @@ def check_support(points: Sequence[FittedPoint], form: str, degree: int = 1) -> 
     m = [p.load for p in points]
     if form == "interpolation":
         need_h, need_m, need_n = 2, 2, 3
-    elif form == "polynomial":
+    elif form in ("polynomial", "joint"):
         need_h = need_m = degree + 1
         need_n = len(polynomial_terms(degree))
     else:
-        raise MastswayInputError(f"map form {form!r}: unknown (known: interpolation, polynomial)")
-    what = f"{form} map" + (f" of degree {degree}" if form == "polynomial" else "")
+        raise MastswayInputError(f"map form {form!r}: unknown (known: interpolation, polynomial, joint)")
+    what = f"{form} map" + (f" of degree {degree}" if form != "interpolation" else "")
     if len(set(h)) < need_h:
         raise MastswayInputError(f"{what} needs configurations at >= {need_h} heights; have {_levels(h)} mm")
     if len(set(m)) < need_m:
@@ -187,7 +194,7 @@ def check_support(points: Sequence[FittedPoint], form: str, degree: int = 1) -> 
     if len(points) < need_n:
         raise MastswayInputError(f"{what} needs >= {need_n} configurations; have {len(points)}")
     uv = Scaling.of(points)(h, m)
-    a = design_matrix(uv, degree if form == "polynomial" else 1)
+    a = design_matrix(uv, 1 if form == "interpolation" else degree)
     if np.linalg.matrix_rank(a) < a.shape[1]:
         raise MastswayInputError(f"{what}: the configurations do not span a surface in (height, load) "
                                  f"(they lie on one line); add one off that line")
@@ -205,6 +212,8 @@ def _log_values(points: Sequence[FittedPoint], names: Sequence[str]) -> np.ndarr
 def build_map(points: Sequence[FittedPoint], form: str, names: Sequence[str], degree: int = 1,
               fixed: dict[str, float] | None = None) -> ParameterMap:
     """The ``form`` map of ``names`` over the fitted ``points`` (least squares for polynomials)."""
+    if form == "joint":
+        raise ValueError("build_map: a joint map is fitted to the measurements (mastsway.campaign.joint)")
     points = tuple(points)
     check_support(points, form, degree)
     names = tuple(names)
@@ -223,34 +232,103 @@ def fixed_values(points: Sequence[FittedPoint], names: Sequence[str]) -> dict[st
             if n not in names and all(n in p.values for p in points)}
 
 
-Residuals = Callable[[FittedPoint, dict[str, float]], np.ndarray]
+#: ``evaluate([(point, parameters), ...]) -> [(r, dr/dlog10 p) or None, ...]``: per configuration the
+#: residuals r (mm, sum of squares = J of eq. 7.1) at all eight parameters (file units) and their
+#: Jacobian with respect to log10 of the mapped parameters (columns in map order); None if it failed.
+Evaluate = Callable[[Sequence[tuple[FittedPoint, dict[str, float]]]], list[tuple[np.ndarray, np.ndarray] | None]]
+FAILED_RESIDUAL = 1.0e3   #: mm, residual of a configuration whose simulation failed (rejects the step)
+#: log10, the joint fit's first trust region (0.05: 12 % in the parameters).  An unscaled one spans
+#: the coefficients' size (~10 decades): a first Gauss-Newton step then jumps into another valley,
+#: e.g. a kappa3 so stiff that the sway no longer depends on it
+JOINT_FIRST_STEP = 0.05
 
 
-def fit_joint(start: ParameterMap, residuals: Residuals, max_nfev: int = 200) -> ParameterMap:
+@dataclass(frozen=True)
+class JointFit:
+    """A polynomial map fitted jointly to all measurements: the map, J summed over the
+    configurations at the start and at the end (mm^2), J per configuration (mm^2, in
+    point order), how many times all configurations were evaluated, and the solver's message."""
+
+    map: ParameterMap
+    start_criterion: float
+    criterion: float
+    per_configuration: tuple[float, ...]
+    evaluations: int
+    message: str
+
+    def as_json(self) -> dict:
+        return {"map": self.map.as_json(), "start_criterion": self.start_criterion, "criterion": self.criterion,
+                "per_configuration": list(self.per_configuration), "evaluations": self.evaluations,
+                "message": self.message}
+
+    @classmethod
+    def from_json(cls, d: dict) -> "JointFit":
+        return cls(ParameterMap.from_json(d["map"]), float(d["start_criterion"]), float(d["criterion"]),
+                   tuple(float(x) for x in d["per_configuration"]), int(d["evaluations"]), str(d["message"]))
+
+
+def fit_joint(start: ParameterMap, evaluate: Evaluate, max_nfev: int = 40,
+              ftol: float = 1e-4, xtol: float = 1e-4) -> JointFit:
     """Polynomial map fitted jointly to all measurements at once.
 
-    Minimises ``sum_k sum_i (yhat_i - y_i)^2`` (eq. 7.1 summed over every
-    configuration k) over the polynomial coefficients, starting from ``start``
-    (the pointwise least-squares polynomial).  ``residuals(point, parameters)``
-    returns yhat - y (mm) for one configuration with all eight parameters.
+    Minimises ``sum_k J_k`` (eq. 7.1 of every configuration k, each simulated with
+    the parameters the map gives it) over the polynomial coefficients a_ij, by
+    trust-region least squares, starting from ``start`` (the polynomial fitted to
+    the per-configuration points).  With log10 p_k = A_k a (A_k: the design row of
+    configuration k), the Jacobian is the chain rule dr_k/da = dr_k/dlog10 p * A_k.
+    Unlike the pointwise polynomial, it weights every parameter by what the
+    recordings say about it: a poorly determined one (c3 at full load) cannot
+    pull the map away from well-determined ones.  It stops when a step lowers the
+    sum by less than ``ftol`` of it or moves the coefficients (log10) by less than
+    ``xtol`` relative (1e-4: 0.02 % in the parameters, far below any map error).
     """
     if start.form != "polynomial":
         raise MastswayInputError("joint fit: the start map must be a polynomial map")
+    names, points = start.names, start.points
     n_terms = len(polynomial_terms(start.degree))
-    x0 = np.concatenate([start.coefficients[n] for n in start.names])
-    scaled = start.scaling([p.height for p in start.points], [p.load for p in start.points])
-    a = design_matrix(scaled, start.degree)
+    a = design_matrix(start.scaling([p.height for p in points], [p.load for p in points]), start.degree)
+    lengths: list[int] = []
+    cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
-    def stacked(x: np.ndarray) -> np.ndarray:
-        coef = x.reshape(len(start.names), n_terms)
-        logs = a @ coef.T
-        return np.concatenate([residuals(p, {**start.fixed, **dict(zip(start.names, 10.0 ** logs[k]))})
-                               for k, p in enumerate(start.points)])
+    def parameters(x: np.ndarray) -> list[tuple[FittedPoint, dict[str, float]]]:
+        logs = a @ x.reshape(len(names), n_terms).T
+        return [(p, {**start.fixed, **{n: float(10.0 ** logs[k, j]) for j, n in enumerate(names)}})
+                for k, p in enumerate(points)]
 
-    sol = least_squares(stacked, x0, method="trf", x_scale=1.0, diff_step=1e-3, max_nfev=max_nfev)
-    coef = sol.x.reshape(len(start.names), n_terms)
-    return ParameterMap("polynomial", start.names, start.points, start.fixed, start.degree,
-                        {n: [float(v) for v in coef[k]] for k, n in enumerate(start.names)}, "joint")
+    def evaluated(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        key = x.tobytes()
+        if key not in cache:
+            outs = evaluate(parameters(x))
+            if not lengths:
+                failed = [p for p, o in zip(points, outs) if o is None]
+                if failed:
+                    raise MastswayInputError(f"joint fit: the start map's parameters fail to simulate at "
+                                             f"h = {failed[0].height:g} mm, m = {failed[0].load:g} kg")
+                lengths.extend(len(o[0]) for o in outs)
+            rs, jacs = [], []
+            for k, (o, n_k) in enumerate(zip(outs, lengths)):
+                r, jl = (np.full(n_k, FAILED_RESIDUAL), np.zeros((n_k, len(names)))) if o is None else o
+                rs.append(r)
+                jacs.append((jl[:, :, None] * a[k][None, None, :]).reshape(n_k, -1))
+            while len(cache) > 1:      # keep the last accepted point and the trial
+                cache.pop(next(iter(cache)))
+            cache[key] = (np.concatenate(rs), np.vstack(jacs))
+        return cache[key]
+
+    c0 = np.concatenate([start.coefficients[n] for n in names])
+    r0 = evaluated(c0)[0]
+    # unknowns: the change of the coefficients, scaled so that the first trust region moves the
+    # parameters by about JOINT_FIRST_STEP decades (the least squares widens it as steps succeed)
+    sol = least_squares(lambda d: evaluated(c0 + d)[0], np.zeros_like(c0), jac=lambda d: evaluated(c0 + d)[1],
+                        method="trf", x_scale=JOINT_FIRST_STEP, max_nfev=max_nfev, ftol=ftol, xtol=xtol)
+    coef = (c0 + sol.x).reshape(len(names), n_terms)
+    per = np.cumsum([0, *lengths])
+    r = evaluated(c0 + sol.x)[0]
+    fitted = ParameterMap("polynomial", names, points, start.fixed, start.degree,
+                          {n: [float(v) for v in coef[k]] for k, n in enumerate(names)}, "joint")
+    return JointFit(fitted, float(r0 @ r0), float(r @ r),
+                    tuple(float(r[per[k]:per[k + 1]] @ r[per[k]:per[k + 1]]) for k in range(len(points))),
+                    int(sol.nfev), str(sol.message))
 
 
 @dataclass(frozen=True)
@@ -291,13 +369,22 @@ def leave_one_out(points: Sequence[FittedPoint], builder: Callable[[Sequence[Fit
     A configuration whose removal leaves points that cannot support the form is
     listed in ``skipped`` with the reason.
     """
-    predictions, skipped = [], []
-    for k, p in enumerate(points):
-        rest = [q for i, q in enumerate(points) if i != k]
+    maps: list[ParameterMap | str] = []
+    for k in range(len(points)):
         try:
-            m = builder(rest)
+            maps.append(builder([q for i, q in enumerate(points) if i != k]))
         except MastswayInputError as exc:
-            skipped.append(f"h = {p.height:g} mm, m = {p.load:g} kg: {exc}")
+            maps.append(str(exc))
+    return loo_summary(points, maps, form)
+
+
+def loo_summary(points: Sequence[FittedPoint], maps: Sequence[ParameterMap | str], form: str = "") -> LooSummary:
+    """The :class:`LooSummary` of maps built without each point in turn (``maps[k]``: the map
+    without ``points[k]``, or the reason it could not be built)."""
+    predictions, skipped = [], []
+    for p, m in zip(points, maps):
+        if isinstance(m, str):
+            skipped.append(f"h = {p.height:g} mm, m = {p.load:g} kg: {m}")
             continue
         pred = {n: float(10.0 ** v[0]) for n, v in m.log_predict(p.height, p.load).items()}
         predictions.append(LooPrediction(p.height, p.load, pred, {n: p.values[n] for n in pred}))

@@ -233,13 +233,26 @@ def loo_statements(loo_files: dict[str, dict]) -> list[str]:
         where = f"{', '.join(d.get('sway_markers', []))}, 0-{d.get('sway_window_s', float('nan')):g} s"
         errs = [p["sway_rms_mm"] for p in d["predictions"] if p.get("sway_rms_mm") is not None]
         for p in d["predictions"]:
+            without = f"{form} map without h = {p['height'] / 1000:g} m, m = {p['load']:g} kg"
             if p.get("sway_rms_mm") is not None:
-                lines.append(f"{form} map without h = {p['height'] / 1000:g} m, m = {p['load']:g} kg: "
-                             f"RMS sway error {p['sway_rms_mm']:.3f} mm ({where})")
+                lines.append(f"{without}: RMS sway error {p['sway_rms_mm']:.3f} mm ({where})")
+            elif p.get("sway_failure"):
+                lines.append(f"{without}: {p['sway_failure']}")
+        failed = sum(1 for p in d["predictions"] if p.get("sway_failure"))
         if errs:
             lines.append(f"{form} map: mean leave-one-out RMS sway error {np.mean(errs):.3f} mm "
-                         f"over {len(errs)} configurations")
+                         f"over {len(errs)} configurations"
+                         + (f" ({failed} more did not simulate)" if failed else ""))
     return lines
+
+
+def joint_statement(fit: dict) -> str:
+    """What the joint map achieved (``maps/joint.fit.json``): J summed over the configurations
+    against the polynomial through the fitted points and the per-configuration fits (mm^2)."""
+    n = len(fit["per_configuration"])
+    return (f"joint map: J summed over the {n} configurations {fit['criterion_mm2']:.4g} mm² "
+            f"(polynomial through the fitted points: {fit['start_criterion_mm2']:.4g} mm²; "
+            f"the {n} per-configuration fits: {fit['point_fits_criterion_mm2']:.4g} mm²)")
 
 
 def report_data(folder: Path) -> ReportData:
@@ -271,7 +284,7 @@ def report_data(folder: Path) -> ReportData:
                                       tuple(ch["simulated"][m])) for m in ch["simulated"] if m in ch["measured"]]
     maps, loo, loo_files = {}, {}, {}
     for f in sorted((folder / "maps").glob("*.json")):
-        if f.name.endswith(".loo.json"):
+        if f.name.endswith((".loo.json", ".fit.json")):
             continue
         maps[f.stem] = load_map(f)
         loo_file = f.with_suffix(".loo.json")
@@ -280,4 +293,8 @@ def report_data(folder: Path) -> ReportData:
             loo_files[f.stem] = j
             loo[f.stem] = LooSummary(f.stem, tuple(LooPrediction(p["height"], p["load"], p["predicted"], p["actual"])
                                                    for p in j["predictions"]), tuple(j["skipped"]))
-    return ReportData(f"mastsway campaign {folder.name}", rows, traces, maps, loo, chars, loo_statements(loo_files))
+    statements = loo_statements(loo_files)
+    joint_fit = folder / "maps" / "joint.fit.json"
+    if joint_fit.is_file():
+        statements.append(joint_statement(json.loads(joint_fit.read_text(encoding="utf-8"))))
+    return ReportData(f"mastsway campaign {folder.name}", rows, traces, maps, loo, chars, statements)

@@ -8,6 +8,9 @@ Layout of the output folder ``DIR``::
     DIR/table.csv, DIR/table.md   the campaign table (parameters, 95 % intervals, J, RMS)
     DIR/maps/<form>.json    parameter maps (:mod:`mastsway.campaign.maps`), one per form
     DIR/maps/<form>.loo.json  leave-one-configuration-out errors: log10 parameters and sway
+    DIR/maps/joint.fit.json   what the joint map achieved: J summed over the configurations
+    DIR/joint/<id>.json       the joint fits (all configurations, and without each one), reused
+                              by a resumed run when their inputs are unchanged
 
 ``fit_func(campaign_path, key, out) -> row dict`` is a module-level function (so
 Dask workers can import it) that fits one configuration and returns
@@ -20,16 +23,19 @@ from __future__ import annotations
 import csv
 import json
 import os
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-from mastsway.campaign.distributed import run_tasks
-from mastsway.campaign.maps import FittedPoint, LooSummary, build_map, check_support, fixed_values, leave_one_out
+from mastsway.campaign.distributed import TaskRunner
+from mastsway.campaign.maps import (FittedPoint, LooSummary, ParameterMap, build_map, check_support, fixed_values,
+                                    leave_one_out, loo_summary)
 from mastsway.campaign.report import CampaignRow
 from mastsway.campaign.spec import Campaign
 from mastsway.campaign.tasks import simulate_sway
+from mastsway.identification.batch import PERSISTENT_FAILURES
 
 FitFunc = Callable[[str, str, str], dict[str, Any]]
 
@@ -77,10 +83,11 @@ def run_campaign(campaign: Campaign, out: str | Path, fit_func: FitFunc, schedul
         if on_row:
             on_row(done[key])
 
-    run_tasks(fit_func, todo, scheduler, on_result=store)
-    rows = [done[c.key] for c in campaign.configurations]
-    write_tables(rows, out)
-    write_maps(campaign, rows, out, scheduler)
+    with TaskRunner(scheduler) as runner:
+        runner.run(fit_func, todo, on_result=store)
+        rows = [done[c.key] for c in campaign.configurations]
+        write_tables(rows, out)
+        write_maps(campaign, rows, out, runner)
     return rows
 
 
@@ -130,10 +137,11 @@ def sway_rms(measured: dict[str, np.ndarray], simulated: dict[str, np.ndarray], 
     return float(np.sqrt(np.mean(np.concatenate(res) ** 2)))
 
 
-def loo_sway_errors(campaign: Campaign, loo: LooSummary, rows: list[CampaignRow], out: Path,
-                    scheduler: str | None) -> dict[str, float]:
+def loo_sway_errors(campaign: Campaign, loo: LooSummary, rows: list[CampaignRow],
+                    out: Path) -> dict[str, float | str]:
     """RMS sway error (mm, fit window, fit markers) of each left-out configuration simulated with the
-    parameters the map built without it predicts (unmapped ones: median of the others)."""
+    parameters the map built without it predicts (unmapped ones: median of the others), or why
+    that simulation failed (a map may extrapolate to a mast with no equilibrium)."""
     measured = measured_traces(out)
     by_hm = {(r.height, r.load): r for r in rows}
     tasks = {}
@@ -146,28 +154,61 @@ def loo_sway_errors(campaign: Campaign, loo: LooSummary, rows: list[CampaignRow]
         duration = float(measured[row.key]["time"][-1])
         tasks[row.key] = (p.height, p.load, values, duration, tuple(campaign.sets),
                           None if campaign.model is None else str(campaign.model), campaign.base_parameters)
-    sims = run_tasks(simulate_sway, tasks, "serial")  # a few 0.1 s simulations: cheaper here than a cluster
-    return {k: sway_rms(measured[k], sims[k], campaign.fit.markers, campaign.fit.window) for k in tasks}
+    errors: dict[str, float | str] = {}
+    for key, args in tasks.items():   # a few 0.1 s simulations: cheaper here than on a cluster
+        try:
+            errors[key] = sway_rms(measured[key], simulate_sway(*args), campaign.fit.markers, campaign.fit.window)
+        except PERSISTENT_FAILURES as exc:
+            errors[key] = f"its predicted parameters do not simulate ({exc})"
+    return errors
+
+
+def sway_entry(error: float | str | None) -> dict:
+    """``{"sway_rms_mm": mm or None}``, with ``"sway_failure"`` when the simulation failed."""
+    return {"sway_rms_mm": None, "sway_failure": error} if isinstance(error, str) else {"sway_rms_mm": error}
+
+
+def form_map(campaign: Campaign, rows: list[CampaignRow], out: Path, form: str,
+             runner: TaskRunner) -> tuple[ParameterMap, LooSummary, dict | None]:
+    """The map of one form over all fitted configurations, its leave-one-out summary and, for the
+    joint map, what its fit achieved (J summed over the configurations, mm^2)."""
+    pts, names, degree = points_of(rows), campaign.maps.parameters, campaign.maps.degree
+    if form != "joint":
+        pmap = build_map(pts, form, names, degree, fixed_values(pts, names))
+        return pmap, leave_one_out(pts, lambda r: build_map(r, form, names, degree), form), None
+    from mastsway.campaign.joint import fit_joint_maps
+
+    full, without = fit_joint_maps(campaign, pts, out, runner)
+    loo = loo_summary(pts, [w if isinstance(w, str) else w.map for w in without], form)
+    summary = {"criterion_mm2": full.criterion, "start_criterion_mm2": full.start_criterion,
+               "point_fits_criterion_mm2": float(sum(r.criterion for r in rows)),
+               "per_configuration": {r.key: {"joint_mm2": j, "point_fit_mm2": r.criterion}
+                                     for r, j in zip(rows, full.per_configuration)},
+               "evaluations": full.evaluations, "message": full.message}
+    return full.map, loo, summary
 
 
 def write_maps(campaign: Campaign, rows: list[CampaignRow], out: Path,
-               scheduler: str | None = "serial") -> dict[str, Path]:
+               runner: TaskRunner | None = None) -> dict[str, Path]:
     """One map file per form of the campaign, with its leave-one-out errors alongside (``*.loo.json``):
-    log10 parameter errors and, where the fits stored their measured sway, the RMS sway error (mm)."""
-    pts, names = points_of(rows), campaign.maps.parameters
+    log10 parameter errors and, where the fits stored their measured sway, the RMS sway error (mm).
+    The joint map's fit is summarised in ``joint.fit.json``; its fits run on ``runner`` (default:
+    in this process)."""
     (out / "maps").mkdir(exist_ok=True)
+    keys = {(r.height, r.load): r.key for r in rows}
     paths = {}
-    for form in campaign.maps.forms:
-        pmap = build_map(pts, form, names, campaign.maps.degree, fixed_values(pts, names))
-        pmap.save(out / "maps" / f"{form}.json")
-        loo = leave_one_out(pts, lambda r, f=form: build_map(r, f, names, campaign.maps.degree), form)
-        sway = loo_sway_errors(campaign, loo, rows, out, scheduler)
-        keys = {(r.height, r.load): r.key for r in rows}
-        _write_atomic(out / "maps" / f"{form}.loo.json", json.dumps(
-            {"rms_log10_error": loo.rms_log_error(), "skipped": list(loo.skipped),
-             "sway_window_s": campaign.fit.window, "sway_markers": list(campaign.fit.markers),
-             "predictions": [{"height": p.height, "load": p.load, "predicted": p.predicted, "actual": p.actual,
-                              "sway_rms_mm": sway.get(keys[(p.height, p.load)])}
-                             for p in loo.predictions]}, indent=2) + "\n")
-        paths[form] = out / "maps" / f"{form}.json"
+    with TaskRunner("serial") if runner is None else nullcontext(runner) as runner:
+        for form in campaign.maps.forms:
+            pmap, loo, summary = form_map(campaign, rows, out, form, runner)
+            pmap.save(out / "maps" / f"{form}.json")
+            if summary is not None:
+                _write_atomic(out / "maps" / f"{form}.fit.json", json.dumps(summary, indent=2) + "\n")
+            sway = loo_sway_errors(campaign, loo, rows, out)
+            _write_atomic(out / "maps" / f"{form}.loo.json", json.dumps(
+                {"rms_log10_error": loo.rms_log_error(), "skipped": list(loo.skipped),
+                 "sway_window_s": campaign.fit.window, "sway_markers": list(campaign.fit.markers),
+                 "predictions": [{"height": p.height, "load": p.load, "predicted": p.predicted, "actual": p.actual,
+                                  **sway_entry(sway.get(keys[(p.height, p.load)]))}
+                                 for p in loo.predictions]}, indent=2) + "\n")
+            paths[form] = out / "maps" / f"{form}.json"
     return paths

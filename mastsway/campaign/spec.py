@@ -17,7 +17,7 @@ A campaign is a TOML file (paths are relative to the file)::
 
     [maps]
     parameters = ["kappa1", "kappa2", "kappa3", "c3"]
-    forms = ["interpolation", "polynomial"]
+    forms = ["interpolation", "polynomial", "joint"]   # joint: the polynomial fitted to all recordings at once
     degree = 1                          # polynomial in h and m, per parameter
 
     [[configuration]]                   # one per (height, load), Table 5.1
@@ -38,7 +38,7 @@ from mastsway.errors import MastswayInputError
 from mastsway.model.loader import PARAMETER_NAMES
 
 FIT_METHODS = ("grid", "refine", "grid+refine", "global")
-MAP_FORMS = ("interpolation", "polynomial")
+MAP_FORMS = ("interpolation", "polynomial", "joint")
 MODEL_MARKERS = ("mast_frame", "middle_guide", "inner_guide")
 
 

@@ -17,6 +17,15 @@ def _system(model_file: str | None, sets: tuple[str, ...], height: float, load: 
     return model, build_system(model, height, load)
 
 
+@lru_cache(maxsize=16)
+def _sway_test(model_file: str | None, sets: tuple[str, ...], height: float, load: float):
+    """The configuration's :class:`SwayTest`, its fork raise run once per worker process (the
+    raise does not depend on the 8 parameters, bit for bit)."""
+    from mastsway.simulation.sway_test import SwayTest
+
+    return SwayTest(_system(model_file, sets, height, load)[1])
+
+
 def simulate_sway(height: float, load: float, values: dict[str, float], duration: float,
                   sets: tuple[str, ...] = (), model_file: str | None = None,
                   base: str = "table-6.1") -> dict[str, np.ndarray]:
@@ -26,9 +35,8 @@ def simulate_sway(height: float, load: float, values: dict[str, float], duration
     a pure function of its arguments.
     """
     from mastsway.model.parameters import Parameters, resolve_parameters
-    from mastsway.simulation.sway_test import SwayTest
 
-    model, system = _system(model_file, tuple(sets), float(height), float(load))
-    parameters = Parameters.from_dict(values, resolve_parameters(model, base, height, load))
-    trace = SwayTest(system).run(parameters, duration=duration)
+    key = (model_file, tuple(sets), float(height), float(load))
+    parameters = Parameters.from_dict(values, resolve_parameters(_system(*key)[0], base, height, load))
+    trace = _sway_test(*key).run(parameters, duration=duration)
     return {"time": np.asarray(trace.time), **{m: np.asarray(trace.deflection[m]) for m in trace.markers}}

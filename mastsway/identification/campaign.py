@@ -52,20 +52,29 @@ def characteristics_json(trace: dict[str, list[float]], held: dict[str, float] |
     return out
 
 
+def campaign_criterion(campaign) -> "Criterion":  # noqa: F821
+    """The eq. 7.1 criterion of a campaign's ``[fit]`` settings (markers weighted 1, window s,
+    reference offsets): the same for every per-configuration fit and for the joint map."""
+    from mastsway.identification.criterion import Criterion
+
+    return Criterion.from_options({m: 1.0 for m in campaign.fit.markers}, campaign.fit.window,
+                                  fit_offset=campaign.fit.fit_offset)
+
+
 def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> dict:
     """Fit configuration ``key`` of the campaign file: returns ``{"key", "height",
     "load", "parameters", "intervals", "criterion", "rms", "fit_offset", "offsets",
-    "undetermined", "evaluations", "release_time", "traces": {"measured", "simulated"},
+    "undetermined", "evaluations", "release_time", "sim_sets", "traces": {"measured", "simulated"},
     "characteristics": {"measured", "simulated"}}`` (file units, J in mm^2 (eq.
     7.1), RMS in mm, offsets: the fitted reference offsets in mm per fit marker
-    (``[fit] fit_offset``), release s from the recording's start).  The fit's ``space``
+    (``[fit] fit_offset``), release s from the recording's start, sim_sets: the
+    ``--set`` strings it simulated with, the calibrated fit tolerance included).  The fit's ``space``
     is "thesis" (Table 7.1 of the model file) or a space file relative to the
     campaign file.  The simulated trace is the whole measured duration at the
     fitted parameters."""
     from mastsway.campaign.spec import load_campaign
     from mastsway.campaign.tasks import simulate_sway
     from mastsway.identification.batch import BatchEvaluator, SimConfig, calibrated
-    from mastsway.identification.criterion import Criterion
     from mastsway.identification.measurement import load_measurement
     from mastsway.identification.search import fit
     from mastsway.identification.spaces import load_space
@@ -76,8 +85,7 @@ def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> d
     conf = next((c for c in campaign.configurations if c.key == key), None)
     if conf is None:
         raise MastswayInputError(f"campaign {campaign_path}: no configuration {key!r}")
-    criterion = Criterion.from_options({m: 1.0 for m in campaign.fit.markers}, campaign.fit.window,
-                                       fit_offset=campaign.fit.fit_offset)
+    criterion = campaign_criterion(campaign)
     measured = load_measurement(conf.measurement, conf.markers or None, release_time=conf.release_time)
     objective = criterion.bind(measured)
     model_file = None if campaign.model is None else str(campaign.model)
@@ -103,7 +111,7 @@ def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> d
             "criterion": result.criterion, "rms": result.rms,
             "fit_offset": result.fit_offset, "offsets": result.offsets,
             "undetermined": result.undetermined, "evaluations": result.evaluations,
-            "release_time": measured.meta.get("release_time"),
+            "release_time": measured.meta.get("release_time"), "sim_sets": list(config.sets),
             "traces": traces,
             "characteristics": {"measured": characteristics_json(traces["measured"], held),
                                 "simulated": characteristics_json(traces["simulated"])}}

@@ -1,0 +1,161 @@
+"""The joint map: one polynomial in (h, m) fitted to every recording of a campaign at once.
+
+The ``polynomial`` map fits log10 p = A(h, m) a to the per-configuration fitted
+parameters, treating a well-determined kappa1 and a poorly determined c3 alike.
+The ``joint`` map instead minimises the criterion itself, summed over the
+configurations (issue 5: "a smooth model fitted jointly to all measurements at
+once")::
+
+    min_a  sum_k J_k(p = 10 ** (A(h_k, m_k) a))        J_k: eq. 7.1 of configuration k
+
+with each configuration's markers, window and reference offsets
+(:func:`~mastsway.identification.campaign.campaign_criterion`) and the
+tolerance its own fit was calibrated to, so the sum is comparable with the
+per-configuration J of the campaign table.  :func:`member_residuals` gives the
+residuals and their Jacobian in log10 p by finite differences (step
+:data:`~mastsway.identification.search.JAC_STEP`, as the per-configuration
+refine); :func:`~mastsway.campaign.maps.fit_joint` does the least squares.
+
+The map of all configurations and one map without each configuration (its
+leave-one-out error) are independent tasks, run on the campaign's Dask runner
+and stored under ``DIR/joint/<id>.json`` with a hash of their inputs, so a
+resumed campaign refits only what changed.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from mastsway.campaign.distributed import TaskRunner
+from mastsway.campaign.maps import FittedPoint, JointFit, ParameterMap, build_map, fit_joint, fixed_values
+from mastsway.errors import MastswayInputError
+from mastsway.identification.batch import SimConfig, evaluate_one
+from mastsway.identification.criterion import Objective
+from mastsway.identification.search import JAC_STEP
+from mastsway.trace import SwayTrace
+
+LOG10_STEP = JAC_STEP / math.log(10.0)   #: finite-difference step in log10 p (1 % in p)
+ALL = "all"                               #: task id of the map over every configuration
+JOINT_VERSION = 2                         #: bump when the joint fit changes: stored fits are redone
+
+
+@dataclass(frozen=True)
+class JointMember:
+    """One configuration's share of a joint fit: its key, the simulation it is fitted with
+    (height mm, load kg, tolerance) and its measurement bound to the campaign's criterion."""
+
+    key: str
+    config: SimConfig
+    objective: Objective
+
+
+def member_residuals(member: JointMember, values: dict[str, float], names: Sequence[str],
+                     central: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
+    """Residuals r (mm; r @ r = J_k, eq. 7.1) at ``values`` (all eight parameters, file units)
+    and dr/dlog10 p of ``names`` by forward (or ``central``) differences; None when a
+    simulation fails.  Forward differences suffice here: the Jacobian only steers the
+    least squares, whose optimum the residuals alone define."""
+    def residuals(v: dict[str, float]) -> np.ndarray | None:
+        ev = evaluate_one(member.config, v)
+        return member.objective.residuals(ev.trace) if ev.ok else None
+
+    r = residuals(values)
+    if r is None:
+        return None
+    cols = []
+    for n in names:
+        plus = residuals({**values, n: values[n] * 10.0 ** LOG10_STEP})
+        minus = residuals({**values, n: values[n] * 10.0 ** -LOG10_STEP}) if central else r
+        if plus is None or minus is None:
+            return None
+        cols.append((plus - minus) / ((2.0 if central else 1.0) * LOG10_STEP))
+    return r, np.column_stack(cols)
+
+
+def joint_fit_task(start: ParameterMap, members: tuple[JointMember, ...]) -> JointFit:
+    """The joint fit of ``start``'s points, ``members[k]`` the recording of ``start.points[k]``
+    (module level: a Dask task; one process evaluates the configurations in turn)."""
+    def evaluate(batch):
+        return [member_residuals(m, values, start.names) for m, (_, values) in zip(members, batch)]
+
+    return fit_joint(start, evaluate)
+
+
+def members_of(campaign, out: Path) -> dict[tuple[float, float], JointMember]:
+    """The recording of every fitted configuration, by (height mm, load kg), from ``out/fits``."""
+    from mastsway.identification.campaign import campaign_criterion
+
+    criterion = campaign_criterion(campaign)
+    model_file = None if campaign.model is None else str(campaign.model)
+    members = {}
+    for conf in campaign.configurations:
+        fit = json.loads((out / "fits" / f"{conf.key}.json").read_text(encoding="utf-8"))
+        measured = fit.get("traces", {}).get("measured")
+        if not measured or "sim_sets" not in fit:
+            raise MastswayInputError(f"joint map: {out / 'fits' / (conf.key + '.json')} stores no measured sway "
+                                     f"or sim_sets (fitted by an older mastsway?); delete it and rerun the campaign")
+        trace = SwayTrace(np.asarray(measured["time"], float),
+                          {m: np.asarray(v, float) for m, v in measured.items() if m != "time"}, conf.key)
+        config = SimConfig(conf.height, conf.load, criterion.sim_duration, model_file, tuple(fit["sim_sets"]))
+        members[conf.height, conf.load] = JointMember(conf.key, config, criterion.bind(trace))
+    return members
+
+
+def task_token(start: ParameterMap, members: Sequence[JointMember]) -> str:
+    """Hash of a joint fit's inputs: the fit's version, the start map and, per member, the
+    simulation (its configuration fingerprint: model, tolerance, simulator source) and the data."""
+    digest = hashlib.sha256(json.dumps({"version": JOINT_VERSION, "start": start.as_json()},
+                                       sort_keys=True).encode())
+    for m in members:
+        digest.update(m.config.fingerprint.encode() + repr(m.objective.criterion).encode())
+        digest.update(m.objective.time.tobytes())
+        for marker, y in m.objective.targets.items():
+            digest.update(marker.encode() + y.tobytes())
+    return digest.hexdigest()[:24]
+
+
+def fit_joint_maps(campaign, points: Sequence[FittedPoint], out: Path,
+                   runner: TaskRunner) -> tuple[JointFit, list[JointFit | str]]:
+    """The joint fit over all ``points`` and, for each point k, the joint fit without it (or why
+    none can be built without it), reusing those stored in ``out/joint`` with the same inputs."""
+    names, degree = campaign.maps.parameters, campaign.maps.degree
+    members = members_of(campaign, out)
+    subsets = {ALL: list(points), **{f"without-{members[p.height, p.load].key}": [q for q in points if q is not p]
+                                     for p in points}}
+    folder = out / "joint"
+    folder.mkdir(exist_ok=True)
+    fits: dict[str, JointFit | str] = {}
+    tasks: dict[str, tuple] = {}
+    tokens: dict[str, str] = {}
+    for task_id, subset in subsets.items():
+        try:
+            start = build_map(subset, "polynomial", names, degree, fixed_values(subset, names))
+        except MastswayInputError as exc:
+            fits[task_id] = str(exc)
+            continue
+        group = tuple(members[p.height, p.load] for p in subset)
+        tokens[task_id] = task_token(start, group)
+        stored = folder / f"{task_id}.json"
+        if stored.is_file():
+            d = json.loads(stored.read_text(encoding="utf-8"))
+            if d.get("token") == tokens[task_id]:
+                fits[task_id] = JointFit.from_json(d)
+                continue
+        tasks[task_id] = (start, group)
+
+    def store(task_id: str, fit: JointFit) -> None:
+        tmp = folder / f"{task_id}.json.tmp"
+        tmp.write_text(json.dumps({"token": tokens[task_id], **fit.as_json()}, indent=1) + "\n", encoding="utf-8")
+        tmp.replace(folder / f"{task_id}.json")
+        fits[task_id] = fit
+
+    runner.run(joint_fit_task, tasks, on_result=store)
+    if isinstance(fits[ALL], str):
+        raise MastswayInputError(f"joint map: {fits[ALL]}")
+    return fits[ALL], [fits[f"without-{members[p.height, p.load].key}"] for p in points]
