@@ -74,6 +74,7 @@ class ReportData:
     loo: dict[str, LooSummary] = field(default_factory=dict)
     characteristics: Sequence[Characteristics] = ()
     statements: Sequence[str] = ()
+    loo_sway: dict[str, float] = field(default_factory=dict)   #: form -> mean LOO RMS sway error, mm
 
 
 def png_base64(fig) -> str:
@@ -162,16 +163,23 @@ def table_html(rows: Sequence[CampaignRow]) -> str:
             + "".join(body) + "</table>")
 
 
-def loo_html(loo: dict[str, LooSummary]) -> str:
-    """RMS log10 leave-one-configuration-out error per map form and parameter."""
+def loo_html(loo: dict[str, LooSummary], loo_sway: dict[str, float] | None = None) -> str:
+    """RMS log10 leave-one-configuration-out error per map form and parameter, and the mean
+    leave-one-out RMS sway error (mm) per form where known."""
     if not loo:
         return ""
+    loo_sway = loo_sway or {}
     names = sorted({n for s in loo.values() for n in s.rms_log_error()})
+    sway_head = "<th>mean LOO RMS sway [mm]</th>" if loo_sway else ""
     rows = "".join(f"<tr><td>{form}</td>" + "".join(f"<td>{_fmt(s.rms_log_error().get(n, float('nan')))}</td>"
-                                                   for n in names) + "</tr>" for form, s in loo.items())
+                                                   for n in names)
+                   + (f"<td>{_fmt(loo_sway.get(form, float('nan')))}</td>" if loo_sway else "") + "</tr>"
+                   for form, s in loo.items())
     skipped = "".join(f"<li>{html.escape(form)}: {html.escape(x)}</li>" for form, s in loo.items() for x in s.skipped)
-    return ("<p>Leave-one-configuration-out RMS error of log10(parameter) (0.1 = a factor 1.26):</p>"
-            f"<table><tr><th>map</th>{''.join(f'<th>{n}</th>' for n in names)}</tr>{rows}</table>"
+    return ("<p>Leave-one-configuration-out RMS error of log10(parameter) (0.1 = a factor 1.26) and, "
+            "where the fits stored their recordings, the mean RMS sway error of the left-out "
+            "configurations simulated with the map built without them:</p>"
+            f"<table><tr><th>map</th>{''.join(f'<th>{n}</th>' for n in names)}{sway_head}</tr>{rows}</table>"
             + (f"<ul>{skipped}</ul>" if skipped else ""))
 
 
@@ -203,7 +211,7 @@ def render_html(data: ReportData) -> str:
         parts.append("<h2>Fits: measured against simulated</h2>")
         parts += [_img(png_base64(fit_figure(t)), f"fit {t.key}") for t in data.traces]
     if data.maps:
-        parts.append("<h2>Parameter maps (cf. Figure 7.1)</h2>" + loo_html(data.loo))
+        parts.append("<h2>Parameter maps (cf. Figure 7.1)</h2>" + loo_html(data.loo, data.loo_sway))
         for form, pmap in data.maps.items():
             parts.append(f"<h3>{html.escape(form)}</h3>")
             parts += [_img(png_base64(surface_figure(pmap, n)), f"map {form} {n}") for n in pmap.names]
@@ -297,4 +305,6 @@ def report_data(folder: Path) -> ReportData:
     joint_fit = folder / "maps" / "joint.fit.json"
     if joint_fit.is_file():
         statements.append(joint_statement(json.loads(joint_fit.read_text(encoding="utf-8"))))
-    return ReportData(f"mastsway campaign {folder.name}", rows, traces, maps, loo, chars, statements)
+    loo_sway = {form: float(np.mean(errs)) for form, d in loo_files.items()
+                if (errs := [p["sway_rms_mm"] for p in d["predictions"] if p.get("sway_rms_mm") is not None])}
+    return ReportData(f"mastsway campaign {folder.name}", rows, traces, maps, loo, chars, statements, loo_sway)
