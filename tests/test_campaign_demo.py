@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from mastsway.campaign.maps import JointFit, build_map, fixed_values, load_map
-from mastsway.campaign.runner import points_of, run_campaign, write_maps
+from mastsway.campaign.runner import points_of, run_campaign
 from mastsway.campaign.spec import load_campaign
 from mastsway.campaign.tasks import simulate_sway
 from mastsway.identification.campaign import fit_configuration
@@ -153,15 +153,16 @@ def test_joint_map_is_fitted_to_all_recordings_at_once(demo, tmp_path):
 @isolated  # its own interpreter: distributed's event-loop state is per process
 @pytest.mark.slow
 @pytest.mark.skipif(DASK is None, reason="the `dask` command (package distributed) is not installed")
-def test_real_campaign_on_dask_processes_survives_a_killed_worker(demo, tmp_path):
+def test_real_campaign_on_dask_processes_survives_a_killed_worker(tmp_path):
     """The demo campaign on a `dask scheduler` + two `dask worker` processes; a worker that holds
-    fits is SIGKILLed when the first fit arrives; every fit comes back once, bit for bit as in-process,
-    and so do the joint maps fitted on the cluster after the fits."""
-    _, _, serial_rows, _ = demo
+    fits is SIGKILLed when the first fit arrives; every fit comes back once, and the table, the
+    fits and the maps (the joint fits ran on the cluster too) equal an in-process run bit for bit."""
     shutil.copytree(DEMO, tmp_path / "demo")
     campaign = load_campaign(tmp_path / "demo" / "campaign.toml")
-    # four configurations keep the test short; the kill and the bookkeeping are the same as for nine
-    campaign = dataclasses.replace(campaign, configurations=campaign.configurations[:4])
+    # four loaded configurations (the quickest to simulate) keep the test short; the kill and the
+    # bookkeeping are the same as for nine
+    campaign = dataclasses.replace(campaign, configurations=tuple(
+        c for c in campaign.configurations if c.height <= 9500.0 and c.load >= 500.0))
     arrived, killed = [], []
     with dask_processes(2) as (address, workers):
 
@@ -175,13 +176,10 @@ def test_real_campaign_on_dask_processes_survives_a_killed_worker(demo, tmp_path
         rows = run_campaign(campaign, tmp_path / "out", fit_configuration, address, on_row=on_row)
     assert killed, "no worker was busy when the first fit arrived"
     assert sorted(arrived) == sorted(c.key for c in campaign.configurations)   # every fit, none twice
-    reference = {r.key: r for r in serial_rows}
-    for r in rows:
-        assert r.parameters == reference[r.key].parameters and r.criterion == reference[r.key].criterion
-        assert r.intervals == reference[r.key].intervals
-    # the joint maps (all four, and without each) ran on the cluster too: the same bit for bit here
-    shutil.copytree(tmp_path / "out" / "fits", tmp_path / "serial" / "fits")
-    write_maps(campaign, rows, tmp_path / "serial")
-    for f in ("maps/joint.json", "maps/joint.fit.json", "maps/joint.loo.json"):
-        assert (tmp_path / "serial" / f).read_text() == (tmp_path / "out" / f).read_text(), f
-    assert len(list((tmp_path / "out" / "joint").glob("*.json"))) == 4   # all, and 3 of 4 left out
+    assert len(list((tmp_path / "out" / "joint").glob("*.json"))) == 5   # all, and each of 4 left out
+    serial = run_campaign(campaign, tmp_path / "serial", fit_configuration, "serial")
+    assert rows == serial
+    files = sorted(f.relative_to(tmp_path / "serial") for f in (tmp_path / "serial").rglob("*.json"))
+    assert len(files) == 4 + 2 * 3 + 1 + 5          # fits, maps and their LOO, joint.fit, joint fits
+    for f in [*files, Path("table.csv")]:
+        assert (tmp_path / "out" / f).read_text() == (tmp_path / "serial" / f).read_text(), f

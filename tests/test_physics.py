@@ -292,3 +292,24 @@ def test_fit_tolerance_calibration_meets_its_accuracy_per_configuration():
         assert error < 0.03, (load, rtol, error)
         tolerances.append(rtol)
     assert tolerances[0] < tolerances[1] == system.solver["fit_rtol"]
+
+
+@pytest.mark.parametrize("kappa3", [1e9, 4.66e10, 1e12])
+def test_static_equilibrium_with_a_stiff_joint_inside_its_clearance(kappa3):
+    """7 m / 0 kg: after the locks are released j3 rests inside its clearance (theta_c 8e-5 rad)
+    carrying a gravity moment; Newton must cross the dead zone to contact however stiff the
+    joint (borrowing kappa3 = 4.66e10 alone moved it by 1.4e-5 rad and gave up).  The
+    equilibrium balances the moment on the contact side, and stiffer contact penetrates less."""
+    from mastsway.model.parameters import Parameters
+
+    system, base = mast(height=7000.0, load=0.0, params="table-6.1")
+    test = SwayTest(system)
+    pre, _ = test.equilibria(Parameters.from_dict({"kappa3": kappa3}, base))
+    sw = test.switches
+    q = pre[:K.NDOF]
+    tc = K.theta_c(system.km, K.motion_values(test.t_unlock, system.km, sw))
+    g = K.static_residual(test.t_unlock, q, system.km, Parameters.from_dict({"kappa3": kappa3}, base).si(), sw)
+    scale = sum(system.km.b_mass) * 9.81
+    assert np.abs(g).max() < 1e-8 * scale
+    assert abs(q[2]) > tc[2]                             # in contact, beyond the clearance
+    assert abs(q[2]) - tc[2] < 2e3 / (kappa3 * 1e-3)    # penetration ~ moment / kappa (N m, N m/rad)

@@ -78,13 +78,17 @@ def member_residuals(member: JointMember, values: dict[str, float], names: Seque
     return r, np.column_stack(cols)
 
 
-def joint_fit_task(start: ParameterMap, members: tuple[JointMember, ...]) -> JointFit:
-    """The joint fit of ``start``'s points, ``members[k]`` the recording of ``start.points[k]``
-    (module level: a Dask task; one process evaluates the configurations in turn)."""
+def joint_fit_task(start: ParameterMap, members: tuple[JointMember, ...]) -> JointFit | str:
+    """The joint fit of ``start``'s points, ``members[k]`` the recording of ``start.points[k]``,
+    or why it cannot start (module level: a Dask task; one process evaluates the configurations
+    in turn)."""
     def evaluate(batch):
         return [member_residuals(m, values, start.names) for m, (_, values) in zip(members, batch)]
 
-    return fit_joint(start, evaluate)
+    try:
+        return fit_joint(start, evaluate)
+    except MastswayInputError as exc:
+        return str(exc)
 
 
 def members_of(campaign, out: Path) -> dict[tuple[float, float], JointMember]:
@@ -149,11 +153,13 @@ def fit_joint_maps(campaign, points: Sequence[FittedPoint], out: Path,
                 continue
         tasks[task_id] = (start, group)
 
-    def store(task_id: str, fit: JointFit) -> None:
+    def store(task_id: str, fit: JointFit | str) -> None:
+        fits[task_id] = fit
+        if isinstance(fit, str):
+            return
         tmp = folder / f"{task_id}.json.tmp"
         tmp.write_text(json.dumps({"token": tokens[task_id], **fit.as_json()}, indent=1) + "\n", encoding="utf-8")
         tmp.replace(folder / f"{task_id}.json")
-        fits[task_id] = fit
 
     runner.run(joint_fit_task, tasks, on_result=store)
     if isinstance(fits[ALL], str):

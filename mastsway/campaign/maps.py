@@ -101,6 +101,11 @@ class ParameterMap:
     source: str = "points"
 
     @property
+    def label(self) -> str:
+        """The map's name in a campaign: ``interpolation``, ``polynomial`` or ``joint``."""
+        return "joint" if self.source == "joint" else self.form
+
+    @property
     def scaling(self) -> Scaling:
         return Scaling.of(self.points)
 

@@ -114,7 +114,7 @@ def surface_figure(pmap: ParameterMap, name: str, n: int = 25):
     ax.set_xlabel("h [m]")
     ax.set_ylabel("m [kg]")
     ax.set_zlabel(f"log10 {name}")
-    ax.set_title(f"{name}: {pmap.form} ({pmap.source})", fontsize=9)
+    ax.set_title(f"{name}: {pmap.label} map", fontsize=9)
     return fig
 
 

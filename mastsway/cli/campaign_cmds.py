@@ -71,8 +71,8 @@ def predict(height, load, map_file, model_file, sets, out, plot, as_json):
     if plot:
         from mastsway.plotting import plot_sway
 
-        plot_sway(trace, plot, f"Predicted sway, h = {height / 1000:g} m, load = {load:g} kg ({pmap.form} map)")
-    summary = {"height": height, "load": load, "map": map_file, "form": pmap.form, "extrapolated": warning,
+        plot_sway(trace, plot, f"Predicted sway, h = {height / 1000:g} m, load = {load:g} kg ({pmap.label} map)")
+    summary = {"height": height, "load": load, "map": map_file, "form": pmap.label, "extrapolated": warning,
                "parameters": parameters.as_dict(), "out": out, "plot": plot,
                "markers": characteristics_summary(trace, result.full_pull_deflection())}
     if warning:
@@ -80,7 +80,7 @@ def predict(height, load, map_file, model_file, sets, out, plot, as_json):
     if as_json:
         click.echo(json.dumps(summary, indent=2))
         return
-    click.echo(f"predicted h = {height:g} mm, load = {load:g} kg with the {pmap.form} map -> {out}")
+    click.echo(f"predicted h = {height:g} mm, load = {load:g} kg with the {pmap.label} map -> {out}")
     for name, value in parameters.as_dict().items():
         click.echo(f"  {name:<8}{value:.4g}")
 

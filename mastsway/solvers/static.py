@@ -4,9 +4,9 @@ Time is frozen, velocities are zero and the motions stay at their current
 values; the free coordinates are moved until the generalised forces vanish.
 Damped Newton with a finite-difference tangent.  Inside a clearance dead zone
 (|theta| <= theta_c) the torsion element has no stiffness and gravity's
-geometric stiffness is destabilising, so there the tangent borrows the
-contact stiffness kappa: Newton then steps towards the contact side the
-residual points to instead of towards the unstable upright state.
+geometric stiffness is destabilising, so there the tangent borrows a contact
+stiffness (:func:`dead_zone_stiffness`): Newton then steps to the contact side
+the residual points to instead of towards the unstable upright state.
 """
 from __future__ import annotations
 
@@ -37,6 +37,22 @@ def stiffness(t, q, km, par, sw, h):
         for i in range(NDOF):
             K[i, k] = -(gp[i] - gm[i]) / (2.0 * h)
     return K
+
+
+@nb.njit(cache=True)
+def dead_zone_stiffness(theta, g, tc, kappa):
+    """Tangent stiffness (N m/rad) a joint inside its clearance dead zone borrows.
+
+    Secant to the contact equilibrium on the side the residual g (N m) points to:
+    dtheta = +-tc - theta + g / kappa, so that one Newton step crosses the dead zone
+    however stiff the contact; kappa itself (N m/rad) when g = 0.  (Borrowing kappa
+    alone moves a stiff joint by g / kappa, far less than the clearance: the
+    residual does not fall and the line search gives up.)
+    """
+    need = (tc if g > 0.0 else -tc) - theta + g / kappa
+    if g == 0.0 or abs(need) < 1e-15:
+        return kappa
+    return abs(g) / abs(need)
 
 
 @nb.njit(cache=True)
@@ -82,7 +98,7 @@ def solve_static(t, q0, km, par, sw, tol, max_iter):
                 Kf[a, b] = K[idx[a], idx[b]]
             j = idx[a]
             if j < 4 and abs(q[j]) <= tc[j] * (1.0 + 1e-9):
-                Kf[a, a] += par[j]
+                Kf[a, a] += dead_zone_stiffness(q[j], g[j], tc[j], par[j])
         dq = np.linalg.solve(Kf, gf)
         # trust region: a Newton step never moves an angle by more than
         # MAX_DANGLE or a slide by more than MAX_DSLIDE (keeps the chains on
