@@ -26,8 +26,8 @@ def fake_fit(campaign_path: str, key: str, out: str) -> dict:
 FAIL: set = set()
 
 
-def campaign_file(tmp_path, configs):
-    text = '[maps]\nparameters = ["kappa1", "kappa3", "c3"]\nforms = ["interpolation", "polynomial"]\n'
+def campaign_file(tmp_path, configs, forms=("interpolation", "polynomial")):
+    text = '[maps]\nparameters = ["kappa1", "kappa3", "c3"]\nforms = ' + json.dumps(list(forms)) + '\n'
     for h, m in configs:
         (tmp_path / f"{h}_{m}.tsv").write_text("x")
         text += f'[[configuration]]\nheight = {h}\nload = {m}\nmeasurement = "{h}_{m}.tsv"\n'
@@ -61,12 +61,24 @@ def test_resumable_and_finished_fits_kept(tmp_path):
     assert len(loo["predictions"]) == 6 and loo["rms_log10_error"]["kappa1"] < 0.01
 
 
-def test_campaign_that_cannot_support_its_maps_fails_before_fitting(tmp_path):
-    c = campaign_file(tmp_path, [(7000, 1000), (9500, 1000), (11000, 1000)])
+@pytest.mark.parametrize("form", ["interpolation", "joint"])
+def test_campaign_that_cannot_support_its_maps_fails_before_fitting(tmp_path, form):
+    c = campaign_file(tmp_path, [(7000, 1000), (9500, 1000), (11000, 1000)], forms=[form])
     CALLS.clear()
-    with pytest.raises(MastswayInputError, match="needs configurations at >= 2 loads; have 1000 kg"):
+    with pytest.raises(MastswayInputError, match=f"{form} map.* needs configurations at >= 2 loads; have 1000 kg"):
         run_campaign(c, tmp_path / "out", fake_fit, "serial")
     assert CALLS == []
+
+
+def test_joint_map_needs_the_recordings_stored_with_the_fits(tmp_path):
+    """Fits without their measured sway (here: fake ones) cannot carry a joint map: one line
+    naming the fit file; the fits and the other maps are kept."""
+    c = campaign_file(tmp_path, [(h, m) for h in (7000, 11000) for m in (500, 1000)],
+                      forms=["interpolation", "joint"])
+    with pytest.raises(MastswayInputError, match=r"joint map: .*h7000_m500\.json stores no measured sway"):
+        run_campaign(c, tmp_path / "out", fake_fit, "serial")
+    assert len(list((tmp_path / "out" / "fits").glob("*.json"))) == 4
+    assert (tmp_path / "out" / "maps" / "interpolation.json").is_file()
 
 
 def test_predict_and_report_commands(tmp_path):
