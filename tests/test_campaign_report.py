@@ -33,7 +33,9 @@ def report_data() -> ReportData:
                              (1.3 - m / 5.2e3, 0.048, h / 510)) for h, m in configs]
     rows = [CampaignRow(f"h{h:g}_m{m:g}", h, m, {**law(h, m), "c1": 1.0},
                         {n: (v / 1.2, v * 1.2) for n, v in law(h, m).items()}, 12.5, 0.4) for h, m in configs]
-    return ReportData("test campaign", rows, traces, maps, loo, chars, ["map LOO sway error: 1.0 mm"])
+    loo_sway = {"interpolation": {(h, m): 1.0 + h / 1e4 for h, m in configs},
+                "polynomial": {**{(h, m): 0.5 + m / 1e4 for h, m in configs}, configs[0]: "no equilibrium"}}
+    return ReportData("test campaign", rows, traces, maps, loo, chars, ["map LOO sway error: 1.0 mm"], loo_sway)
 
 
 def test_report_is_self_contained(tmp_path):
@@ -42,7 +44,21 @@ def test_report_is_self_contained(tmp_path):
     assert len(re.findall(r'<img class="plot"[^>]*src="data:image/png;base64,', text)) == n_plots
     assert not re.search(r'(src|href)="(https?:)?//', text)      # nothing to fetch from the network
     assert "map LOO sway error: 1.0 mm" in text and "J [mm²]" in text
-    assert text.count("<tr>") == 1 + 6 + 1 + 2                   # campaign table + LOO table
+    assert text.count("<tr>") == 1 + 6 + 1 + 6 + 1 + 1 + 2      # campaign table, LOO sway table, LOO table
+
+
+def test_report_says_which_map_predicts_the_sway_best():
+    """The leave-one-out sway table: one row per configuration, a failed simulation marked (and
+    left out of the mean), the mean per map, the lowest named."""
+    data = report_data()
+    text = render_html(data)
+    table = text[text.index("Which map to trust"):text.index("</table>", text.index("Which map to trust"))]
+    assert table.count("<tr>") == 1 + len(data.rows) + 1
+    assert table.count(">failed</td>") == 1 and 'title="no equilibrium"' in table
+    means = {f: np.mean([e for e in errs.values() if not isinstance(e, str)]) for f, errs in data.loo_sway.items()}
+    foot = re.findall(r"<th>([0-9.]+)</th>", table.split('<th colspan="2">mean</th>')[1])
+    assert [float(x) for x in foot] == pytest.approx(list(means.values()), rel=5e-3)   # 3 digits
+    assert f"lowest on average: <b>{min(means, key=means.get)}</b>" in table
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium not installed (Debian: apt-get install chromium)")

@@ -74,7 +74,9 @@ class ReportData:
     loo: dict[str, LooSummary] = field(default_factory=dict)
     characteristics: Sequence[Characteristics] = ()
     statements: Sequence[str] = ()
-    loo_sway: dict[str, float] = field(default_factory=dict)   #: form -> mean LOO RMS sway error, mm
+    #: form -> {(height mm, load kg): leave-one-out RMS sway error mm, or why it did not simulate}
+    loo_sway: dict[str, dict[tuple[float, float], float | str]] = field(default_factory=dict)
+    joint: str = ""   #: what the joint map's fit achieved (:func:`joint_statement`)
 
 
 def png_base64(fig) -> str:
@@ -163,24 +165,41 @@ def table_html(rows: Sequence[CampaignRow]) -> str:
             + "".join(body) + "</table>")
 
 
-def loo_html(loo: dict[str, LooSummary], loo_sway: dict[str, float] | None = None) -> str:
-    """RMS log10 leave-one-configuration-out error per map form and parameter, and the mean
-    leave-one-out RMS sway error (mm) per form where known."""
+def loo_html(loo: dict[str, LooSummary]) -> str:
+    """RMS log10 leave-one-configuration-out error per map form and parameter."""
     if not loo:
         return ""
-    loo_sway = loo_sway or {}
     names = sorted({n for s in loo.values() for n in s.rms_log_error()})
-    sway_head = "<th>mean LOO RMS sway [mm]</th>" if loo_sway else ""
     rows = "".join(f"<tr><td>{form}</td>" + "".join(f"<td>{_fmt(s.rms_log_error().get(n, float('nan')))}</td>"
-                                                   for n in names)
-                   + (f"<td>{_fmt(loo_sway.get(form, float('nan')))}</td>" if loo_sway else "") + "</tr>"
-                   for form, s in loo.items())
+                                                   for n in names) + "</tr>" for form, s in loo.items())
     skipped = "".join(f"<li>{html.escape(form)}: {html.escape(x)}</li>" for form, s in loo.items() for x in s.skipped)
-    return ("<p>Leave-one-configuration-out RMS error of log10(parameter) (0.1 = a factor 1.26) and, "
-            "where the fits stored their recordings, the mean RMS sway error of the left-out "
-            "configurations simulated with the map built without them:</p>"
-            f"<table><tr><th>map</th>{''.join(f'<th>{n}</th>' for n in names)}{sway_head}</tr>{rows}</table>"
+    return ("<p>Leave-one-configuration-out RMS error of log10(parameter) (0.1 = a factor 1.26):</p>"
+            f"<table><tr><th>map</th>{''.join(f'<th>{n}</th>' for n in names)}</tr>{rows}</table>"
             + (f"<ul>{skipped}</ul>" if skipped else ""))
+
+
+def loo_sway_html(loo_sway: dict[str, dict[tuple[float, float], float | str]]) -> str:
+    """Which map to trust: per left-out configuration and map, the RMS sway error (mm) of that
+    configuration simulated with the map built without it; the mean per map in the last row."""
+    if not loo_sway:
+        return ""
+    forms = list(loo_sway)
+    configs = sorted({hm for errs in loo_sway.values() for hm in errs})
+
+    def cell(e) -> str:
+        return f'<td title="{html.escape(e)}">failed</td>' if isinstance(e, str) else f"<td>{_fmt(e)}</td>"
+
+    body = "".join(f"<tr><td>{h / 1000:g}</td><td>{m:g}</td>"
+                   + "".join(cell(loo_sway[f].get((h, m), float("nan"))) for f in forms) + "</tr>"
+                   for h, m in configs)
+    means = [np.mean([e for e in loo_sway[f].values() if not isinstance(e, str)] or [np.nan]) for f in forms]
+    best = forms[int(np.nanargmin(means))] if np.any(np.isfinite(means)) else None
+    foot = ('<tr><th colspan="2">mean</th>' + "".join(f"<th>{_fmt(x)}</th>" for x in means) + "</tr>")
+    return ("<h2>Which map to trust: leave-one-configuration-out sway error</h2>"
+            "<p>RMS sway error [mm] of each configuration simulated with the map built without it"
+            + (f"; lowest on average: <b>{html.escape(best)}</b>" if best else "") + ".</p>"
+            f"<table><tr><th>h [m]</th><th>m [kg]</th>{''.join(f'<th>{f}</th>' for f in forms)}</tr>"
+            f"{body}{foot}</table>")
 
 
 def _img(b64: str, alt: str) -> str:
@@ -204,14 +223,18 @@ td,th{border:1px solid #bbb;padding:.25em .6em;text-align:right}figure{display:i
 def render_html(data: ReportData) -> str:
     """The whole report as one HTML string."""
     parts = [f"<h1>{html.escape(data.title)}</h1>", "<h2>Campaign table (cf. Table 7.2)</h2>", table_html(data.rows)]
+    parts.append(loo_sway_html(data.loo_sway))
+    if data.joint:
+        parts.append(f'<p class="statement">{html.escape(data.joint)}</p>')
     if data.statements:
-        parts.append("<ul>" + "".join(f'<li class="statement">{html.escape(s)}</li>' for s in data.statements)
-                     + "</ul>")
+        parts.append("<details><summary>Each leave-one-out sway error, in words</summary><ul>"
+                     + "".join(f'<li class="statement">{html.escape(s)}</li>' for s in data.statements)
+                     + "</ul></details>")
     if data.traces:
         parts.append("<h2>Fits: measured against simulated</h2>")
         parts += [_img(png_base64(fit_figure(t)), f"fit {t.key}") for t in data.traces]
     if data.maps:
-        parts.append("<h2>Parameter maps (cf. Figure 7.1)</h2>" + loo_html(data.loo, data.loo_sway))
+        parts.append("<h2>Parameter maps (cf. Figure 7.1)</h2>" + loo_html(data.loo))
         for form, pmap in data.maps.items():
             parts.append(f"<h3>{html.escape(form)}</h3>")
             parts += [_img(png_base64(surface_figure(pmap, n)), f"map {form} {n}") for n in pmap.names]
@@ -301,10 +324,11 @@ def report_data(folder: Path) -> ReportData:
             loo_files[f.stem] = j
             loo[f.stem] = LooSummary(f.stem, tuple(LooPrediction(p["height"], p["load"], p["predicted"], p["actual"])
                                                    for p in j["predictions"]), tuple(j["skipped"]))
-    statements = loo_statements(loo_files)
     joint_fit = folder / "maps" / "joint.fit.json"
-    if joint_fit.is_file():
-        statements.append(joint_statement(json.loads(joint_fit.read_text(encoding="utf-8"))))
-    loo_sway = {form: float(np.mean(errs)) for form, d in loo_files.items()
-                if (errs := [p["sway_rms_mm"] for p in d["predictions"] if p.get("sway_rms_mm") is not None])}
-    return ReportData(f"mastsway campaign {folder.name}", rows, traces, maps, loo, chars, statements, loo_sway)
+    joint = joint_statement(json.loads(joint_fit.read_text(encoding="utf-8"))) if joint_fit.is_file() else ""
+    loo_sway = {form: {(p["height"], p["load"]): p.get("sway_failure") or p["sway_rms_mm"]
+                       for p in d["predictions"] if p.get("sway_failure") or p.get("sway_rms_mm") is not None}
+                for form, d in loo_files.items()}
+    loo_sway = {form: errs for form, errs in loo_sway.items() if errs}
+    return ReportData(f"mastsway campaign {folder.name}", rows, traces, maps, loo, chars, loo_statements(loo_files),
+                      loo_sway, joint)
