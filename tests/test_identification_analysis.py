@@ -94,3 +94,33 @@ def test_sweep_and_sensitivity_commands_write_their_files(tmp_path):
     assert data["simulations"] == data["computed"] <= 1 + 3 * 3   # Morris repeats some points
     res = runner.invoke(main, ["sweep", *args, "--values", "kappa9=1,2", "--out", str(tmp_path / "x")])
     assert res.exit_code == 2 and "unknown parameter" in res.stderr
+
+
+def test_sensitivity_of_the_criterion_profiles_out_the_reference_offset(tmp_path):
+    """--output criterion with --fit-offset (as `mastsway fit`): a recording shifted by a constant
+    0.5 mm gives the same indices; without it the shift changes J."""
+    from mastsway.identification.batch import evaluate_one
+
+    config = SimConfig(H, M, 2.0 + 1 / 60, None, SETS)
+    base = resolve_parameters(config.model(), "table-7.2", H, M).as_dict()
+    trace = evaluate_one(config, {**base, "kappa2": 1.9e9}).trace
+    trace.to_csv(tmp_path / "a.csv")
+    trace.deflection = {m: y + 0.5 for m, y in trace.deflection.items()}
+    trace.to_csv(tmp_path / "b.csv")
+    args = ["sensitivity", "--height", str(H), "--load", str(M), "--set", "solver.rtol=1e-4", "--params",
+            "table-7.2", "--duration", "2", "--no-progress", "--output", "criterion", "--sway-csv",
+            "--range", "kappa2=1.5e9..2.5e9", "--range", "c3=5e8..2e9", "--parameter", "kappa2",
+            "--parameter", "c3", "--samples", "2"]
+    runs = {}
+    for name, csv_file, flag in (("a", "a.csv", "--fit-offset"), ("b", "b.csv", "--fit-offset"),
+                                 ("plain", "b.csv", "--no-fit-offset")):
+        res = CliRunner().invoke(main, [*args, "--measurement", str(tmp_path / csv_file), flag,
+                                        "--out", str(tmp_path / name)])
+        assert res.exit_code == 0, res.output + res.stderr
+        runs[name] = json.loads((tmp_path / name / "sensitivity.json").read_text())
+    assert runs["a"]["fit_offset"] is True and runs["plain"]["fit_offset"] is False
+    assert runs["a"]["indices"]["kappa2"]["mu_star"] > 1.0                  # mm^2: J does see kappa2
+    for n in ("kappa2", "c3"):
+        assert runs["b"]["indices"][n]["mu_star"] == pytest.approx(runs["a"]["indices"][n]["mu_star"], rel=1e-6)
+    assert runs["plain"]["indices"]["kappa2"]["mu_star"] != pytest.approx(runs["a"]["indices"]["kappa2"]["mu_star"],
+                                                                         rel=1e-3)

@@ -360,10 +360,13 @@ def _print_sweep(analysis, counts, outdir: Path) -> None:
 @click.option("--release-time", type=float, default=None)
 @click.option("--sway-csv", is_flag=True)
 @click.option("--markers", default=None, help="Markers of the criterion.")
+@click.option("--fit-offset/--no-fit-offset", default=None,
+              help="Criterion: profile out a reference offset per marker (default: on for a recording, "
+                   "off for --sway-csv), as `mastsway fit`.")
 @common_options
 def sensitivity(height, load, model_file, sets, params, parameters, ranges, output, method,
                 samples, threshold, seed, duration, measurement, marker_map, release_time,
-                sway_csv, markers, workers, scheduler, store, no_progress, out):
+                sway_csv, markers, fit_offset, workers, scheduler, store, no_progress, out):
     """Global sensitivity (Morris or Sobol, SALib): which parameters an output cannot see."""
     from mastsway.identification.analysis import (output_function, parse_output, sample_count,
                                                   sensitivity as run, table_6_3)
@@ -378,7 +381,7 @@ def sensitivity(height, load, model_file, sets, params, parameters, ranges, outp
     window = duration or 6.0
     objective = None
     if measurement:
-        criterion = Criterion.from_options(markers, window)
+        criterion = Criterion.from_options(markers, window, fit_offset=default_fit_offset(fit_offset, sway_csv))
         objective = criterion.bind(load_measurement(measurement, marker_map, "x", release_time, sway_csv))
         window = criterion.sim_duration
     config, model, base = _setup(model_file, sets, height, load, params, window)
@@ -402,6 +405,7 @@ def sensitivity(height, load, model_file, sets, params, parameters, ranges, outp
         counts = (ev.evaluations, ev.computed, ev.cached)
     data = result.to_dict()
     data.update({"height": height, "load": load, "base": base.as_dict(),
+                 "fit_offset": None if objective is None else objective.criterion.fit_offset,
                  "simulations": counts[0], "computed": counts[1], "cached": counts[2]})
     _write_json(outdir / "sensitivity.json", data)
     plot_sensitivity(result, outdir / "sensitivity.png")
