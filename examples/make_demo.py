@@ -72,7 +72,8 @@ def campaign_text(configs: list[tuple[float, float]]) -> str:
             '[fit]\nmethod = "grid+refine"\nspace = "space.toml"\nmarkers = ["mast_frame"]\nwindow = 6.0\n'
             '# the recordings\' zero (pre-pull equilibrium, 1 s of noisy samples) is uncertain:\n'
             'fit_offset = true\n\n'
-            '[maps]\nparameters = ["kappa1", "kappa2", "kappa3", "c3"]\nforms = ["interpolation", "polynomial", "joint"]\n'
+            '[maps]\nparameters = ["kappa1", "kappa2", "kappa3", "c3"]\n'
+            'forms = ["interpolation", "polynomial", "joint"]\n'
             'degree = 1\n')
     body = "".join(f'\n[[configuration]]\nheight = {h!r}\nload = {m!r}\nmeasurement = "recordings/{key(h, m)}.tsv"\n'
                    'markers = { mast_frame = "Mast frame", middle_guide = "Middle guide", '

@@ -130,7 +130,8 @@ def test_joint_map_is_fitted_to_all_recordings_at_once(demo, tmp_path):
     assert joint.source == "joint" and joint.form == "polynomial" and len(joint.points) == 9
     summary = json.loads((out / "maps" / "joint.fit.json").read_text())
     assert summary["criterion_mm2"] < 0.5 * summary["start_criterion_mm2"]
-    assert summary["criterion_mm2"] > summary["point_fits_criterion_mm2"] == pytest.approx(sum(r.criterion for r in rows))
+    assert summary["criterion_mm2"] > summary["point_fits_criterion_mm2"]
+    assert summary["point_fits_criterion_mm2"] == pytest.approx(sum(r.criterion for r in rows))
     assert sum(v["joint_mm2"] for v in summary["per_configuration"].values()) == \
         pytest.approx(summary["criterion_mm2"])
     left = next(r for r in rows if (r.height, r.load) == (11000.0, 1000.0))
