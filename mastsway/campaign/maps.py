@@ -284,8 +284,8 @@ def fit_joint(start: ParameterMap, evaluate: Evaluate, max_nfev: int = 40,
     Unlike the pointwise polynomial, it weights every parameter by what the
     recordings say about it: a poorly determined one (c3 at full load) cannot
     pull the map away from well-determined ones.  It stops when a step lowers the
-    sum by less than ``ftol`` of it or moves the coefficients (log10) by less than
-    ``xtol`` relative (1e-4: 0.02 % in the parameters, far below any map error).
+    sum by less than ``ftol`` of it or changes the coefficients by less than ``xtol``
+    relative to their change from the start.
     """
     if start.form != "polynomial":
         raise MastswayInputError("joint fit: the start map must be a polynomial map")

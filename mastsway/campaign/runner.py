@@ -138,11 +138,11 @@ def sway_rms(measured: dict[str, np.ndarray], simulated: dict[str, np.ndarray], 
 
 
 def loo_sway_errors(campaign: Campaign, loo: LooSummary, rows: list[CampaignRow],
-                    out: Path) -> dict[str, float | str]:
+                    measured: dict[str, dict[str, np.ndarray]]) -> dict[str, float | str]:
     """RMS sway error (mm, fit window, fit markers) of each left-out configuration simulated with the
     parameters the map built without it predicts (unmapped ones: median of the others), or why
-    that simulation failed (a map may extrapolate to a mast with no equilibrium)."""
-    measured = measured_traces(out)
+    that simulation failed (a map may extrapolate to a mast with no equilibrium); ``measured``:
+    :func:`measured_traces`."""
     by_hm = {(r.height, r.load): r for r in rows}
     tasks = {}
     for p in loo.predictions:
@@ -196,6 +196,7 @@ def write_maps(campaign: Campaign, rows: list[CampaignRow], out: Path,
     in this process)."""
     (out / "maps").mkdir(exist_ok=True)
     keys = {(r.height, r.load): r.key for r in rows}
+    measured = measured_traces(out)
     paths = {}
     with TaskRunner("serial") if runner is None else nullcontext(runner) as runner:
         for form in campaign.maps.forms:
@@ -203,7 +204,7 @@ def write_maps(campaign: Campaign, rows: list[CampaignRow], out: Path,
             pmap.save(out / "maps" / f"{form}.json")
             if summary is not None:
                 _write_atomic(out / "maps" / f"{form}.fit.json", json.dumps(summary, indent=2) + "\n")
-            sway = loo_sway_errors(campaign, loo, rows, out)
+            sway = loo_sway_errors(campaign, loo, rows, measured)
             _write_atomic(out / "maps" / f"{form}.loo.json", json.dumps(
                 {"rms_log10_error": loo.rms_log_error(), "skipped": list(loo.skipped),
                  "sway_window_s": campaign.fit.window, "sway_markers": list(campaign.fit.markers),
