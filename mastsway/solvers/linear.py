@@ -79,8 +79,19 @@ def linearize(system: MastSystem, parameters: Parameters, q: np.ndarray, t: floa
     return M, 0.5 * (Kt + Kt.T)
 
 
-def natural_modes(system: MastSystem, parameters: Parameters) -> ModesResult:
-    """Modes about the pre-pull equilibrium of the sway test, clearance zero."""
+@dataclass
+class Equilibrium:
+    """The pre-pull equilibrium of the sway test, clearance zero: the clearance-free
+    system, coordinates q (SI), script time (s, locks just released) and switches (pull off)."""
+
+    system: MastSystem
+    q: np.ndarray
+    time: float
+    switches: np.ndarray
+
+
+def pre_pull_equilibrium(system: MastSystem, parameters: Parameters) -> Equilibrium:
+    """Clearance set to zero, the sway test's equilibrium before the pull re-solved."""
     from mastsway.simulation.sway_test import SwayTest
 
     lin = without_clearance(system)
@@ -88,13 +99,19 @@ def natural_modes(system: MastSystem, parameters: Parameters) -> ModesResult:
     pre, _ = test.equilibria(parameters)
     sw = test.switches
     sw[K.SW_PULL] = 0.0
-    q = pre[:K.NDOF]
-    M, Kmat = linearize(lin, parameters, q, test.t_unlock, sw)
+    return Equilibrium(lin, pre[:K.NDOF], test.t_unlock, sw)
+
+
+def natural_modes(system: MastSystem, parameters: Parameters) -> ModesResult:
+    """Modes about the pre-pull equilibrium of the sway test, clearance zero."""
+    eq = pre_pull_equilibrium(system, parameters)
+    lin, q, sw = eq.system, eq.q, eq.switches
+    M, Kmat = linearize(lin, parameters, q, eq.time, sw)
     lam, vec = scipy.linalg.eigh(Kmat, M)
     if lam[0] <= 0:
         raise NoEquilibriumError(f"the equilibrium at height={system.height:g} mm, load={system.load:g} kg "
                                  f"is unstable (stiffness eigenvalue {lam[0]:.3g})")
-    jac = marker_jacobian(lin, q, test.t_unlock, sw)
+    jac = marker_jacobian(lin, q, eq.time, sw)
     marker_amp = jac @ vec / MM                   # mm per unit modal coordinate
     scale = np.abs(marker_amp).max(axis=0)
     scale[scale == 0] = 1.0

@@ -1,0 +1,111 @@
+"""``mastsway linearize``, ``fmu`` and ``shape``: the mast for truck and controls engineers."""
+from __future__ import annotations
+
+import json
+
+import click
+
+from mastsway.cli.options import with_mast_options
+
+
+def _floats(text: str | None, option: str) -> list[float]:
+    from mastsway.errors import MastswayInputError
+
+    try:
+        values = [float(v) for v in (text or "").split(",") if v.strip()]
+    except ValueError:
+        raise MastswayInputError(f"{option} {text}: expected comma-separated numbers") from None
+    if not values:
+        raise MastswayInputError(f"{option}: expected comma-separated numbers")
+    return values
+
+
+def _print_modes(label: str, model) -> None:
+    modes = "  ".join(f"{f:.4g} Hz (zeta {z:.3g})" for f, z in zip(model.frequencies, model.damping_ratios))
+    overdamped = model.A.shape[0] // 2 - len(model.frequencies)
+    click.echo(f"{label}: {modes}" + (f"  (+{overdamped} overdamped)" if overdamped else ""))
+
+
+@click.command()
+@click.option("--height", type=float, default=None, help="Fork height H, mm (one model).")
+@click.option("--load", type=float, default=None, help="Load mass M, kg (one model).")
+@click.option("--model", "model_file", type=click.Path(dir_okay=False), default=None,
+              help="Mast model TOML (default: the built-in thesis mast).")
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help="Override a model value.")
+@click.option("--params", default=None, metavar="SET", help="Parameter set: 'table-7.2' or 'table-6.1'.")
+@click.option("--map", "map_file", type=click.Path(dir_okay=False), default=None,
+              help="Parameter map JSON (campaign maps/): a family of models on --heights x --loads.")
+@click.option("--heights", default=None, help="Grid heights for --map, mm, comma-separated.")
+@click.option("--loads", default=None, help="Grid loads for --map, kg, comma-separated.")
+@click.option("--inputs", "inputs", default=None, help="Inputs: pull (N), base_x (mm/s^2); default both.")
+@click.option("--outputs", "outputs", default=None,
+              help="Output groups: markers (x deflection, mm), angles (theta, rad); default both.")
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
+              help="Matrix file: .npz, .mat or .json.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+def linearize(height, load, model_file, sets, params, map_file, heights, loads, inputs, outputs, out, as_json):
+    """State-space model(s) about the pre-pull equilibrium (clearance zero).
+
+    x' = A x + B u, y = C x + D u; states theta1..4 (rad), s4 (mm) and their
+    rates, deviations from the equilibrium; damping from the BISTOP terms at
+    the equilibrium penetration.  With --map: one model per grid point, for
+    interpolation (an LPV family), with each point's frequencies and damping.
+    """
+    from mastsway.errors import MastswayInputError
+    from mastsway.export.files import check_suffix
+    from mastsway.export.statespace import INPUTS, OUTPUT_GROUPS, parse_signals
+    from mastsway.model.loader import load_model
+
+    check_suffix(out)
+    ins = parse_signals(inputs, INPUTS, "--inputs")
+    outs = parse_signals(outputs, OUTPUT_GROUPS, "--outputs")
+    model = load_model(model_file, list(sets))
+    if map_file is None:
+        if height is None or load is None:
+            raise MastswayInputError("linearize: give --height and --load (or --map with --heights and --loads)")
+        from mastsway.export.statespace import linear_model
+        from mastsway.model.parameters import resolve_parameters
+        from mastsway.model.system import build_system
+
+        lm = linear_model(build_system(model, height, load), resolve_parameters(model, params, height, load),
+                          ins, outs)
+        lm.save(out)
+        summary = {"out": out, **lm.metadata()}
+        if as_json:
+            click.echo(json.dumps(summary, indent=2))
+            return
+        click.echo(f"linear model h = {height:g} mm, load = {load:g} kg: {len(lm.states)} states, "
+                   f"inputs {', '.join(lm.inputs)}, {len(lm.outputs)} outputs -> {out}")
+        _print_modes("modes", lm)
+        return
+    if height is not None or load is not None:
+        raise MastswayInputError("linearize --map: give the grid as --heights and --loads, not --height/--load")
+    from mastsway.campaign.maps import load_map
+    from mastsway.export.lpv import linear_family
+
+    pmap = load_map(map_file)
+    family = linear_family(model, pmap, _floats(heights, "--heights"), _floats(loads, "--loads"), params,
+                           ins, outs, map_file)
+    family.save(out)
+    reasons = [r for row in family.outside for r in row if r]
+    if reasons:
+        click.echo(f"mastsway: warning: extrapolating the map at {len(reasons)} of {family.extrapolated.size} "
+                   f"grid points (flagged in {out}): {reasons[0]}", err=True)
+    freq, zeta = family.modal()
+    summary = {"out": out, "map": map_file, "heights": family.heights.tolist(), "loads": family.loads.tolist(),
+               "points": [{"height": float(h), "load": float(m), "frequencies_hz": m_.frequencies.tolist(),
+                           "damping_ratios": m_.damping_ratios.tolist(), "extrapolated": family.outside[i][k]}
+                          for i, (h, row) in enumerate(zip(family.heights, family.models))
+                          for k, (m, m_) in enumerate(zip(family.loads, row))]}
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+        return
+    click.echo(f"{family.extrapolated.size} linear models ({len(family.heights)} heights x "
+               f"{len(family.loads)} loads) from {map_file} -> {out}")
+    for p in summary["points"]:
+        _print_modes(f"  h = {p['height']:g} mm, m = {p['load']:g} kg" + (" (extrapolated)" if p["extrapolated"]
+                                                                          else ""), family.models[
+            list(family.heights).index(p["height"])][list(family.loads).index(p["load"])])
+
+
+COMMANDS = [linearize]
