@@ -91,7 +91,6 @@ def linearize(height, load, model_file, sets, params, map_file, heights, loads, 
     if reasons:
         click.echo(f"mastsway: warning: extrapolating the map at {len(reasons)} of {family.extrapolated.size} "
                    f"grid points (flagged in {out}): {reasons[0]}", err=True)
-    freq, zeta = family.modal()
     summary = {"out": out, "map": map_file, "heights": family.heights.tolist(), "loads": family.loads.tolist(),
                "points": [{"height": float(h), "load": float(m), "frequencies_hz": m_.frequencies.tolist(),
                            "damping_ratios": m_.damping_ratios.tolist(), "extrapolated": family.outside[i][k]}

@@ -51,7 +51,7 @@ from mastsway.solvers.linear import (COORDINATES, Equilibrium, linearize, marker
 INPUTS = {"pull": "N", "base_x": "mm/s^2"}
 OUTPUT_GROUPS = ("markers", "angles")
 #: rad/s or m/s: central-difference step of the velocity derivative
-VELOCITY_STEP = 1e-6
+VELOCITY_STEP = 1e-3
 #: N: the test pull of the input derivative (the pull enters linearly)
 UNIT_PULL = 1000.0
 #: m/s^2: the base acceleration of the input derivative (enters linearly)
