@@ -1,0 +1,78 @@
+"""Input shapers: exact command sums, cancellation in the linear model, sensitivity, bad input."""
+import numpy as np
+import pytest
+
+from conftest import mast
+from mastsway.errors import MastswayInputError
+from mastsway.export.response import linear_response
+from mastsway.export.shaping import design, profile_sum, vibration_ratio
+from mastsway.export.statespace import linear_model
+from mastsway.physics.profiles import Profile
+
+REACH = dict(t0=0.5, distance=500.0, v_max=300.0, a_max=500.0)      # mm, mm/s, mm/s^2
+
+
+def test_shaped_command_is_the_exact_sum_of_shifted_commands():
+    cmd = Profile.trapezoid(**REACH)
+    zvd = design("zvd", 0.47, 0.02)
+    shaped = zvd.shape(cmd)
+    t = np.linspace(0.0, shaped.t_end + 1.0, 4001)
+    for k in range(3):                       # value, rate, acceleration (which jumps)
+        want = sum(a * cmd.shifted(ti).evaluate(t)[k] for a, ti in zip(zvd.amplitudes, zvd.times))
+        assert np.abs(shaped.evaluate(t)[k] - want).max() < 1e-9 * REACH["distance"]
+    assert shaped.evaluate([shaped.t_end])[0][0] == pytest.approx(REACH["distance"])
+    assert shaped.t_end - cmd.t_end == pytest.approx(zvd.duration)
+    assert zvd.amplitudes.sum() == pytest.approx(1.0)
+    both = profile_sum([cmd, cmd.shifted(0.3).scaled(-2.0)])
+    assert both.evaluate([10.0])[0][0] == pytest.approx(-REACH["distance"])
+
+
+def _modal_amplitudes(lm, x):
+    lam, vec = np.linalg.eig(lm.A)
+    return lam, np.abs(np.linalg.solve(vec, x))
+
+
+@pytest.mark.parametrize("name", ["zv", "zvd"])
+def test_shaper_on_the_first_mode_cancels_its_residual_in_the_linear_model(name):
+    """Reach command through the linear model (base acceleration input): after the shaped command,
+    the first mode's modal coordinate is < 1e-6 of the unshaped one; a shaper 10 % off in
+    frequency leaves far more, and the other modes are not cancelled."""
+    system, parameters = mast()
+    lm = linear_model(system, parameters, ["base_x"], ["markers"])
+    cmd = Profile.trapezoid(**REACH)
+    good = design(name, lm.frequencies[0], lm.damping_ratios[0])
+    off = design(name, 1.1 * lm.frequencies[0], lm.damping_ratios[0])
+    t_after = good.shape(cmd).t_end + 0.2
+    n = lm.A.shape[0]
+
+    def state(profile):
+        return linear_response(lm.A, lm.B, np.eye(n), np.zeros((n, 1)), [(profile, 2)], 0.0, [t_after])[-1]
+
+    lam, plain = _modal_amplitudes(lm, state(cmd))
+    first = int(np.argmin(np.abs(lam - lm.frequencies[0] * 2j * np.pi * np.sqrt(1 - lm.damping_ratios[0] ** 2)
+                                 + lm.damping_ratios[0] * 2 * np.pi * lm.frequencies[0])))
+    _, shaped = _modal_amplitudes(lm, state(good.shape(cmd)))
+    _, detuned = _modal_amplitudes(lm, state(off.shape(cmd)))
+    assert plain[first] > 1e-3
+    assert shaped[first] < 1e-6 * plain[first]
+    assert detuned[first] > 1e-3 * plain[first]
+    others = [i for i in range(n) if abs(lam[i].imag) > 1.5 * abs(lam[first].imag)]
+    assert max(shaped[i] / plain[i] for i in others) > 0.05
+
+
+def test_sensitivity_curves_zv_first_order_zvd_second_order():
+    """V(omega) = 0 at the design frequency; ZV grows linearly with a frequency error, ZVD quadratically."""
+    zv, zvd = design("zv", 0.5, 0.03), design("zvd", 0.5, 0.03)
+    assert vibration_ratio(zv, 0.5, 0.03)[0] < 1e-12 and vibration_ratio(zvd, 0.5, 0.03)[0] < 1e-12
+    small, big = vibration_ratio(zv, [0.505, 0.51], 0.03)
+    assert big / small == pytest.approx(2.0, rel=0.05)
+    small, big = vibration_ratio(zvd, [0.505, 0.51], 0.03)
+    assert big / small == pytest.approx(4.0, rel=0.1)
+    assert vibration_ratio(zvd, 0.6, 0.03)[0] < vibration_ratio(zv, 0.6, 0.03)[0]
+    assert zvd.duration == pytest.approx(2 * zv.duration)
+
+
+@pytest.mark.parametrize("f, zeta", [(0.0, 0.05), (0.5, 1.0), (0.5, 1.7), (float("nan"), 0.1)])
+def test_shaper_for_a_configuration_that_does_not_oscillate_is_refused(f, zeta):
+    with pytest.raises(MastswayInputError, match="does not oscillate"):
+        design("zv", f, zeta)
