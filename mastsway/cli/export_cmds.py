@@ -107,4 +107,24 @@ def linearize(height, load, model_file, sets, params, map_file, heights, loads, 
             list(family.heights).index(p["height"])][list(family.loads).index(p["load"])])
 
 
-COMMANDS = [linearize]
+@click.command("fmu")
+@with_mast_options
+@click.option("--rtol", type=float, default=None,
+              help="Integrator relative tolerance inside the FMU (default: the model's [solver].rtol).")
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="FMU file (.fmu).")
+def fmu(height, load, model_file, sets, params, rtol, out):
+    """FMI 2.0 co-simulation FMU of the nonlinear mast (pythonfmu).
+
+    Inputs pull (N) and base_x_accel (mm/s^2), held over each communication
+    step; parameters kappa1.., c1.. (N mm/rad, N mm s/rad), load (kg), rtol;
+    outputs marker deflections (mm, relative to the reach carriage), joint
+    angles (rad), base_x (mm).  Time 0 is the pre-pull equilibrium at the
+    height.  The target needs Python with mastsway and pythonfmu installed.
+    """
+    from mastsway.export.fmu import build_fmu
+
+    path = build_fmu(out, height, load, model_file, sets, params, rtol)
+    click.echo(f"FMU (FMI 2.0 co-simulation) h = {height:g} mm, load = {load:g} kg -> {path}")
+
+
+COMMANDS = [linearize, fmu]

@@ -1,0 +1,92 @@
+"""Build an FMI 2.0 co-simulation FMU of the nonlinear mast with pythonfmu.
+
+The FMU holds a thin slave class (``fmu_template/MastswayMast.py``) and, in
+its resources, the model file and a JSON configuration (height, load,
+parameters, ``--set`` overrides, tolerance).  Its slave imports mastsway and
+runs :class:`~mastsway.export.cosim.MastCoSimulation`: mastsway's own
+Rosenbrock integrator between communication points.
+
+FMI variables: inputs ``pull`` (N) and ``base_x_accel`` (mm/s^2), held over
+each communication step; parameters (fixed) ``kappa1..``, ``c1..`` (N mm/rad,
+N mm s/rad), ``load`` (kg), ``rtol``; outputs every marker's deflection (mm,
+x relative to the reach carriage minus time 0), ``theta1..`` (rad) and
+``base_x`` (mm).
+
+The target machine needs: Python (the version the FMU was built with, 3.11+)
+with mastsway and its dependencies installed and pythonfmu importable (its
+runtime library, shipped inside the FMU, embeds that Python); binaries for the
+platforms of the pythonfmu wheel (linux64, win64).
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from importlib import resources as pkg_resources
+from pathlib import Path
+
+from mastsway.errors import MastswayInputError
+from mastsway.model.loader import PARAMETER_NAMES, load_model
+from mastsway.model.parameters import Parameters, resolve_parameters
+from mastsway.model.system import build_system
+
+CONFIG = "mastsway_fmu.json"
+MODEL_FILE = "model.toml"
+SLAVE = "MastswayMast.py"
+
+
+def _model_text(model_file: str | None) -> str:
+    if model_file is None:
+        return pkg_resources.files("mastsway").joinpath("data/thesis_mast.toml").read_text()
+    try:
+        return Path(model_file).read_text()
+    except OSError as exc:
+        raise MastswayInputError(f"{model_file}: cannot read model file ({exc.strerror})") from None
+
+
+def fmu_config(model_file: str | None, sets, height: float, load: float, params: str | None,
+               rtol: float | None) -> dict:
+    """The JSON configuration an FMU carries (validated by building the system once)."""
+    model = load_model(model_file, list(sets))
+    system = build_system(model, height, load)
+    parameters = resolve_parameters(model, params, height, load)
+    units = {n: ("N mm/rad" if n.startswith("kappa") else "N mm s/rad") for n in PARAMETER_NAMES}
+    markers = list(system.markers)
+    joints = [f"theta{j + 1}" for j in range(len(parameters.kappa))]
+    units.update({"load": "kg", "rtol": "integrator relative tolerance", "base_x": "reach carriage x [mm]"})
+    units.update({m: f"{m} x deflection relative to the reach carriage [mm]" for m in markers})
+    units.update({j: "joint angle [rad]" for j in joints})
+    return {"height": float(height), "load": float(load), "parameters": parameters.as_dict(), "sets": list(sets),
+            "rtol": float(rtol if rtol is not None else system.solver["rtol"]),
+            "outputs": markers + joints + ["base_x"], "units": units}
+
+
+def build_fmu(out: str | Path, height: float, load: float, model_file: str | None = None, sets=(),
+              params: str | None = None, rtol: float | None = None) -> Path:
+    """Write the FMU to ``out`` (``.fmu``) and return its path."""
+    from pythonfmu import FmuBuilder
+
+    out = Path(out)
+    if out.suffix != ".fmu":
+        raise MastswayInputError(f"--out {out}: an FMU file name must end in .fmu")
+    if not out.resolve().parent.is_dir():
+        raise MastswayInputError(f"--out {out}: folder {out.parent} does not exist")
+    config = fmu_config(model_file, sets, height, load, params, rtol)
+    config["model_file"] = MODEL_FILE
+    with tempfile.TemporaryDirectory(prefix="mastsway_fmu_") as tmp:
+        tmp = Path(tmp)
+        shutil.copy(pkg_resources.files("mastsway").joinpath(f"export/fmu_template/{SLAVE}"), tmp / SLAVE)
+        (tmp / MODEL_FILE).write_text(_model_text(model_file))
+        (tmp / CONFIG).write_text(json.dumps(config, indent=1))
+        FmuBuilder.build_FMU(tmp / SLAVE, dest=out, project_files=[tmp / MODEL_FILE, tmp / CONFIG])
+    return out
+
+
+def start_cosimulation(config: dict, resources: Path, values: dict, load: float, rtol: float):
+    """The slave's mast (called by the FMU at the end of its initialisation)."""
+    from mastsway.export.cosim import MastCoSimulation
+
+    model = load_model(resources / config["model_file"], config["sets"])
+    system = build_system(model, config["height"], float(load))
+    base = Parameters.from_dict(config["parameters"], resolve_parameters(model, None, config["height"], load))
+    return MastCoSimulation(system, Parameters.from_dict(values, base), rtol)

@@ -1,0 +1,19 @@
+"""Run an FMU with FMPy in this (child) process: ``python fmu_driver.py FMU INPUT.npy OUT.npy STOP DT [NAME=VALUE ...]``.
+
+pythonfmu's runtime embeds the running Python; FMPy unloading it corrupts the heap
+at interpreter exit (PythonFMU issue #228), so the result is saved and the process
+leaves with os._exit(0), skipping the finalisation.
+"""
+import os
+import sys
+
+import fmpy
+import numpy as np
+
+fmu, inputs, out, stop, dt = sys.argv[1:6]
+start = {k: float(v) for k, v in (a.split("=") for a in sys.argv[6:])}
+result = fmpy.simulate_fmu(fmu, start_time=0.0, stop_time=float(stop), output_interval=float(dt),
+                           input=np.load(inputs), start_values=start)
+np.save(out, result)
+sys.stdout.flush()
+os._exit(0)

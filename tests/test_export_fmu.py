@@ -1,0 +1,90 @@
+"""The FMU round trip: built by `mastsway fmu`, driven by FMPy, against mastsway's own simulation."""
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree
+
+import numpy as np
+import pytest
+
+from mastsway.model.loader import load_model
+from mastsway.model.parameters import resolve_parameters
+from mastsway.model.system import build_system
+from mastsway.simulation.script import parse_script
+from mastsway.simulation.simulate import Simulation
+
+TIGHT = ["solver.atol_angle=1e-12", "solver.atol_slide=1e-9", "solver.atol_rate=1e-11"]
+RTOL = 1e-9
+DT = 0.01
+PULSE = (0.5, 2.5, 1000.0)          # s, s, N: the pull input, a rectangular pulse on the communication grid
+STOP = 5.0
+
+
+def run_fmu(tmp_path, fmu, rows, start_values=None):
+    """FMPy in a child process (see fmu_driver.py); rows: (time, pull, base_x_accel)."""
+    signals = np.array(rows, dtype=[("time", float), ("pull", float), ("base_x_accel", float)])
+    np.save(tmp_path / "in.npy", signals)
+    args = [sys.executable, str(Path(__file__).with_name("fmu_driver.py")), str(fmu), str(tmp_path / "in.npy"),
+            str(tmp_path / "out.npy"), str(STOP), str(DT), *(f"{k}={v}" for k, v in (start_values or {}).items())]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return np.load(tmp_path / "out.npy")
+
+
+def reference(height, load, sets, steps, table_load=1000.0):
+    """The same scenario as a mastsway script: the raise, the pre-pull STATIC, then the pull switched;
+    parameters: Table 7.2 at (height, table_load) with the ``sets``."""
+    model = load_model(None, TIGHT + sets + ["pull.profile=STEP5(time, 0, 0, 0.001, F)"])
+    system = build_system(model, height, load)
+    head = ["DEACTIVATE/GFORCE, pull", "SIMULATE/STATIC", f"SIMULATE/DYNAMIC, DURATION=7, DTOUT={DT}",
+            "DEACTIVATE/MOTION, locks", "SIMULATE/STATIC"]
+    result = Simulation(system, resolve_parameters(model, "table-7.2", height, table_load),
+                        parse_script(head + steps, "test", model), rtol=RTOL).run()
+    keep = result.time >= 7.0 - 1e-9
+    t = result.time[keep] - 7.0
+    last = np.r_[np.diff(t) > 1e-9, True]             # block boundaries repeat a time: keep the last
+    ref = {m: xz[keep][last, 0] - xz[keep][last][0, 0] for m, xz in result.marker_positions.items()}
+    return t[last], ref, result.joint_angles[keep][last]
+
+
+@pytest.fixture(scope="module")
+def fmu_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmu") / "mast.fmu"
+    proc = subprocess.run([sys.executable, "-m", "mastsway.cli", "fmu", "--height", "7000", "--load", "1000",
+                           "--params", "table-7.2", *sum((["--set", s] for s in TIGHT), []),
+                           "--rtol", str(RTOL), "--out", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_fmu_is_fmi2_cosimulation_with_the_promised_variables(fmu_file):
+    with zipfile.ZipFile(fmu_file) as z:
+        root = ElementTree.fromstring(z.read("modelDescription.xml"))
+        names = z.namelist()
+    assert root.get("fmiVersion") == "2.0" and root.find("CoSimulation") is not None
+    var = {v.get("name"): v.get("causality") for v in root.iter("ScalarVariable")}
+    assert var["pull"] == var["base_x_accel"] == "input"
+    assert all(var[p] == "parameter" for p in ("kappa1", "kappa3", "c3", "c4", "load"))
+    assert all(var[o] == "output" for o in ("mast_frame", "middle_guide", "inner_guide", "theta1", "theta4"))
+    assert "binaries/linux64/MastswayMast.so" in names and "resources/model.toml" in names
+
+
+def test_fmu_pull_pulse_agrees_with_mastsway_within_1e_6_of_peak(tmp_path, fmu_file):
+    """FMPy drives the FMU (built at 1000 kg) with load = 500 kg and c3 = 5e10 set as FMU parameters
+    and a 1000 N pull pulse; mastsway runs the same scenario as a script (pull switched on and off)."""
+    t_on, t_off, force = PULSE
+    rows = [(0.0, 0.0, 0.0), (t_on, 0.0, 0.0), (t_on, force, 0.0), (t_off, force, 0.0), (t_off, 0.0, 0.0),
+            (STOP, 0.0, 0.0)]
+    res = run_fmu(tmp_path, fmu_file, rows, {"load": 500.0, "c3": 5e10})
+    t, ref, angles = reference(7000.0, 500.0, ["c3=5e10"],
+                               [f"SIMULATE/DYNAMIC, DURATION={t_on}, DTOUT={DT}", "ACTIVATE/GFORCE, pull",
+                                f"SIMULATE/DYNAMIC, DURATION={t_off - t_on}, DTOUT={DT}", "DEACTIVATE/GFORCE, pull",
+                                f"SIMULATE/DYNAMIC, DURATION={STOP - t_off}, DTOUT={DT}"])
+    assert res["time"] == pytest.approx(t, abs=1e-9)
+    for m in ref:
+        peak = np.abs(ref[m]).max()
+        assert peak > 5.0                                   # mm: the pulse swings the mast
+        assert np.abs(res[m] - ref[m]).max() < 1e-6 * peak, m
+    for j in range(4):
+        assert np.abs(res[f"theta{j + 1}"] - angles[:, j]).max() < 1e-6 * np.abs(angles[:, j]).max()
