@@ -1,4 +1,6 @@
-"""Run an FMU with FMPy in this (child) process: ``python fmu_driver.py FMU INPUT.npy OUT.npy STOP DT [NAME=VALUE ...]``.
+"""Run an FMU with FMPy in a child process.
+
+``python fmu_driver.py FMU INPUT.npy OUT.npy STOP DT [NAME=VALUE ...]`` (start values).
 
 pythonfmu's runtime embeds the running Python; FMPy unloading it corrupts the heap
 at interpreter exit (PythonFMU issue #228), so the result is saved and the process

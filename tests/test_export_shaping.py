@@ -76,3 +76,18 @@ def test_sensitivity_curves_zv_first_order_zvd_second_order():
 def test_shaper_for_a_configuration_that_does_not_oscillate_is_refused(f, zeta):
     with pytest.raises(MastswayInputError, match="does not oscillate"):
         design("zv", f, zeta)
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--frequency", "0.45", "--damping", "1.3"], "does not oscillate"),
+    (["--shapers", "zv,ei"], "--shapers zv,ei: unknown name 'ei'"),
+    (["--frequency", "0.45"], "--frequency and --damping together"),
+])
+def test_shape_cli_bad_input_is_one_line_exit_2(tmp_path, args, words):
+    import subprocess
+    import sys
+    proc = subprocess.run([sys.executable, "-m", "mastsway.cli", "shape", "--height", "11000", "--load", "1000",
+                           "--distance", "500", "--v-max", "300", "--a-max", "500", "--out", str(tmp_path / "s"),
+                           *args], capture_output=True, text=True)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and words in lines[0] and lines[0].startswith("mastsway: error:")

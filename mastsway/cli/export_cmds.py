@@ -127,4 +127,88 @@ def fmu(height, load, model_file, sets, params, rtol, out):
     click.echo(f"FMU (FMI 2.0 co-simulation) h = {height:g} mm, load = {load:g} kg -> {path}")
 
 
-COMMANDS = [linearize, fmu]
+@click.command("shape")
+@with_mast_options
+@click.option("--axis", type=click.Choice(["reach", "lift"]), default="reach", show_default=True,
+              help="reach: the reach carriage's x; lift: the fork height.")
+@click.option("--distance", type=float, required=True, help="Move, mm.")
+@click.option("--v-max", "v_max", type=float, required=True, help="Speed limit, mm/s.")
+@click.option("--a-max", "a_max", type=float, required=True, help="Acceleration limit, mm/s^2.")
+@click.option("--shapers", default="zv,zvd", show_default=True, help="Shapers: zv, zvd.")
+@click.option("--frequency", type=float, default=None, help="Sway frequency, Hz (e.g. from a fit; default: the "
+              "linear model's first mode).")
+@click.option("--damping", type=float, default=None, help="Sway damping ratio with --frequency.")
+@click.option("--vary", type=click.Choice(["load", "height"]), default=None,
+              help="Robustness: re-run the design-point shapers at other loads or heights.")
+@click.option("--values", default=None, help="The loads (kg) or heights (mm) for --vary, comma-separated.")
+@click.option("--map", "map_file", type=click.Path(dir_okay=False), default=None,
+              help="Parameter map for the --vary points (default: the design point's parameters).")
+@click.option("--window", type=float, default=None, help="Residual window after the command, s (default 3 periods).")
+@click.option("--out", "out", required=True, type=click.Path(file_okay=False), help="Output folder.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+def shape(height, load, model_file, sets, params, axis, distance, v_max, a_max, shapers, frequency, damping,
+          vary, values, map_file, window, out, as_json):
+    """ZV / ZVD shaped reach or lift commands through the nonlinear mast: residual sway, time cost, robustness.
+
+    Writes OUT/shaping.json, OUT/shaping.png (unshaped and shaped side by side)
+    and, with --vary, OUT/robustness.png.
+    """
+    from pathlib import Path
+
+    from mastsway.errors import MastswayInputError
+    from mastsway.export.commands import Command, study
+    from mastsway.export.plots import plot_robustness, plot_shaping
+    from mastsway.export.statespace import parse_signals
+    from mastsway.jsonsafe import json_safe
+    from mastsway.model.loader import load_model
+    from mastsway.model.parameters import Parameters, resolve_parameters
+    from mastsway.model.system import build_system
+
+    names = parse_signals(shapers, ("zv", "zvd"), "--shapers")
+    if (frequency is None) != (damping is None):
+        raise MastswayInputError("shape: give --frequency and --damping together (or neither)")
+    if (vary is None) != (values is None):
+        raise MastswayInputError("shape: give --vary and --values together (or neither)")
+    folder = Path(out)
+    if not folder.resolve().parent.is_dir():
+        raise MastswayInputError(f"--out {out}: folder {folder.parent} does not exist")
+    model = load_model(model_file, list(sets))
+    system = build_system(model, height, load)
+    parameters = resolve_parameters(model, params, height, load)
+    command = Command(axis, distance, v_max, a_max)
+    command.profile()
+    pmap = None
+    if map_file:
+        from mastsway.campaign.maps import load_map
+
+        pmap = load_map(map_file)
+    off = []
+    for v in (_floats(values, "--values") if vary else []):
+        h, m = (height, v) if vary == "load" else (v, load)
+        par = Parameters.from_dict(pmap.predict(h, m), parameters) if pmap else parameters
+        off.append((vary, v, build_system(model, h, m), par))
+    mode = (frequency, damping) if frequency is not None else None
+    result = study(system, parameters, command, names, mode, window, off_design=off)
+    folder.mkdir(exist_ok=True)
+    summary = json_safe(result.as_json())
+    (folder / "shaping.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    plot_shaping(result, folder / "shaping.png")
+    if off:
+        plot_robustness(result, folder / "robustness.png")
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+        return
+    click.echo(f"{axis} {distance:g} mm at h = {height:g} mm, m = {load:g} kg: shapers on "
+               f"{result.frequency:.4g} Hz, zeta {result.damping_ratio:.3g} ({result.mode_source}) -> {folder}")
+    click.echo(f"{'command':<10}{'duration [s]':>14}{'time cost [s]':>15}{'residual [mm]':>15}{'of unshaped':>13}"
+               f"   ({result.marker})")
+    for r in summary["runs"]:
+        click.echo(f"{r['name']:<10}{r['duration_s']:>14.3f}{r['time_cost_s']:>15.3f}"
+                   f"{r['residual_mm'][result.marker]:>15.3f}{100 * r['residual_ratio']:>12.1f}%")
+    for row in result.robustness:
+        click.echo(f"  {row['vary']} {row['value']:g}: f = {row['frequency_hz']:.4g} Hz, residual "
+                   + ", ".join(f"{n.upper()} {100 * row[f'ratio_{n.upper()}']:.1f}%" for n in names)
+                   + " of unshaped")
+
+
+COMMANDS = [linearize, fmu, shape]

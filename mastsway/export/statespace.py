@@ -208,7 +208,8 @@ def linear_model(system: MastSystem, parameters: Parameters, inputs: list[str] |
     B_si = np.vstack([np.zeros((n, len(inputs))), Minv @ Bq])
     rows, names, units = [], [], []
     if "markers" in groups:
-        rows.append(np.hstack([marker_jacobian(eq.system, eq.q, eq.time, eq.switches), np.zeros((len(system.markers), n))]) / MM)
+        jac = marker_jacobian(eq.system, eq.q, eq.time, eq.switches)
+        rows.append(np.hstack([jac, np.zeros((len(system.markers), n))]) / MM)
         names += list(system.markers)
         units += ["mm"] * len(system.markers)
     if "angles" in groups:
