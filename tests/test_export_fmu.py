@@ -8,12 +8,17 @@ from xml.etree import ElementTree
 import numpy as np
 import pytest
 
+from mastsway.export.driven import relative_marker_x
 from mastsway.model.loader import load_model
 from mastsway.model.parameters import resolve_parameters
-from mastsway.model.system import build_system
+from mastsway.model.system import MM, MastSystem, build_system
+from mastsway.physics import kernel as K
+from mastsway.physics.profiles import Profile
 from mastsway.simulation.script import parse_script
 from mastsway.simulation.simulate import Simulation
 
+needs_motion = pytest.mark.xfail(not hasattr(MastSystem, "with_motions"), strict=False,
+                                 reason="base motion needs the core's system.with_motions (motion API)")
 TIGHT = ["solver.atol_angle=1e-12", "solver.atol_slide=1e-9", "solver.atol_rate=1e-11"]
 RTOL = 1e-9
 DT = 0.01
@@ -32,11 +37,13 @@ def run_fmu(tmp_path, fmu, rows, start_values=None):
     return np.load(tmp_path / "out.npy")
 
 
-def reference(height, load, sets, steps, table_load=1000.0):
+def reference(height, load, sets, steps, table_load=1000.0, base_x=None):
     """The same scenario as a mastsway script: the raise, the pre-pull STATIC, then the pull switched;
     parameters: Table 7.2 at (height, table_load) with the ``sets``."""
     model = load_model(None, TIGHT + sets + ["pull.profile=STEP5(time, 0, 0, 0.001, F)"])
     system = build_system(model, height, load)
+    if base_x is not None:
+        system = system.with_motions(base_x=base_x)
     head = ["DEACTIVATE/GFORCE, pull", "SIMULATE/STATIC", f"SIMULATE/DYNAMIC, DURATION=7, DTOUT={DT}",
             "DEACTIVATE/MOTION, locks", "SIMULATE/STATIC"]
     result = Simulation(system, resolve_parameters(model, "table-7.2", height, table_load),
@@ -44,7 +51,12 @@ def reference(height, load, sets, steps, table_load=1000.0):
     keep = result.time >= 7.0 - 1e-9
     t = result.time[keep] - 7.0
     last = np.r_[np.diff(t) > 1e-9, True]             # block boundaries repeat a time: keep the last
-    ref = {m: xz[keep][last, 0] - xz[keep][last][0, 0] for m, xz in result.marker_positions.items()}
+    # markers relative to the reach carriage, from the run's coordinates (positions need no rates)
+    states = np.column_stack([result.joint_angles, result.fork_slide * MM, np.zeros((result.time.size, 5))])
+    sw = np.ones(K.SW_CHAIN0 + len(system.chains))
+    sw[:4] = 0.0
+    rel = relative_marker_x(system, result.time, states, sw, result.parameters.si())
+    ref = {m: x[keep][last] - x[keep][last][0] for m, x in rel.items()}
     return t[last], ref, result.joint_angles[keep][last]
 
 
@@ -81,10 +93,37 @@ def test_fmu_pull_pulse_agrees_with_mastsway_within_1e_6_of_peak(tmp_path, fmu_f
                                [f"SIMULATE/DYNAMIC, DURATION={t_on}, DTOUT={DT}", "ACTIVATE/GFORCE, pull",
                                 f"SIMULATE/DYNAMIC, DURATION={t_off - t_on}, DTOUT={DT}", "DEACTIVATE/GFORCE, pull",
                                 f"SIMULATE/DYNAMIC, DURATION={STOP - t_off}, DTOUT={DT}"])
+    compare(res, t, ref, angles)
+
+
+def compare(res, t, ref, angles):
+    """Every output within 1e-6 of its peak at every communication point."""
     assert res["time"] == pytest.approx(t, abs=1e-9)
+    worst = []
     for m in ref:
         peak = np.abs(ref[m]).max()
-        assert peak > 5.0                                   # mm: the pulse swings the mast
+        assert peak > 5.0                                   # mm: the input swings the mast
         assert np.abs(res[m] - ref[m]).max() < 1e-6 * peak, m
+        worst.append(np.abs(res[m] - ref[m]).max() / peak)
     for j in range(4):
-        assert np.abs(res[f"theta{j + 1}"] - angles[:, j]).max() < 1e-6 * np.abs(angles[:, j]).max()
+        swing = angles[:, j] - angles[0, j]
+        assert np.abs(res[f"theta{j + 1}"] - angles[:, j]).max() < 1e-6 * np.abs(swing).max()
+        worst.append(np.abs(res[f"theta{j + 1}"] - angles[:, j]).max() / np.abs(swing).max())
+    print(f"FMU vs mastsway: worst error {max(worst):.2e} of peak")
+
+
+@needs_motion
+def test_fmu_base_acceleration_agrees_with_mastsway_within_1e_6_of_peak(tmp_path, fmu_file):
+    """A reach: +-400 mm/s^2 for 0.6 s each (144 mm), held on the communication grid in the FMU; in
+    mastsway the base_x motion is the exact double integral (a piecewise quadratic Profile)."""
+    from scipy.interpolate import PPoly
+    a, t1, t2, t3 = 400.0, 0.5, 1.1, 1.7
+    rows = [(0.0, 0.0, 0.0), (t1, 0.0, 0.0), (t1, 0.0, a), (t2, 0.0, a), (t2, 0.0, -a), (t3, 0.0, -a),
+            (t3, 0.0, 0.0), (STOP, 0.0, 0.0)]
+    res = run_fmu(tmp_path, fmu_file, rows)
+    accel = PPoly(np.array([[a, -a]]), 7.0 + np.array([t1, t2, t3]))
+    base = Profile.from_ppoly(accel.antiderivative(2))
+    assert base.evaluate([20.0])[0][0] == pytest.approx(a * (t2 - t1) ** 2)
+    t, ref, angles = reference(7000.0, 1000.0, [], [f"SIMULATE/DYNAMIC, DURATION={STOP}, DTOUT={DT}"], base_x=base)
+    assert res["base_x"][-1] == pytest.approx(a * (t2 - t1) ** 2)
+    compare(res, t, ref, angles)

@@ -3,6 +3,7 @@ import json
 import subprocess
 import sys
 
+import control
 import numpy as np
 import pytest
 
@@ -16,12 +17,19 @@ from mastsway.export.response import linear_response
 from mastsway.export.statespace import damping_matrix, linear_model, modal_properties
 from mastsway.model.loader import load_model
 from mastsway.model.parameters import Parameters
+from mastsway.model.system import MM, MastSystem
+from mastsway.physics import kernel as K
 from mastsway.physics.adams import STEP
 from mastsway.physics.profiles import Profile
+from mastsway.simulation.sway_test import SwayTest
 from mastsway.solvers.linear import natural_modes, pre_pull_equilibrium
 
 UNDAMPED = ["c1=0", "c2=0", "c3=0", "c4=0"]
 TIGHT = ["solver.atol_angle=1e-12", "solver.atol_slide=1e-9", "solver.atol_rate=1e-11"]
+
+
+needs_motion = pytest.mark.xfail(not hasattr(MastSystem, "with_motions"), strict=False,
+                                 reason="base motion needs the core's system.with_motions (motion API)")
 
 
 def run(*args):
@@ -42,6 +50,23 @@ def test_small_pull_response_matches_nonlinear_within_1_percent(height, load):
     exact = nonlinear.matrix(lm.outputs)
     peak = np.abs(exact).max(axis=0)
     assert peak[lm.outputs.index("inner_guide")] > 0.1           # mm: the pull does move the mast
+    assert np.all(np.abs(linear - exact).max(axis=0) < 0.01 * peak)
+
+
+@needs_motion
+def test_small_reach_response_matches_nonlinear_within_1_percent():
+    """A 10 mm reach (trapezoid, 100 mm/s, 500 mm/s^2) through the linear model's base acceleration
+    input vs the nonlinear mast with that base_x motion (clearance zero): 6 s, within 1 % of peak."""
+    system, parameters = mast(TIGHT)
+    lm = linear_model(system, parameters, ["base_x"])
+    eq = pre_pull_equilibrium(system, parameters)
+    reach = Profile.trapezoid(eq.time + 0.2, 10.0, 100.0, 500.0)
+    nonlinear = DrivenRun(eq.system, parameters, eq.q, eq.time, eq.switches, rtol=1e-7).run(
+        6.0, 1 / 60, motions={"base_x": reach})
+    linear = linear_response(lm.A, lm.B, lm.C, lm.D, [(reach, 2)], eq.time, nonlinear.time)
+    exact = nonlinear.matrix(lm.outputs)
+    peak = np.abs(exact).max(axis=0)
+    assert peak[lm.outputs.index("inner_guide")] > 0.1           # mm relative to the carriage
     assert np.all(np.abs(linear - exact).max(axis=0) < 0.01 * peak)
 
 
@@ -75,26 +100,38 @@ def test_damping_is_bistop_step_at_the_equilibrium_penetration():
     assert lm.frequencies[0] == pytest.approx(natural_modes(system, parameters).frequencies[0], rel=0.05)
 
 
-@pytest.mark.parametrize("suffix", [".npz", ".mat", ".json"])
-def test_linearize_cli_writes_matrices_names_and_units(tmp_path, suffix):
-    out = tmp_path / f"mast{suffix}"
+def test_linearize_cli_and_files_carry_matrices_names_and_units(tmp_path):
+    """The CLI writes .mat; the same model saved as .npz and .json reads back identically."""
+    out = tmp_path / "mast.mat"
     proc = run("linearize", "--height", "11000", "--load", "1000", "--params", "table-7.2",
                "--inputs", "pull", "--outputs", "markers", "--out", str(out), "--json")
     assert proc.returncode == 0, proc.stderr
-    arrays, meta = read_arrays(out)
     system, parameters = mast()
     lm = linear_model(system, parameters, ["pull"], ["markers"])
-    for name in "ABCD":
-        assert arrays[name] == pytest.approx(getattr(lm, name), rel=1e-9, abs=1e-12)
-    assert meta["inputs"] == ["pull"] and meta["input_units"] == ["N"]
-    assert meta["outputs"] == ["mast_frame", "middle_guide", "inner_guide"] and set(meta["output_units"]) == {"mm"}
-    assert meta["states"][4] == "s4" and meta["state_units"][4] == "mm"
+    lm.save(tmp_path / "mast.npz")
+    lm.save(tmp_path / "mast.json")
+    for suffix in (".mat", ".npz", ".json"):
+        arrays, meta = read_arrays(tmp_path / f"mast{suffix}")
+        for name in "ABCD":
+            assert arrays[name] == pytest.approx(getattr(lm, name), rel=1e-9, abs=1e-12), (suffix, name)
+        assert meta["inputs"] == ["pull"] and meta["input_units"] == ["N"]
+        assert meta["outputs"] == ["mast_frame", "middle_guide", "inner_guide"]
+        assert set(meta["output_units"]) == {"mm"}
+        assert meta["states"][4] == "s4" and meta["state_units"][4] == "mm" and meta["height_mm"] == 11000.0
     assert json.loads(proc.stdout)["frequencies_hz"][0] == pytest.approx(lm.frequencies[0])
-    # the state-space object: DC gain of the pull on the top marker equals the static deflection per N
+    # the state-space object: its DC gain is the static deflection per N of a small pull (clearance zero)
     ss = lm.state_space
     assert ss.input_labels == ["pull"] and ss.output_labels[2] == "inner_guide"
-    gain = (-lm.C @ np.linalg.solve(lm.A, lm.B))[2, 0]
-    assert 0.05 < gain * 1000.0 < 200.0                         # mm for the 1000 N test pull
+    gain = np.ravel(control.dcgain(ss))
+    zero = ["clearance.alpha=0", "clearance.theta_c_j1=0", "clearance.theta_c_j4=0", "pull.magnitude=10"]
+    small, _ = mast(zero)
+    test = SwayTest(small)
+    pre, pulled = test.equilibria(parameters)
+    slides = K.motion_values(test.t_release, small.km, test.switches)
+    rows = list(small.markers.values())
+    static = (K.point_positions(pulled[:5], slides, small.km)[rows, 0]
+              - K.point_positions(pre[:5], slides, small.km)[rows, 0]) / MM / 10.0
+    assert gain == pytest.approx(static, rel=2e-3)
 
 
 @pytest.mark.parametrize("args, words", [

@@ -4,11 +4,15 @@ import pytest
 
 from conftest import mast
 from mastsway.errors import MastswayInputError
+from mastsway.export.commands import Command, study
 from mastsway.export.response import linear_response
 from mastsway.export.shaping import design, profile_sum, vibration_ratio
 from mastsway.export.statespace import linear_model
+from mastsway.model.system import MastSystem
 from mastsway.physics.profiles import Profile
 
+needs_motion = pytest.mark.xfail(not hasattr(MastSystem, "with_motions"), strict=False,
+                                 reason="reach and lift commands need the core's system.with_motions (motion API)")
 REACH = dict(t0=0.5, distance=500.0, v_max=300.0, a_max=500.0)      # mm, mm/s, mm/s^2
 
 
@@ -91,3 +95,20 @@ def test_shape_cli_bad_input_is_one_line_exit_2(tmp_path, args, words):
                            *args], capture_output=True, text=True)
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and words in lines[0] and lines[0].startswith("mastsway: error:")
+
+
+@needs_motion
+def test_zv_cuts_the_nonlinear_residual_by_90_percent_at_the_design_point():
+    """The full nonlinear mast (clearance as in the model): ZV and ZVD designed on the linear model's
+    first mode leave <= 10 % of the unshaped reach command's residual sway, at a time cost of
+    half a period (ZV) and one period (ZVD)."""
+    system, parameters = mast()
+    res = study(system, parameters, Command("reach", **{k: v for k, v in REACH.items() if k != "t0"}))
+    m = res.marker
+    plain, zv, zvd = res.runs
+    assert plain.residual[m] > 1.0                               # mm: the unshaped reach leaves sway
+    assert zv.residual[m] <= 0.1 * plain.residual[m]
+    assert zvd.residual[m] <= 0.1 * plain.residual[m]
+    period = 1.0 / (res.frequency * np.sqrt(1 - res.damping_ratio ** 2))
+    assert zv.duration - plain.duration == pytest.approx(period / 2)
+    assert zvd.duration - plain.duration == pytest.approx(period)
