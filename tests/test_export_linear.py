@@ -141,11 +141,14 @@ def test_linearize_cli_and_files_carry_matrices_names_and_units(tmp_path):
     (["--out", "x.csv"], "unknown file type '.csv'"),
 ])
 def test_linearize_bad_input_is_one_line_exit_2(tmp_path, args, words):
+    from click.testing import CliRunner
+
+    from mastsway.cli import main
     base = ["linearize", "--height", "11000", "--load", "1000", "--out", str(tmp_path / "m.npz")]
-    proc = run(*base, *args)
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("mastsway: error:") and words in lines[0]
+    result = CliRunner().invoke(main, base + args)
+    lines = result.stderr.strip().splitlines()
+    assert result.exit_code == 2 and len(lines) == 1, result.output
+    assert lines[0].startswith("mastsway: error:") and words in lines[0]
 
 
 @pytest.fixture(scope="module")

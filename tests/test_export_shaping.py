@@ -88,13 +88,14 @@ def test_shaper_for_a_configuration_that_does_not_oscillate_is_refused(f, zeta):
     (["--frequency", "0.45"], "--frequency and --damping together"),
 ])
 def test_shape_cli_bad_input_is_one_line_exit_2(tmp_path, args, words):
-    import subprocess
-    import sys
-    proc = subprocess.run([sys.executable, "-m", "mastsway.cli", "shape", "--height", "11000", "--load", "1000",
-                           "--distance", "500", "--v-max", "300", "--a-max", "500", "--out", str(tmp_path / "s"),
-                           *args], capture_output=True, text=True)
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2 and len(lines) == 1 and words in lines[0] and lines[0].startswith("mastsway: error:")
+    from click.testing import CliRunner
+
+    from mastsway.cli import main
+    result = CliRunner().invoke(main, ["shape", "--height", "11000", "--load", "1000", "--distance", "500",
+                                       "--v-max", "300", "--a-max", "500", "--out", str(tmp_path / "s"), *args])
+    lines = result.stderr.strip().splitlines()
+    assert result.exit_code == 2 and len(lines) == 1, result.output
+    assert words in lines[0] and lines[0].startswith("mastsway: error:")
 
 
 @needs_motion
