@@ -1,8 +1,8 @@
-"""mastsway: rigid multibody sway simulation of Triplex HiLo forklift masts.
+"""mastsway: rigid multibody sway simulation of forklift masts.
 
 The package separates, as PyBaMM does, the *model* (:mod:`mastsway.model`:
 bodies, joints, chains, motions from a TOML file), the *parameter values*
-(the 8 torsion parameters kappa1..4, c1..4), the *experiment* (a script of
+(the torsion parameters kappa1..N, c1..N), the *experiment* (a script of
 steps, :mod:`mastsway.simulation.script`) and the *solvers*
 (:mod:`mastsway.solvers`).
 """

@@ -11,6 +11,7 @@ import sys
 
 import click
 
+from mastsway import kernel_cache
 from mastsway.errors import MastswayInputError
 
 
@@ -27,6 +28,7 @@ class _Group(click.Group):
 @click.version_option(package_name="mastsway")
 def main() -> None:
     """Simulate forklift mast sway and identify mast stiffness and damping."""
+    kernel_cache.announce_compilation()
 
 
 def _register() -> None:

@@ -1,0 +1,75 @@
+"""Where numba caches the compiled kernels: a per-user folder keyed by their sources.
+
+numba's own cache sits in ``__pycache__`` beside each module and notices only
+changes to the file that holds a function, not to the kernels it inlines from
+other modules: an edited ``physics/kernel.py`` left ``solvers/`` running the
+old compiled code.  Its files inside an installed package also outlive
+``pip uninstall`` and then shadow a later editable install.  So the cache lives
+in ``$MASTSWAY_CACHE_DIR`` or ``$XDG_CACHE_HOME/mastsway`` (default
+``~/.cache/mastsway``), in a folder named by a hash of every compiled source
+of the package, of numba's and of Python's version: any change to any kernel
+source compiles everything afresh, and old folders are never reused.
+
+:func:`configure` runs when :mod:`mastsway.physics` is imported, before any
+kernel is defined (every compiled module imports from it first).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parent
+_state = {"dir": None, "fresh": False, "announce": False}
+
+
+def compiled_sources() -> list[Path]:
+    """The package's modules that use numba (their code may be inlined anywhere), sorted."""
+    return sorted(p for p in PACKAGE.rglob("*.py") if "numba" in p.read_text(encoding="utf-8"))
+
+
+def source_hash() -> str:
+    """16 hex digits of sha256 over the compiled sources, numba's and Python's version."""
+    import numba
+
+    h = hashlib.sha256(f"{numba.__version__} {sys.version}".encode())
+    for path in compiled_sources():
+        h.update(path.relative_to(PACKAGE).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_root() -> Path:
+    """The per-user folder that holds one subfolder per source hash."""
+    if os.environ.get("MASTSWAY_CACHE_DIR"):
+        return Path(os.environ["MASTSWAY_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "mastsway"
+
+
+def configure() -> Path:
+    """Point numba's cache at ``cache_root()/numba-<hash>``; returns that folder."""
+    import numba
+
+    folder = cache_root() / f"numba-{source_hash()}"
+    try:
+        _state["fresh"] = not folder.is_dir() or not any(folder.iterdir())
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:             # no writable home: numba then compiles without caching
+        return folder
+    numba.config.CACHE_DIR = str(folder)
+    _state["dir"] = folder
+    if _state["fresh"] and _state["announce"]:
+        print(f"mastsway: compiling kernels, once (about 20-40 s; cached in {folder})", file=sys.stderr)
+    return folder
+
+
+def announce_compilation() -> None:
+    """Make :func:`configure` say on stderr when it will compile (the CLI turns this on)."""
+    _state["announce"] = True
+
+
+def is_fresh() -> bool:
+    """True when this process found no compiled kernels for the current sources."""
+    return _state["fresh"]

@@ -1,0 +1,69 @@
+"""The compiled-kernel cache follows the sources (issue: stale compiled code)."""
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import mastsway
+from mastsway import kernel_cache
+
+PACKAGE = Path(mastsway.__file__).resolve().parent
+
+# the gravity moment of the 11 m mast through a *solver* kernel (solvers/static.py
+# inlines physics/kernel.py): the code path that used to run stale compiled code
+PROBE = """
+import numpy as np
+from mastsway.model.loader import load_model
+from mastsway.model.parameters import resolve_parameters
+from mastsway.model.system import build_system
+from mastsway.solvers.static import stiffness
+import numba
+model = load_model(None, [])
+system = build_system(model, 11000.0, 1000.0)
+par = resolve_parameters(model, None, 11000.0, 1000.0).si()
+sw = np.ones(64)
+q = np.zeros(system.km.f_rot.max() + 2)
+print(numba.config.CACHE_DIR)
+print(repr(float(stiffness(0.0, q, system.km, par, sw, 1e-6)[0, 0])))
+"""
+
+
+def _probe(root: Path, cache: Path) -> tuple[str, float]:
+    env = {**os.environ, "PYTHONPATH": str(root), "MASTSWAY_CACHE_DIR": str(cache)}
+    out = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True,
+                         check=True, cwd=root).stdout.split()
+    return out[0], float(out[1])
+
+
+def test_cache_lives_outside_the_package_and_is_keyed_by_sources():
+    import mastsway.physics  # noqa: F401  (configures the cache)
+    import numba
+
+    folder = Path(numba.config.CACHE_DIR)
+    assert PACKAGE not in folder.parents
+    assert folder.name == f"numba-{kernel_cache.source_hash()}"
+    names = {p.name for p in kernel_cache.compiled_sources()}
+    assert {"kernel.py", "adams.py", "rosenbrock.py", "static.py", "profiles.py"} <= names
+
+
+@pytest.mark.slow
+def test_editing_a_copy_of_the_kernel_changes_the_solver_result(tmp_path):
+    """Edit physics/kernel.py of a copied package: the solver that inlines it must see the edit."""
+    root = tmp_path / "src"
+    shutil.copytree(PACKAGE, root / "mastsway", ignore=shutil.ignore_patterns("__pycache__"))
+    cache = tmp_path / "cache"
+    folder1, k1 = _probe(root, cache)
+    kernel = root / "mastsway" / "physics" / "kernel.py"
+    text = kernel.read_text()
+    marker = "gx, gz = km.gravity[0], km.gravity[1]"
+    assert marker in text
+    kernel.write_text(text.replace(marker, "gx, gz = 1.5 * km.gravity[0], 1.5 * km.gravity[1]"))
+    folder2, k2 = _probe(root, cache)
+    assert folder2 != folder1
+    # the gravity (geometric) stiffness part of K[0,0] grew by half: the result changed
+    assert abs(k2 - k1) > 1e-6 * abs(k1)
+    # and the unedited sources still find their own compiled code
+    assert Path(folder1).is_dir() and Path(folder2).is_dir()
