@@ -11,3 +11,11 @@ class MastswayInputError(Exception):
 
 class NoEquilibriumError(MastswayInputError):
     """The static solver found no equilibrium (e.g. the mast tips over)."""
+
+
+class IntegrationError(MastswayInputError):
+    """The dynamic integrator failed (a solver failure: step size too small, state not finite).
+
+    A subclass of the input error so that the CLI reports it in one line; it
+    names the time and configuration, and it is not a problem of a file.
+    """

@@ -45,8 +45,8 @@ def test_static_and_modes_json():
 
 
 @pytest.mark.parametrize("args, fragment", [
-    (["--height", "12000", "--load", "1000"], "--height 12000: outside [h_min, h_max]"),
-    (["--height", "11000", "--load", "1000", "--set", "kappa1=abc"], "kappa1=abc: not a number"),
+    (["--height", "12000", "--load", "1000"], "--height 12000: outside this mast's [h_min, h_max]"),
+    (["--height", "11000", "--load", "1000", "--set", "kappa1=abc"], "kappa1=abc: not a finite number"),
     (["--height", "9000", "--load", "1000", "--params", "table-7.2"], "no entry for height=9000 mm"),
     (["--height", "11000", "--load", "1000", "--set", "bodies.forks.mass=-1"], "bodies.forks.mass = -1.0"),
     (["--height", "11000", "--load", "1000", "--model", "/nonexistent.toml"], "/nonexistent.toml: cannot read"),

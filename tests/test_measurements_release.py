@@ -35,7 +35,7 @@ def simulate(height: float, load: float, params: str, rate: float):
     if key not in _cache:
         model = None
         if rate != 60.0:
-            src = Path(simulation.__file__).parents[1] / "data" / "thesis_mast.toml"
+            src = Path(simulation.__file__).parents[1] / "data" / "masts" / "triplex-hilo-1.6t.toml"
             model = Path(os.environ.get("TMPDIR", "/tmp")) / f"mastsway_{rate:g}hz.toml"
             model.write_text(src.read_text().replace("DTOUT=0.016666667",
                                                      f"DTOUT={1 / rate:.9g}"))

@@ -36,8 +36,8 @@ def test_set_overrides_fields_and_parameters():
 
 
 @pytest.mark.parametrize("sets, fragment", [
-    (["kappa1=abc"], "kappa1=abc: not a number"),
-    (["clearance.alpha=wide"], "clearance.alpha=wide: not a number"),
+    (["kappa1=abc"], "kappa1=abc: not a finite number"),
+    (["clearance.alpha=wide"], "clearance.alpha=wide: not a finite number"),
     (["clearance.nothing=1"], "unknown field 'clearance.nothing'"),
     (["bodies.forks.mass=0"], "bodies.forks.mass = 0.0: must be > 0"),
     (["bodies.middle_guide.mass=-3"], "bodies.middle_guide.mass = -3.0: must be > 0"),
@@ -56,7 +56,7 @@ def test_malformed_and_incomplete_files(tmp_path):
     bad.write_text("[bodies\nmass = 3")
     with pytest.raises(MastswayInputError, match="bad.toml: malformed TOML"):
         load_model(bad)
-    text = (Path(__file__).resolve().parents[1] / "mastsway" / "data" / "thesis_mast.toml").read_text()
+    text = (Path(__file__).resolve().parents[1] / "mastsway" / "data" / "masts" / "triplex-hilo-1.6t.toml").read_text()
     missing = tmp_path / "missing.toml"
     missing.write_text(text.replace("L0 = 6122.0269\n", ""))
     with pytest.raises(MastswayInputError, match=r"missing.toml: missing field 'chains.free_lift.L0'"):

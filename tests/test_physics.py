@@ -9,7 +9,8 @@ from mastsway.model.system import MM, clearance_angle, roller_overlap
 from mastsway.physics import kernel as K
 from mastsway.simulation.simulate import Simulation, initial_switches
 from mastsway.simulation.sway_test import SwayTest
-from mastsway.solvers.linear import linearize, marker_jacobian, natural_modes, without_clearance
+from mastsway.simulation.modes import natural_modes
+from mastsway.solvers.linear import linearize, marker_jacobian
 
 UNDAMPED = ["c1=0", "c2=0", "c3=0", "c4=0", "clearance.alpha=0"]
 TIGHT = ["solver.atol_angle=1e-13", "solver.atol_slide=1e-10", "solver.atol_rate=1e-12"]
@@ -20,9 +21,9 @@ def _free_sway_start(system, parameters, kick):
     test = SwayTest(system)
     pre, _ = test.equilibria(parameters)
     sw = test.switches
-    sw[K.SW_PULL] = 0.0
+    sw[system.km.sw_pull] = 0.0
     y0 = pre.copy()
-    y0[K.NDOF:] = kick
+    y0[system.ndof:] = kick
     return test, y0, sw
 
 
@@ -40,7 +41,7 @@ def test_body_accelerations_match_second_differences_of_positions(mast_11m, rng)
             return K.point_positions(q + qd * tau + 0.5 * qdd * tau**2, K.motion_values(t + tau, km, sw), km)
         h = 1e-4
         acc_fd = (pos(h) - 2 * pos(0.0) + pos(-h)) / h**2
-        o, phi, cs, v, w, a, al = K.frame_arrays()
+        o, phi, cs, v, w, a, al = K.frame_arrays(system.km)
         K.propagate(q, qd, qdd, K.motion_values(t, km, sw), km, o, phi, cs, v, w, a, al)
         for i in range(km.p_frame.size):
             f = km.p_frame[i]
@@ -56,7 +57,7 @@ def test_partial_velocities_match_unit_rate_propagation(mast_11m, rng):
         q = rng.normal(0, 0.01, 5)
         q[4] += 2.0
         slides = K.motion_values(t, system.km, sw)
-        o, phi, cs, v, w, a, al = K.frame_arrays()
+        o, phi, cs, v, w, a, al = K.frame_arrays(system.km)
         K.propagate(q, np.zeros(5), np.zeros(5), slides, system.km, o, phi, cs, v, w, a, al)
         jv, jw = np.empty((5, 6, 2)), np.empty((5, 6))
         K.frame_jacobians(o, cs, slides, system.km, jv, jw)
@@ -95,7 +96,7 @@ def test_small_pull_deflection_equals_linear_compliance():
     pre, pulled = test.equilibria(parameters)
     sw = test.switches
     sw_off = sw.copy()
-    sw_off[K.SW_PULL] = 0.0
+    sw_off[system.km.sw_pull] = 0.0
     M, Kmat = linearize(system, parameters, pre[:5], test.t_unlock, sw_off)
     q_pull = np.zeros(5)
     load_force = K.static_residual(test.t_release, pre[:5], system.km, parameters.si(), sw) \
@@ -117,7 +118,7 @@ def test_free_oscillation_frequency_matches_modes():
     # start at the equilibrium, moving along mode 1: a pure first-mode oscillation
     shape = modes.shapes[0].copy()
     shape[4] *= MM
-    test, y0, sw = _free_sway_start(without_clearance(system), parameters, 0.01 * shape)
+    test, y0, sw = _free_sway_start(system.without_clearance(), parameters, 0.01 * shape)
     sim = Simulation(test.system, parameters, [], rtol=1e-9)
     t_out, Y, _ = sim.dynamic(test.t_unlock, y0, sw, 12.0, 1 / 60)
     x = Y[:, 2] - y0[2]
@@ -137,7 +138,7 @@ def test_modes_include_geometric_stiffness():
     test = SwayTest(weightless)
     sw = initial_switches(weightless)
     sw[:4] = 0.0
-    sw[K.SW_PULL] = 0.0
+    sw[system.km.sw_pull] = 0.0
     _, k_no_gravity = linearize(weightless, parameters, modes.equilibrium, test.t_unlock, sw)
     f_no_gravity = np.sqrt(scipy.linalg.eigh(k_no_gravity, modes.mass, eigvals_only=True)) / (2 * np.pi)
     assert f_no_gravity[0] > 1.05 * modes.frequencies[0]
@@ -163,7 +164,7 @@ def test_integrator_agrees_with_scipy_radau(mast_11m):
     test = SwayTest(system)
     _, pulled = test.equilibria(parameters)
     sw = test.switches
-    sw[K.SW_PULL] = 0.0
+    sw[system.km.sw_pull] = 0.0
     t0 = test.t_release
     t_eval = t0 + np.linspace(0, 1.5, 91)
     out = np.empty(10)
@@ -306,7 +307,7 @@ def test_static_equilibrium_with_a_stiff_joint_inside_its_clearance(kappa3):
     test = SwayTest(system)
     pre, _ = test.equilibria(Parameters.from_dict({"kappa3": kappa3}, base))
     sw = test.switches
-    q = pre[:K.NDOF]
+    q = pre[:system.ndof]
     tc = K.theta_c(system.km, K.motion_values(test.t_unlock, system.km, sw))
     g = K.static_residual(test.t_unlock, q, system.km, Parameters.from_dict({"kappa3": kappa3}, base).si(), sw)
     scale = sum(system.km.b_mass) * 9.81

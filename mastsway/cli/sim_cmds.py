@@ -105,15 +105,19 @@ def static(height, load, model_file, sets, params, as_json):
     pre, pulled = test.equilibria(parameters)
     sw = test.switches
     slides = K.motion_values(test.t_unlock, system.km, sw)
-    x_pre = K.point_positions(pre[:K.NDOF], slides, system.km)
-    x_pull = K.point_positions(pulled[:K.NDOF], slides, system.km)
+    n, r = system.ndof, system.n_rot
+    x_pre = K.point_positions(pre[:n], slides, system.km)
+    x_pull = K.point_positions(pulled[:n], slides, system.km)
     out = {"height": height, "load": load, "parameters": parameters.as_dict(),
            "markers": {m: {"x_pre_pull": x_pre[r, 0] / MM, "z_pre_pull": x_pre[r, 1] / MM,
                            "deflection": (x_pull[r, 0] - x_pre[r, 0]) / MM}
                        for m, r in system.markers.items()},
-           "joint_angles": {"pre_pull": [float(v) for v in pre[:4]],
-                            "full_pull": [float(v) for v in pulled[:4]]},
-           "fork_slide": {"pre_pull": pre[4] / MM, "full_pull": pulled[4] / MM}}
+           "joints": system.joint_names,
+           "joint_angles": {"pre_pull": [float(v) for v in pre[:r]],
+                            "full_pull": [float(v) for v in pulled[:r]]},
+           "fork_slide": {"pre_pull": pre[r] / MM, "full_pull": pulled[r] / MM},
+           "units": {"x_pre_pull": "mm", "z_pre_pull": "mm", "deflection": "mm", "joint_angles": "rad",
+                     "fork_slide": "mm"}}
     if as_json:
         click.echo(json.dumps(out, indent=2))
         return
@@ -129,14 +133,14 @@ def static(height, load, model_file, sets, params, as_json):
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def modes(height, load, model_file, sets, params, as_json):
     """Natural frequencies and mode shapes about the pre-pull equilibrium (clearance zero)."""
-    from mastsway.solvers.linear import natural_modes
+    from mastsway.simulation.modes import natural_modes
 
     system, parameters = _setup(height, load, model_file, sets, params)
     result = natural_modes(system, parameters)
     if as_json:
         click.echo(json.dumps(result.as_json(), indent=2))
         return
-    click.echo(f"{'mode':<6}{'f [Hz]':>10}   marker x shape (mast_frame, middle_guide, inner_guide)")
+    click.echo(f"{'mode':<6}{'f [Hz]':>10}   marker x shape ({', '.join(result.marker_shapes)})")
     for i, f in enumerate(result.frequencies):
         shape = ", ".join(f"{v[i]:+.3f}" for v in result.marker_shapes.values())
         click.echo(f"{i + 1:<6}{f:>10.4f}   {shape}")

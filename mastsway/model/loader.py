@@ -18,21 +18,20 @@ from pathlib import Path
 from mastsway.errors import MastswayInputError
 
 BUILTIN = "built-in thesis mast"
+# the thesis mast's parameter names (Triplex: four revolute joints); a model's own are
+# MastModel.parameter_names
 PARAMETER_NAMES = ("kappa1", "kappa2", "kappa3", "kappa4", "c1", "c2", "c3", "c4")
-# the Triplex HiLo topology: body -> kinematic frame (kernel numbering)
-BODY_FRAMES = {"reach_carriage": 0, "mast_frame": 1, "middle_guide": 2, "inner_guide": 3,
-               "init_lift_piston": 4, "forks": 5, "load": 5}
-JOINTS = {"j1": ("reach_carriage", "mast_frame", "revolute"),
-          "j2": ("mast_frame", "middle_guide", "revolute_prismatic"),
-          "j3": ("middle_guide", "inner_guide", "revolute_prismatic"),
-          "j4": ("inner_guide", "forks", "revolute_prismatic"),
-          "piston": ("inner_guide", "init_lift_piston", "translational")}
-SECTIONS = {"model", "units", "gravity", "bodies", "rollers", "joints", "clearance", "lift",
+JOINT_TYPES = ("revolute", "revolute_prismatic", "translational")
+SLIDES = ("stage", "free", "free_lift")
+LIFT_SCHEMES = ("hilo", "tele")
+MAST_TYPES = ("duplex-tele", "triplex-tele", "triplex-hilo", "quad-tele", "quad-hilo")
+SECTIONS = {"mast", "units", "gravity", "bodies", "rollers", "joints", "clearance", "lift",
             "chains", "motions", "pull", "script", "markers", "parameters",
             "parameter_analysis", "parameter_spaces", "criterion", "test_matrix",
             "mast_catalog", "solver"}
-REQUIRED = SECTIONS - {"model", "rollers", "parameter_analysis", "parameter_spaces",
+REQUIRED = SECTIONS - {"mast", "rollers", "parameter_analysis", "parameter_spaces",
                        "criterion", "test_matrix", "mast_catalog"}
+_PARAM_RE = re.compile(r"^(kappa|c)[1-9][0-9]*$")
 _STEP_RE = re.compile(r"^\s*(STEP5?)\s*\(\s*time\s*,([^,]+),([^,]+),([^,]+),(.+)\)\s*$")
 
 
@@ -44,6 +43,22 @@ class MastModel:
     source: str
     parameter_overrides: dict
 
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The revolute joints (with a torsion element), in file order: j1 .. jN."""
+        return tuple(n for n, j in self.data["joints"].items() if j.get("type") != "translational")
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """kappa1..kappaN (N mm/rad) and c1..cN (N mm s/rad), one pair per revolute joint."""
+        n = len(self.joint_names)
+        return tuple(f"kappa{i}" for i in range(1, n + 1)) + tuple(f"c{i}" for i in range(1, n + 1))
+
+    @property
+    def name(self) -> str:
+        """The mast's name ([mast] name, else the file)."""
+        return str(self.data.get("mast", {}).get("name", self.source))
+
     def field(self, dotted: str):
         """The value at a dotted path, e.g. ``"clearance.alpha"``."""
         node = self.data
@@ -52,11 +67,16 @@ class MastModel:
         return node
 
 
-def load_model(path: str | Path | None = None, sets: tuple[str, ...] | list[str] = ()) -> MastModel:
-    """Load a model file (or the built-in mast), apply ``--set`` overrides, validate."""
+def load_model(path: str | Path | None = None, sets: tuple[str, ...] | list[str] = (),
+               mast: str | None = None) -> MastModel:
+    """Load a model file, or the built-in mast ``mast`` (default: the thesis mast), apply
+    ``--set`` overrides, validate."""
+    if path is not None and mast is not None:
+        raise MastswayInputError("--model and --mast: give one of them")
     if path is None:
-        text = resources.files("mastsway").joinpath("data/thesis_mast.toml").read_text()
-        source = BUILTIN
+        from mastsway.model.library import builtin_mast_text
+
+        text, source = builtin_mast_text(mast)
     else:
         source = str(path)
         try:
@@ -81,9 +101,9 @@ def apply_set(model: MastModel, item: str) -> None:
     if not sep or not name:
         raise MastswayInputError(f"--set {item!r}: expected NAME=VALUE")
     value = _parse_value(raw.strip())
-    if name in PARAMETER_NAMES:
-        if not _is_number(value):
-            raise MastswayInputError(f"--set {name}={raw}: not a number")
+    if _PARAM_RE.match(name):
+        if not _is_number(value) or not math.isfinite(value):
+            raise MastswayInputError(f"--set {name}={raw}: not a finite number")
         model.parameter_overrides[name] = float(value)
         return
     parts = name.split(".")
@@ -95,8 +115,8 @@ def apply_set(model: MastModel, item: str) -> None:
     if not isinstance(node, dict) or parts[-1] not in node:
         raise MastswayInputError(f"--set {name}={raw}: unknown field {name!r}")
     old = node[parts[-1]]
-    if _is_number(old) and not _is_number(value):
-        raise MastswayInputError(f"--set {name}={raw}: not a number")
+    if _is_number(old) and not (_is_number(value) and math.isfinite(value)):
+        raise MastswayInputError(f"--set {name}={raw}: not a finite number")
     if isinstance(old, list) and not isinstance(value, list):
         raise MastswayInputError(f"--set {name}={raw}: expected a list like {old!r}")
     node[parts[-1]] = float(value) if _is_number(old) and not isinstance(old, bool) else value
@@ -133,7 +153,7 @@ class _Checker:
         return node
 
     def number(self, dotted: str, minimum: float | None = None, strict: bool = False,
-               required: bool = True):
+               required: bool = True, maximum: float | None = None):
         v = self.get(dotted, required)
         if v is None:
             return None
@@ -141,20 +161,25 @@ class _Checker:
             self.fail(dotted, v, "not a finite number")
         if minimum is not None and (v < minimum or (strict and v == minimum)):
             self.fail(dotted, v, f"must be {'>' if strict else '>='} {minimum:g}")
+        if maximum is not None and v > maximum:
+            self.fail(dotted, v, f"must be <= {maximum:g}")
         return float(v)
 
     def vector(self, dotted: str, n: int = 3, value=None):
         v = self.get(dotted) if value is None else value
-        if not (isinstance(v, list) and len(v) == n and all(_is_number(x) for x in v)):
-            self.fail(dotted, v, f"expected a list of {n} numbers")
+        if not (isinstance(v, list) and len(v) == n and all(_is_number(x) and math.isfinite(x) for x in v)):
+            self.fail(dotted, v, f"expected a list of {n} finite numbers")
         return v
+
+    def body(self, dotted: str, name):
+        if name not in self.data["bodies"]:
+            self.fail(dotted, name, f"unknown body (known: {', '.join(self.data['bodies'])})")
 
     def point(self, dotted: str, value):
         if not (isinstance(value, list) and len(value) == 4 and isinstance(value[0], str)
-                and all(_is_number(x) for x in value[1:])):
-            self.fail(dotted, value, "expected [body, x, y, z]")
-        if value[0] not in BODY_FRAMES:
-            self.fail(dotted, value[0], f"unknown body (known: {', '.join(BODY_FRAMES)})")
+                and all(_is_number(x) and math.isfinite(x) for x in value[1:])):
+            self.fail(dotted, value, "expected [body, x, y, z] with finite coordinates")
+        self.body(dotted, value[0])
 
     def keys(self, dotted: str, allowed: set[str]):
         node = self.get(dotted)
@@ -171,7 +196,10 @@ def _short(value) -> str:
 
 
 def validate(model: MastModel) -> None:
-    """Check every field the simulator uses; raise on the first problem."""
+    """Check every field the simulator uses; raise on the first problem.
+
+    The script is checked where it is run (:mod:`mastsway.simulation.script`).
+    """
     c = _Checker(model)
     for key in model.data:
         if key not in SECTIONS:
@@ -182,15 +210,18 @@ def validate(model: MastModel) -> None:
     for k, want in (("length", "mm"), ("mass", "kg"), ("force", "N"), ("time", "s")):
         if units.get(k) != want:
             c.fail(f"units.{k}", units.get(k), f"mastsway model files use {want}")
+    _check_mast(c)
     c.vector("gravity.vector")
     _check_bodies(c)
     _check_joints(c)
-    c.keys("clearance", {"alpha", "penetration_full_damping_deg", "exponent", "theta_c_j1", "theta_c_j4"})
+    c.keys("clearance", {"alpha", "penetration_full_damping_deg", "exponent"}
+           | {k for k in c.get("clearance") if k.startswith("theta_c_")})
     c.number("clearance.alpha", 0.0)
     c.number("clearance.penetration_full_damping_deg", 0.0, strict=True)
     c.number("clearance.exponent", 0.0, strict=True)
-    c.number("clearance.theta_c_j1", 0.0)
-    c.number("clearance.theta_c_j4", 0.0)
+    for key in c.get("clearance"):
+        if key.startswith("theta_c_"):
+            c.number(f"clearance.{key}", 0.0, maximum=0.2)
     _check_lift(c)
     _check_chains(c)
     _check_motions(c)
@@ -199,48 +230,140 @@ def validate(model: MastModel) -> None:
     _check_parameters(c, model)
     for key in ("rtol", "fit_rtol", "fit_accuracy", "atol_angle", "atol_slide", "atol_rate", "max_step", "static_tol"):
         c.number(f"solver.{key}", 0.0, strict=True)
-    from mastsway.simulation.script import parse_script  # local: script imports model names
+    for key, most in (("rtol", 1e-2), ("fit_rtol", 0.1), ("static_tol", 1e-6), ("max_step", 1.0)):
+        if c.number(f"solver.{key}") > most:
+            c.fail(f"solver.{key}", c.get(f"solver.{key}"),
+                   f"must be <= {most:g}: the stated accuracy of the results needs it")
 
-    parse_script(c.get("script.steps"), c.src, model)
+
+def _check_mast(c: _Checker) -> None:
+    if c.get("mast", required=False) is None:
+        return
+    c.keys("mast", {"name", "type", "class", "rated_load", "heights", "default_parameters", "description"})
+    kind = c.get("mast.type", required=False)
+    if kind is not None and kind not in MAST_TYPES:
+        c.fail("mast.type", kind, f"expected one of {', '.join(MAST_TYPES)}")
+    if c.get("mast.rated_load", required=False) is not None:
+        c.number("mast.rated_load", 0.0, strict=True)
+    heights = c.get("mast.heights", required=False)
+    if heights is not None and not (isinstance(heights, list) and heights
+                                    and all(_is_number(h) and math.isfinite(h) for h in heights)):
+        c.fail("mast.heights", heights, "expected a list of heights in mm")
+
+
+def ground_body(data: dict) -> str:
+    """The grounded body (the reach carriage)."""
+    return next(n for n, b in data["bodies"].items() if b.get("grounded"))
 
 
 def _check_bodies(c: _Checker) -> None:
     bodies = c.get("bodies")
-    for name in bodies:
-        if name not in BODY_FRAMES:
-            raise MastswayInputError(f"{c.src}: unknown body bodies.{name} (the Triplex HiLo model has "
-                                     f"{', '.join(BODY_FRAMES)})")
-    for name in BODY_FRAMES:
-        c.get(f"bodies.{name}")
-        c.keys(f"bodies.{name}", {"mass", "cm", "grounded", "inertia_y", "inertia_y_per_kg"})
+    grounded = [n for n, b in bodies.items() if isinstance(b, dict) and b.get("grounded")]
+    if len(grounded) != 1:
+        c.fail("bodies", sorted(bodies), "exactly one body needs grounded = true (the reach carriage)")
+    if "load" not in bodies:
+        raise MastswayInputError(f"{c.src}: missing field 'bodies.load'")
+    for name, body in bodies.items():
+        c.keys(f"bodies.{name}", {"mass", "cm", "grounded", "inertia_y", "inertia_y_per_kg", "attached_to"})
         c.number(f"bodies.{name}.mass", 0.0, strict=(name != "load"))
         c.vector(f"bodies.{name}.cm")
-        if name == "reach_carriage":
+        if body.get("grounded"):
             continue
         key = "inertia_y_per_kg" if name == "load" else "inertia_y"
         c.number(f"bodies.{name}.{key}", 0.0, strict=True)
+        if "attached_to" in body:
+            c.body(f"bodies.{name}.attached_to", body["attached_to"])
 
 
 def _check_joints(c: _Checker) -> None:
-    c.keys("joints", set(JOINTS))
-    for name, (parent, child, kind) in JOINTS.items():
-        c.keys(f"joints.{name}", {"type", "parent", "child", "location"})
-        for key, want in (("parent", parent), ("child", child), ("type", kind)):
-            got = c.get(f"joints.{name}.{key}")
-            if got != want:
-                c.fail(f"joints.{name}.{key}", got, f"the Triplex HiLo topology needs {want!r}")
-        c.vector(f"joints.{name}.location")
+    joints = c.get("joints")
+    ground = ground_body(c.data)
+    moved = {ground}
+    for name, joint in joints.items():
+        where = f"joints.{name}"
+        c.keys(where, {"type", "parent", "child", "location", "slide", "torsion", "rollers"})
+        kind = c.get(f"{where}.type")
+        if kind not in JOINT_TYPES:
+            c.fail(f"{where}.type", kind, f"expected one of {', '.join(JOINT_TYPES)}")
+        parent, child = c.get(f"{where}.parent"), c.get(f"{where}.child")
+        c.body(f"{where}.parent", parent)
+        c.body(f"{where}.child", child)
+        if parent not in moved:
+            c.fail(f"{where}.parent", parent, "list a body's own joint before the joints that hang from it")
+        if child in moved:
+            c.fail(f"{where}.child", child, "this body already hangs from another joint (the mast is a tree)")
+        moved.add(child)
+        c.vector(f"{where}.location")
+        slide = joint.get("slide")
+        if kind == "revolute" and slide is not None:
+            c.fail(f"{where}.slide", slide, "a revolute joint does not slide")
+        if kind != "revolute" and slide not in SLIDES:
+            c.fail(f"{where}.slide", slide, f"expected one of {', '.join(SLIDES)}")
+        if kind == "translational" and slide != "free_lift":
+            c.fail(f"{where}.slide", slide, "a translational joint is the free-lift piston: slide = 'free_lift'")
+        if kind != "translational":
+            _check_torsion(c, name, joint)
+        if slide == "stage":
+            if "rollers" in joint:
+                r = c.vector(f"{where}.rollers", 2)
+                if r[0] - r[1] <= 0:
+                    c.fail(f"{where}.rollers", r, "the parent's upper roller must sit above the child's lower roller")
+            elif c.get("lift.d_max", required=False) is None:
+                c.fail(f"{where}.rollers", None, "a stage needs its rollers [upper roller z on the parent, "
+                                                 "lower roller z on the stage] (mm)")
+        elif "rollers" in joint:
+            c.fail(f"{where}.rollers", joint["rollers"], "only stages (slide = 'stage') run on rollers")
+    for name, body in c.get("bodies").items():
+        if name not in moved and body.get("attached_to") not in moved:
+            c.fail(f"bodies.{name}", name, "no joint moves this body (make it a joint's child or give attached_to)")
+    kinds = [j.get("slide") for j in joints.values()]
+    if kinds.count("free") != 1:
+        c.fail("joints", sorted(joints), "exactly one joint needs slide = 'free' (the fork carriage on its chain)")
+    if kinds.count("stage") < 1:
+        c.fail("joints", sorted(joints), "a mast needs at least one stage joint (slide = 'stage')")
+
+
+def _check_torsion(c: _Checker, name: str, joint: dict) -> None:
+    t = joint.get("torsion")
+    if t is None:
+        return
+    where = f"joints.{name}.torsion"
+    c.keys(where, {"clearance", "damping", "ramp_deg"})
+    clr = t.get("clearance")
+    if clr is not None and clr != "overlap":
+        c.number(f"{where}.clearance", 0.0, maximum=0.2)
+    if clr == "overlap" and joint.get("slide") != "stage":
+        c.fail(f"{where}.clearance", clr, "only stages have a roller overlap; give theta_c in rad")
+    if "damping" in t and not isinstance(t["damping"], bool):
+        c.fail(f"{where}.damping", t["damping"], "expected true or false")
+    if "ramp_deg" in t:
+        c.number(f"{where}.ramp_deg", 0.0, strict=True)
 
 
 def _check_lift(c: _Checker) -> None:
+    scheme = c.get("lift.scheme", required=False) or "hilo"
+    if scheme not in LIFT_SCHEMES:
+        c.fail("lift.scheme", scheme, f"expected one of {', '.join(LIFT_SCHEMES)}")
     h_min = c.number("lift.h_min")
-    h_f = c.number("lift.h_f")
     h_max = c.number("lift.h_max")
-    d_max = c.number("lift.d_max", 0.0, strict=True)
-    if not h_min < h_f < h_max:
-        c.fail("lift.h_f", h_f, f"need h_min ({h_min:g}) < h_f < h_max ({h_max:g})")
-    if d_max - (h_max - h_f) / 2 <= 0:
-        c.fail("lift.d_max", d_max, "roller overlap d_min = d_max - (h_max - h_f)/2 must stay > 0")
+    if c.get("lift.d_max", required=False) is not None:
+        c.number("lift.d_max", 0.0, strict=True)
+    if scheme == "hilo":
+        h_f = c.number("lift.h_f")
+        if not h_min < h_f < h_max:
+            c.fail("lift.h_f", h_f, f"need h_min ({h_min:g}) < h_f < h_max ({h_max:g})")
+    elif not h_min < h_max:
+        c.fail("lift.h_max", h_max, f"need h_max > h_min ({h_min:g})")
+    slides = [j.get("slide") for j in c.get("joints").values()]
+    if (scheme == "hilo") != ("free_lift" in slides):
+        c.fail("lift.scheme", scheme, "a HiLo mast has a free-lift piston (slide = 'free_lift'), a Tele mast none")
+    from mastsway.model.lift import LiftScheme
+
+    lift = LiftScheme.from_data(c.data)
+    for name, d_min in lift.minimum_overlaps().items():
+        if d_min <= 0:
+            c.fail(f"joints.{name}.rollers", c.get(f"joints.{name}.rollers", required=False) or c.get("lift.d_max"),
+                   f"at h_max = {h_max:g} mm the roller overlap would be {d_min:g} mm (must stay > 0)")
 
 
 def _check_chains(c: _Checker) -> None:
@@ -275,21 +398,29 @@ def parse_step(text: str):
 
 def _check_motions(c: _Checker) -> None:
     c.keys("motions", {"free_lift", "main", "locks"})
-    for name, expr in (("free_lift", "x_f"), ("main", "x_m/2")):
+    hilo = (c.get("lift.scheme", required=False) or "hilo") == "hilo"
+    for name, expr in (("main", "x_m/2"), ("free_lift", "x_f")):
+        if name == "free_lift" and not hilo:
+            if "free_lift" in c.get("motions"):
+                c.fail("motions.free_lift", c.get("motions.free_lift"), "a Tele mast has no free lift")
+            continue
         text = c.get(f"motions.{name}")
         parsed = parse_step(text)
         if not parsed or parsed[0] != "STEP5" or parsed[4].replace(" ", "") != expr or parsed[3] <= parsed[1]:
             c.fail(f"motions.{name}", text, f"expected STEP5(time, t0, 0, t1, {expr}) with t1 > t0")
     locks = c.get("motions.locks")
-    if not isinstance(locks, list) or any(j not in ("j1", "j2", "j3", "j4") for j in locks):
-        c.fail("motions.locks", locks, "expected a list of revolute joints j1..j4")
+    joints = c.data["joints"]
+    revolute = [n for n, j in joints.items() if j.get("type") != "translational"]
+    if not isinstance(locks, list) or any(j not in revolute for j in locks):
+        c.fail("motions.locks", locks, f"expected a list of revolute joints ({', '.join(revolute)})")
 
 
 def _check_pull(c: _Checker) -> None:
     c.keys("pull", {"body", "point", "direction", "magnitude", "profile"})
     body = c.get("pull.body")
-    if body not in BODY_FRAMES:
-        c.fail("pull.body", body, "unknown body")
+    c.body("pull.body", body)
+    if body == ground_body(c.data):
+        c.fail("pull.body", body, "the grounded reach carriage cannot be pulled: name a mast body")
     c.vector("pull.point")
     d = c.vector("pull.direction")
     if math.hypot(d[0], d[2]) == 0:
@@ -309,18 +440,36 @@ def _check_markers(c: _Checker) -> None:
 
 
 def _check_parameters(c: _Checker, model: MastModel) -> None:
+    n = len(model.joint_names)
+
     def check_set(dotted: str, entry: dict):
+        if not isinstance(entry, dict):
+            c.fail(dotted, entry, "expected a table with kappa and c")
         for key in ("kappa", "c"):
             v = entry.get(key)
-            c.vector(f"{dotted}.{key}", 4, v)
+            c.vector(f"{dotted}.{key}", n, v)
             for i, x in enumerate(v):
                 if x < 0:
                     c.fail(f"{dotted}.{key}[{i}]", x, "must be >= 0")
 
-    check_set("parameters.table_6_1", c.get("parameters.table_6_1"))
-    for i, entry in enumerate(c.get("parameters.table_7_2", required=False) or []):
-        check_set(f"parameters.table_7_2[{i}]", entry)
+    params = c.get("parameters")
+    for name, value in params.items():
+        if isinstance(value, list):
+            for i, entry in enumerate(value):
+                check_set(f"parameters.{name}[{i}]", entry)
+                for key in ("height", "load"):
+                    if not (_is_number(entry.get(key)) and math.isfinite(entry[key])):
+                        c.fail(f"parameters.{name}[{i}].{key}", entry.get(key), "not a finite number")
+        else:
+            check_set(f"parameters.{name}", value)
+    default = c.get("mast.default_parameters", required=False) or "table_6_1"
+    if default.replace("-", "_").replace(".", "_") not in params:
+        c.fail("mast.default_parameters", default, f"no such set in [parameters] ({', '.join(params)})")
+    names = model.parameter_names
     for name, value in model.parameter_overrides.items():
+        if name not in names:
+            raise MastswayInputError(f"--set {name}={value:g}: unknown parameter for this mast "
+                                     f"(known: {', '.join(names)})")
         if value < 0:
             raise MastswayInputError(f"--set {name}={value:g}: must be >= 0")
 

@@ -1,66 +1,129 @@
-"""The 8 model parameters: torsion stiffness kappa1..4 and damping c1..4.
+"""The model parameters: torsion stiffness kappa_i and damping c_i of every revolute joint.
 
-File units: kappa in N mm/rad, c in N mm s/rad (thesis Tables 6.1, 7.2).
+File units: kappa in N mm/rad, c in N mm s/rad (thesis Tables 6.1, 7.2).  A
+mast with N revolute joints (j1 the mast frame on the reach carriage, then
+the stages, then the fork carriage) has kappa1..kappaN and c1..cN; the
+thesis' Triplex has N = 4.
+
+Parameter sets are named tables of ``[parameters]`` in the model file
+(``table-6.1``, ``table-7.2``: a list of per-configuration entries) or a
+parameter-set file::
+
+    # a parameter-set TOML (e.g. saved by ``mastsway tune``)
+    [parameters]
+    kappa1 = 4.0e9      # N mm/rad
+    c3 = 1.0e9          # N mm s/rad
+
+whose entries replace those of the mast's default set.
 """
 from __future__ import annotations
 
+import math
+import tomllib
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from mastsway.errors import MastswayInputError
-from mastsway.model.loader import PARAMETER_NAMES, MastModel
-
-NAMED_SETS = ("table-6.1", "table-7.2")
+from mastsway.model.loader import MastModel
 
 
 @dataclass(frozen=True)
 class Parameters:
-    """kappa (4,) N mm/rad and c (4,) N mm s/rad for joints j1..j4."""
+    """kappa (N,) N mm/rad and c (N,) N mm s/rad for the revolute joints j1..jN."""
 
-    kappa: tuple[float, float, float, float]
-    c: tuple[float, float, float, float]
+    kappa: tuple
+    c: tuple
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        n = len(self.kappa)
+        return tuple(f"kappa{i}" for i in range(1, n + 1)) + tuple(f"c{i}" for i in range(1, n + 1))
 
     def as_dict(self) -> dict[str, float]:
-        """{"kappa1": ..., "c4": ...} in file units."""
-        return dict(zip(PARAMETER_NAMES, (*self.kappa, *self.c)))
+        """{"kappa1": ..., "cN": ...} in file units."""
+        return dict(zip(self.names, (*self.kappa, *self.c)))
 
     @classmethod
     def from_dict(cls, values: dict[str, float], base: "Parameters") -> "Parameters":
         """``base`` with the named entries of ``values`` replaced."""
-        merged = {**base.as_dict(), **{k: float(v) for k, v in values.items()}}
-        unknown = set(values) - set(PARAMETER_NAMES)
+        unknown = set(values) - set(base.names)
         if unknown:
             raise MastswayInputError(f"unknown parameter {sorted(unknown)[0]!r} "
-                                     f"(known: {', '.join(PARAMETER_NAMES)})")
-        return cls(tuple(merged[f"kappa{i}"] for i in range(1, 5)),
-                   tuple(merged[f"c{i}"] for i in range(1, 5)))
+                                     f"(known: {', '.join(base.names)})")
+        merged = {**base.as_dict(), **{k: float(v) for k, v in values.items()}}
+        n = len(base.kappa)
+        return cls(tuple(merged[f"kappa{i}"] for i in range(1, n + 1)),
+                   tuple(merged[f"c{i}"] for i in range(1, n + 1)))
 
     def si(self) -> np.ndarray:
-        """[kappa1..4 (N m/rad), c1..4 (N m s/rad)] for the kernels."""
+        """[kappa1..N (N m/rad), c1..N (N m s/rad)] for the kernels."""
         return np.array([*self.kappa, *self.c], dtype=float) * 1e-3
+
+
+def named_sets(model: MastModel) -> list[str]:
+    """The parameter sets of the model file, as named on the command line (table-6.1, ...)."""
+    return [k.replace("_", "-").replace("table-6-1", "table-6.1").replace("table-7-2", "table-7.2")
+            for k in model.data["parameters"]]
+
+
+def _key(name: str) -> str:
+    return name.replace("-", "_").replace(".", "_").lower()
+
+
+def _from_table(model: MastModel, key: str, label: str, height: float, load: float) -> Parameters:
+    entry = model.data["parameters"][key]
+    if isinstance(entry, dict):
+        return Parameters(tuple(entry["kappa"]), tuple(entry["c"]))
+    for row in entry:
+        if abs(row["height"] - height) < 0.5 and abs(row["load"] - load) < 0.5:
+            return Parameters(tuple(row["kappa"]), tuple(row["c"]))
+    have = ", ".join(f"{r['height']:g} mm/{r['load']:g} kg" for r in entry)
+    raise MastswayInputError(f"--params {label}: no entry for height={height:g} mm, "
+                             f"load={load:g} kg (the table has {have})")
 
 
 def table_7_2(model: MastModel, height: float, load: float) -> Parameters:
     """The Table 7.2 fit for (height mm, load kg); kappa4, c4 from Table 6.1."""
-    rows = model.data["parameters"].get("table_7_2", [])
-    for row in rows:
-        if abs(row["height"] - height) < 0.5 and abs(row["load"] - load) < 0.5:
-            return Parameters(tuple(row["kappa"]), tuple(row["c"]))
-    have = ", ".join(f"{r['height']:g} mm/{r['load']:g} kg" for r in rows)
-    raise MastswayInputError(f"--params table-7.2: no entry for height={height:g} mm, "
-                             f"load={load:g} kg (the table has {have})")
+    if "table_7_2" not in model.data["parameters"]:
+        raise MastswayInputError(f"--params table-7.2: {model.source} has no Table 7.2 (the thesis mast has)")
+    return _from_table(model, "table_7_2", "table-7.2", height, load)
+
+
+def read_parameter_file(path: str | Path, names: tuple[str, ...]) -> dict[str, float]:
+    """The ``[parameters]`` entries (file units) of a parameter-set TOML, checked against ``names``."""
+    source = str(path)
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except OSError as exc:
+        raise MastswayInputError(f"{source}: cannot read parameter file ({exc.strerror})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise MastswayInputError(f"{source}: malformed TOML: {exc}") from None
+    table = data.get("parameters")
+    if not isinstance(table, dict) or not table:
+        raise MastswayInputError(f"{source}: missing table [parameters] (kappa1 = ..., c1 = ...)")
+    out = {}
+    for k, v in table.items():
+        if k not in names:
+            raise MastswayInputError(f"{source}: parameters.{k}: unknown parameter for this mast "
+                                     f"(known: {', '.join(names)})")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise MastswayInputError(f"{source}: parameters.{k} = {v!r}: expected a finite number >= 0")
+        out[k] = float(v)
+    return out
 
 
 def resolve_parameters(model: MastModel, name: str | None, height: float, load: float) -> Parameters:
-    """The named parameter set (or the model's default) plus ``--set`` overrides."""
-    name = name or model.data.get("model", {}).get("default_parameters", "table_6_1")
-    key = name.replace("_", "-").lower()
-    if key == "table-7.2":
-        base = table_7_2(model, height, load)
-    elif key in ("table-6.1", "table-6-1"):
-        t = model.data["parameters"]["table_6_1"]
-        base = Parameters(tuple(t["kappa"]), tuple(t["c"]))
+    """The named parameter set, a parameter-set file, or the model's default; plus ``--set`` overrides."""
+    default = model.data.get("mast", {}).get("default_parameters", "table_6_1")
+    if name and (name.endswith(".toml") or Path(name).is_file()):
+        base = _from_table(model, _key(default), default, height, load)
+        base = Parameters.from_dict(read_parameter_file(name, base.names), base)
     else:
-        raise MastswayInputError(f"--params {name!r}: unknown parameter set (known: {', '.join(NAMED_SETS)})")
+        key = _key(name or default)
+        if key not in model.data["parameters"]:
+            raise MastswayInputError(f"--params {name!r}: unknown parameter set "
+                                     f"(known: {', '.join(named_sets(model))}, or a parameter-set .toml file)")
+        base = _from_table(model, key, name or default, height, load)
     return Parameters.from_dict(model.parameter_overrides, base)

@@ -1,35 +1,43 @@
-"""Compiled equations of motion of the planar Triplex HiLo mast.
+"""Compiled equations of motion of a planar mast: any frame tree the model file describes.
 
 Generalised coordinates (SI units inside the kernels: m, kg, N, s, rad)::
 
-    q = [theta1, theta2, theta3, theta4, s4]
+    q = [theta_1 .. theta_R, s_1 .. s_S]
 
-theta1 is the mast frame's angle on the reach carriage (joint j1), theta2 and
-theta3 the relative angles at the revolute-prismatic joints j2 and j3,
-theta4 the forks' angle on the fork carriage (j4), s4 the forks' slide along
-the inner guide (held by the free-lift chain).  Angles are positive when the
-upper body tilts forward (+x): a rotation about +y.
+theta_j is the relative angle at revolute joint j (the model file's joints of
+type ``revolute`` or ``revolute_prismatic`` in file order: j1 the mast frame
+on the reach carriage, then the stages' roller joints, then the fork
+carriage), s_k a free slide (the fork carriage along the inner stage, held by
+its chain).  Angles are positive when the upper body tilts forward (+x): a
+rotation about +y.  For the thesis' Triplex HiLo q = [theta1..theta4, s4].
 
-The bodies move with six kinematic *frames* (0 ground, 1 mast frame,
-2 middle guide, 3 inner guide, 4 free-lift piston, 5 forks with load).  A
-frame f hangs from its parent p at a joint whose pivot slides along the parent
-by ``s_p`` and whose child slides along itself by ``s_c`` (thesis section 3.1,
-Figure 3.4, Table 4.6: the j2/j3 pivots ride x_m/2 up the parent while the
-child rises another x_m/2; the piston slides by -x_f; the fork carriage by
-s4).  Prismatic directions are the local z axes, so they turn with their
-guide.  A point with initial global coordinates p0 on frame f is at::
+The bodies move with kinematic *frames*: frame 0 is the reach carriage (the
+ground of the thesis, here moving with the prescribed base motion x(t), z(t),
+pitch(t) about the base reference point), every other frame is the child of
+one joint.  A frame f hangs from its parent p at a joint whose pivot slides
+along the parent by ``s_p`` and whose child slides along itself by ``s_c``
+(thesis section 3.1, Figure 3.4, Table 4.6: a stage's pivot rides x_m/2 up
+its parent while the stage rises another x_m/2; the free-lift piston slides
+by -x_f; the fork carriage by its free slide).  Each slide is a factor times a
+*slide source*: row 0 none, row 1 the main motion (the pivot stroke x_m/2),
+row 2 the free-lift motion x_f, rows 6.. the free slide coordinates
+(rows 3-5 hold the base motion).
+Prismatic directions are the local z axes, so they turn with their guide.  A
+point with initial global coordinates p0 on frame f is at::
 
     r = o_f + R(phi_f) (p0 - loc_f),   R(phi) (x, z) = (c x + s z, -s x + c z)
 
-Velocities and accelerations are propagated from the ground outwards with the
+Velocities and accelerations are propagated from the base outwards with the
 moving-pivot terms kept (``2 w S R e_z s_dot`` Coriolis and ``R e_z s_ddot``
-terms of the prescribed slides).  The equations of motion are the projected
-Newton-Euler equations (Kane's form)::
+terms of the prescribed slides) and the base's own acceleration, angular
+velocity and angular acceleration, so the base motion enters exactly.  The
+equations of motion are the projected Newton-Euler equations (Kane's form)::
 
     M(q, t) q_ddot = sum_b J_b^T (m_b g - m_b a_b^bias) - I_b w_b^T alpha_b^bias + Q
 
 with Q the joint torques (BISTOP, section 4.4), chain forces (eq. 3.5 in the
-SimXpert form of section 4.3) and the pull force.
+SimXpert form of section 4.3) and the pull force.  Array sizes come from the
+model (``km``), so one compiled kernel serves every mast topology.
 """
 from __future__ import annotations
 
@@ -40,24 +48,30 @@ import numba as nb
 import numpy as np
 
 from mastsway.physics.adams import bistop_scalar, step5_rates
+from mastsway.physics.profiles import profile_eval
 
-NDOF = 5
-NSTATE = 2 * NDOF
-NFRAME = 6
-# slide sources (f_pslide / f_cslide)
-SLIDE_NONE, SLIDE_MAIN, SLIDE_FREE_LIFT, SLIDE_S4 = 0, 1, 2, 3
-# switch vector: rotation locks of j1..j4, pull, main motion, free-lift motion, chains
-SW_LOCK0, SW_PULL, SW_MAIN, SW_FREE_LIFT, SW_CHAIN0 = 0, 4, 5, 6, 7
+# rows of the motion array ``slides`` ([value, rate, accel] each): slide sources none, main
+# motion (pivot stroke x_m/2), free-lift motion x_f, then the base x, z (m) and pitch (rad),
+# then the free slide coordinates
+SRC_NONE, SRC_MAIN, SRC_FREE_LIFT, ROW_BASE_X, ROW_BASE_Z, ROW_BASE_PITCH, SRC_FREE0 = 0, 1, 2, 3, 4, 5, 6
+# motion profiles (kernel tables): main, free lift, base x, base z, base pitch
+MOT_MAIN, MOT_FREE_LIFT, MOT_BASE_X, MOT_BASE_Z, MOT_BASE_PITCH = 0, 1, 2, 3, 4
+# torsion clearance modes
+TQ_FIXED, TQ_OVERLAP = 0, 1
 
 KernelModel = namedtuple("KernelModel", [
-    "f_parent", "f_loc", "f_rot", "f_pslide", "f_cslide",          # frames
+    "n_rot", "n_free", "ndof",                                       # coordinates
+    "f_parent", "f_loc", "f_rot",                                    # frames
+    "f_psrc", "f_pfac", "f_csrc", "f_cfac",                          # frame slides
     "b_frame", "b_mass", "b_cm", "b_inertia",                        # bodies
     "gravity",                                                       # (2,) m/s^2
     "p_frame", "p_xyz",                                              # points
     "s_a", "s_b", "s_chain", "ch_ea", "ch_l0",                       # chains
-    "tq_theta_c", "tq_overlap", "tq_exp", "tq_chi", "alpha", "d_max",  # torsion
-    "mot",                                                           # (2, 4) STEP5 args
+    "tq_mode", "tq_theta_c", "tq_dmax", "tq_src", "tq_fac", "tq_cfac", "tq_chi",  # torsion per joint
+    "tq_exp", "alpha",
+    "pr_off", "pr_breaks", "pr_coef", "pr_step5",                    # motion profiles
     "pull_point", "pull_dir", "pull_mag", "pull_prof",               # pull
+    "sw_pull", "sw_main", "sw_free_lift", "sw_base", "sw_chain0",    # switch layout (locks first)
 ])
 
 
@@ -69,65 +83,77 @@ def _rot(cs, f, x, z):
     return c * x + s * z, -s * x + c * z
 
 
-def frame_arrays():
+def frame_arrays(km):
     """Work arrays for :func:`propagate`: o, phi, cs, v, w, a, al."""
-    return (np.empty((NFRAME, 2)), np.empty(NFRAME), np.empty((NFRAME, 2)), np.empty((NFRAME, 2)),
-            np.empty(NFRAME), np.empty((NFRAME, 2)), np.empty(NFRAME))
+    nf = km.f_parent.shape[0]
+    return (np.empty((nf, 2)), np.empty(nf), np.empty((nf, 2)), np.empty((nf, 2)),
+            np.empty(nf), np.empty((nf, 2)), np.empty(nf))
 
 
 @nb.njit(cache=True, _nrt=False)
 def motion_values_into(t, km, sw, out):
-    """Prescribed slides at time t into out (4, 3): rows of [value, rate, accel].
+    """Prescribed motions at time t into out (6 + n_free, 3): rows of [value, rate, accel].
 
-    Row SLIDE_MAIN: the main motion (x_m / 2 on the mast-frame dummy, m);
-    row SLIDE_FREE_LIFT: the piston's slide along the inner guide (-x_f, m).
-    A deactivated motion holds its value with zero rate.
+    Row SRC_MAIN: the main motion (the stage pivots' stroke x_m/2 along their
+    parents, m); row SRC_FREE_LIFT: the free-lift stroke x_f (m); rows
+    ROW_BASE_X, ROW_BASE_Z, ROW_BASE_PITCH: the reach carriage's motion (m, m,
+    rad).  A deactivated (or frozen) motion holds its value with zero rates.
+    Rows of free slides are filled by :func:`propagate`.
     """
     out[:, :] = 0.0
-    _motion_row(t, km, 0, 1.0, sw[SW_MAIN] > 0.5, out[SLIDE_MAIN])
-    _motion_row(t, km, 1, -1.0, sw[SW_FREE_LIFT] > 0.5, out[SLIDE_FREE_LIFT])
+    _motion_row(t, km, MOT_MAIN, sw[km.sw_main] > 0.5, out[SRC_MAIN])
+    _motion_row(t, km, MOT_FREE_LIFT, sw[km.sw_free_lift] > 0.5, out[SRC_FREE_LIFT])
+    on = sw[km.sw_base] > 0.5
+    _motion_row(t, km, MOT_BASE_X, on, out[ROW_BASE_X])
+    _motion_row(t, km, MOT_BASE_Z, on, out[ROW_BASE_Z])
+    _motion_row(t, km, MOT_BASE_PITCH, on, out[ROW_BASE_PITCH])
 
 
 @nb.njit(cache=True, inline="always", _nrt=False)
-def _motion_row(t, km, m, sign, on, row):
-    v, r, a = step5_rates(t, km.mot[m, 0], km.mot[m, 1], km.mot[m, 2], km.mot[m, 3])
-    row[0] = sign * v
-    if on:
-        row[1] = sign * r
-        row[2] = sign * a
+def _motion_row(t, km, m, on, row):
+    profile_eval(km.pr_breaks, km.pr_coef, km.pr_step5[m], km.pr_off[m], km.pr_off[m + 1], t, row)
+    if not on:
+        row[1] = 0.0
+        row[2] = 0.0
 
 
 @nb.njit(cache=True)
 def motion_values(t, km, sw):
-    """:func:`motion_values_into` into a new (4, 3) array."""
-    out = np.empty((4, 3))
+    """:func:`motion_values_into` into a new (6 + n_free, 3) array."""
+    out = np.empty((SRC_FREE0 + km.n_free, 3))
     motion_values_into(t, km, sw, out)
     return out
 
 
 @nb.njit(cache=True, _nrt=False)
 def propagate(q, qd, qdd, slides, km, o, phi, cs, v, w, a, al):
-    """Frame poses, velocities and accelerations, ground outwards.
+    """Frame poses, velocities and accelerations, base outwards.
 
-    q, qd, qdd: (5,) coordinates and their rates; slides: (4, 3) prescribed
-    slide [value, rate, accel] rows (row SLIDE_S4 is overwritten from q).
-    Fills o (6,2) m, phi (6,) rad, cs (6,2) their cos and sin, v (6,2) m/s,
-    w (6,) rad/s, a (6,2) m/s^2, al (6,) rad/s^2 for the frame reference points.
+    q, qd, qdd: (ndof,) coordinates and their rates; slides: motion rows of
+    :func:`motion_values_into` (the free-slide rows are overwritten from q).
+    Fills o (nf,2) m, phi (nf,) rad, cs (nf,2) their cos and sin, v (nf,2) m/s,
+    w (nf,) rad/s, a (nf,2) m/s^2, al (nf,) rad/s^2 for the frame reference points.
     """
-    f_cslide, f_loc, f_parent, f_pslide, f_rot = km.f_cslide, km.f_loc, km.f_parent, km.f_pslide, km.f_rot
-    slides[SLIDE_S4, 0] = q[4]
-    slides[SLIDE_S4, 1] = qd[4]
-    slides[SLIDE_S4, 2] = qdd[4]
-    o[0, 0] = f_loc[0, 0]
-    o[0, 1] = f_loc[0, 1]
-    phi[0] = 0.0
-    cs[0, 0] = 1.0
-    cs[0, 1] = 0.0
-    w[0] = 0.0
-    al[0] = 0.0
-    v[0, :] = 0.0
-    a[0, :] = 0.0
-    for f in range(1, NFRAME):
+    f_loc, f_parent, f_rot = km.f_loc, km.f_parent, km.f_rot
+    f_psrc, f_pfac, f_csrc, f_cfac = km.f_psrc, km.f_pfac, km.f_csrc, km.f_cfac
+    n_rot = km.n_rot
+    for k in range(km.n_free):
+        slides[SRC_FREE0 + k, 0] = q[n_rot + k]
+        slides[SRC_FREE0 + k, 1] = qd[n_rot + k]
+        slides[SRC_FREE0 + k, 2] = qdd[n_rot + k]
+    # frame 0: the reach carriage, moved by the base motion about its reference point
+    o[0, 0] = f_loc[0, 0] + slides[ROW_BASE_X, 0]
+    o[0, 1] = f_loc[0, 1] + slides[ROW_BASE_Z, 0]
+    phi[0] = slides[ROW_BASE_PITCH, 0]
+    cs[0, 0] = math.cos(phi[0])
+    cs[0, 1] = math.sin(phi[0])
+    v[0, 0] = slides[ROW_BASE_X, 1]
+    v[0, 1] = slides[ROW_BASE_Z, 1]
+    w[0] = slides[ROW_BASE_PITCH, 1]
+    a[0, 0] = slides[ROW_BASE_X, 2]
+    a[0, 1] = slides[ROW_BASE_Z, 2]
+    al[0] = slides[ROW_BASE_PITCH, 2]
+    for f in range(1, f_parent.shape[0]):
         p = f_parent[f]
         k = f_rot[f]
         th, thd, thdd = (q[k], qd[k], qdd[k]) if k >= 0 else (0.0, 0.0, 0.0)
@@ -136,12 +162,8 @@ def propagate(q, qd, qdd, slides, km, o, phi, cs, v, w, a, al):
         cs[f, 1] = math.sin(phi[f])
         w[f] = w[p] + thd
         al[f] = al[p] + thdd
-        sp, spd, spdd = slides[f_pslide[f], 0], slides[f_pslide[f], 1], slides[f_pslide[f], 2]
-        if f_pslide[f] == SLIDE_NONE:
-            sp = spd = spdd = 0.0
-        sc, scd, scdd = slides[f_cslide[f], 0], slides[f_cslide[f], 1], slides[f_cslide[f], 2]
-        if f_cslide[f] == SLIDE_NONE:
-            sc = scd = scdd = 0.0
+        sp, spd, spdd = _slide(slides, f_psrc[f], f_pfac[f])
+        sc, scd, scdd = _slide(slides, f_csrc[f], f_cfac[f])
         # parent side: pivot at loc_f + e_z sp in the parent's initial coordinates
         dpx, dpz = _rot(cs, p, f_loc[f, 0] - f_loc[p, 0], f_loc[f, 1] - f_loc[p, 1] + sp)
         epx, epz = cs[p, 1], cs[p, 0]
@@ -160,6 +182,14 @@ def propagate(q, qd, qdd, slides, km, o, phi, cs, v, w, a, al):
                    - alf * dcx - wf * wf * dcz - 2.0 * wf * ecx * scd + ecz * scdd)
 
 
+@nb.njit(cache=True, inline="always", _nrt=False)
+def _slide(slides, src, fac):
+    """(value, rate, accel) of a frame slide: fac times its source row (0 for SRC_NONE)."""
+    if src == SRC_NONE:
+        return 0.0, 0.0, 0.0
+    return fac * slides[src, 0], fac * slides[src, 1], fac * slides[src, 2]
+
+
 @nb.njit(cache=True, _nrt=False)
 def point_offset(km, f, x0, z0, cs):
     """Global offset (x, z) from frame f's reference to the material point (x0, z0)."""
@@ -168,22 +198,24 @@ def point_offset(km, f, x0, z0, cs):
 
 @nb.njit(cache=True, _nrt=False)
 def frame_jacobians(o, cs, slides, km, jv, jw):
-    """Partial velocities of the frame references, jv (5,6,2) and jw (5,6).
+    """Partial velocities of the frame references, jv (ndof, nf, 2) and jw (ndof, nf).
 
     From the current poses (o, cs and the slides as updated by
-    :func:`propagate`): a rotation dof of
-    frame g turns every frame f at or beyond g about g's pivot,
-    ``d o_f / d theta = S (o_f - pivot_g)``; the slide s4 of frame g moves
-    them along the parent's axis.  Prescribed slides have no partials.
+    :func:`propagate`): a rotation dof of frame g turns every frame f at or
+    beyond g about g's pivot, ``d o_f / d theta = S (o_f - pivot_g)``; a free
+    slide of frame g moves them along the parent's (or g's own) axis.
+    Prescribed motions have no partials.
     """
-    f_cslide, f_loc, f_parent, f_pslide, f_rot = km.f_cslide, km.f_loc, km.f_parent, km.f_pslide, km.f_rot
+    f_loc, f_parent, f_rot = km.f_loc, km.f_parent, km.f_rot
+    f_psrc, f_pfac, f_csrc, f_cfac = km.f_psrc, km.f_pfac, km.f_csrc, km.f_cfac
+    n_rot = km.n_rot
     jv[:, :, :] = 0.0
     jw[:, :] = 0.0
-    for f in range(1, NFRAME):
+    for f in range(1, f_parent.shape[0]):
         g = f
         while g > 0:
             p = f_parent[g]
-            sp = slides[f_pslide[g], 0] if f_pslide[g] != SLIDE_NONE else 0.0
+            sp = f_pfac[g] * slides[f_psrc[g], 0] if f_psrc[g] != SRC_NONE else 0.0
             dpx, dpz = _rot(cs, p, f_loc[g, 0] - f_loc[p, 0], f_loc[g, 1] - f_loc[p, 1] + sp)
             k = f_rot[g]
             if k >= 0:
@@ -192,31 +224,31 @@ def frame_jacobians(o, cs, slides, km, jv, jw):
                 jv[k, f, 0] = rz
                 jv[k, f, 1] = -rx
                 jw[k, f] = 1.0
-            if f_pslide[g] == SLIDE_S4:
-                ex, ez = cs[p, 1], cs[p, 0]
-                jv[4, f, 0] += ex
-                jv[4, f, 1] += ez
-            if f_cslide[g] == SLIDE_S4:
-                ex, ez = cs[g, 1], cs[g, 0]
-                jv[4, f, 0] += ex
-                jv[4, f, 1] += ez
+            if f_psrc[g] >= SRC_FREE0:
+                kk = n_rot + f_psrc[g] - SRC_FREE0
+                jv[kk, f, 0] += f_pfac[g] * cs[p, 1]
+                jv[kk, f, 1] += f_pfac[g] * cs[p, 0]
+            if f_csrc[g] >= SRC_FREE0:
+                kk = n_rot + f_csrc[g] - SRC_FREE0
+                jv[kk, f, 0] += f_cfac[g] * cs[g, 1]
+                jv[kk, f, 1] += f_cfac[g] * cs[g, 0]
             g = p
 
 
 @nb.njit(cache=True)
 def frame_jacobians_by_propagation(q, slides, km, jv, jw):
     """The same partial velocities from unit-rate velocity propagation (a check)."""
-    o = np.empty((NFRAME, 2))
-    phi = np.empty(NFRAME)
-    cs = np.empty((NFRAME, 2))
-    a = np.empty((NFRAME, 2))
-    al = np.empty(NFRAME)
-    zero = np.zeros(NDOF)
-    unit = np.zeros(NDOF)
+    nf = km.f_parent.shape[0]
+    o = np.empty((nf, 2))
+    phi = np.empty(nf)
+    cs = np.empty((nf, 2))
+    a = np.empty((nf, 2))
+    al = np.empty(nf)
+    zero = np.zeros(km.ndof)
+    unit = np.zeros(km.ndof)
     sl = slides.copy()
-    sl[SLIDE_MAIN, 1] = 0.0
-    sl[SLIDE_FREE_LIFT, 1] = 0.0
-    for k in range(NDOF):
+    sl[1:SRC_FREE0, 1] = 0.0            # prescribed motions at rest
+    for k in range(km.ndof):
         unit[:] = 0.0
         unit[k] = 1.0
         propagate(q, unit, zero, sl, km, o, phi, cs, jv[k], jw[k], a, al)
@@ -233,47 +265,53 @@ def make_workspace(km):
     """Scratch arrays for one evaluation of the equations (no allocation per call)."""
     n_pts = km.p_frame.shape[0]
     n_ch = km.ch_ea.shape[0]
-    return Workspace(np.zeros((4, 3)), np.empty((NFRAME, 2)), np.empty(NFRAME), np.empty((NFRAME, 2)),
-                     np.empty((NFRAME, 2)), np.empty(NFRAME), np.empty((NFRAME, 2)), np.empty(NFRAME),
-                     np.zeros(NDOF), np.empty((NDOF, NFRAME, 2)), np.empty((NDOF, NFRAME)),
-                     np.empty((NDOF, 2)), np.empty(4), np.empty(4), np.empty((n_pts, 2)),
-                     np.empty(n_ch), np.empty(n_ch), np.empty((NDOF, NDOF)), np.empty(NDOF),
-                     np.empty((NDOF, NDOF)), np.empty(NDOF), np.empty(NDOF), np.empty(NDOF),
-                     np.empty(NDOF, dtype=np.int64))
+    nf = km.f_parent.shape[0]
+    n = km.ndof
+    return Workspace(np.zeros((SRC_FREE0 + km.n_free, 3)), np.empty((nf, 2)), np.empty(nf),
+                     np.empty((nf, 2)), np.empty((nf, 2)), np.empty(nf), np.empty((nf, 2)), np.empty(nf),
+                     np.zeros(n), np.empty((n, nf, 2)), np.empty((n, nf)),
+                     np.empty((n, 2)), np.empty(km.n_rot), np.empty(km.n_rot), np.empty((n_pts, 2)),
+                     np.empty(n_ch), np.empty(n_ch), np.empty((n, n)), np.empty(n),
+                     np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n),
+                     np.empty(n, dtype=np.int64))
 
 
 @nb.njit(cache=True, _nrt=False)
 def theta_c_into(km, slides, out):
-    """Clearance angles of j1..j4 into out (4,), rad (eq. 3.2 with d(h) of eq. 3.4).
+    """Clearance angle of every revolute joint into out (n_rot,), rad (eq. 3.2, 3.4).
 
-    d = d_max - x_m: with h = 2 x_m + h_f this is eq. 3.4's
-    d_min + (h_max - h)/2 for h > h_f, and d_max while retracted.
+    Roller joints (TQ_OVERLAP): theta_c = atan(alpha / d) with the roller
+    overlap d = d_max - fac * stroke, the stroke read from the joint's slide
+    source (the thesis' stages: d = d_max - x_m, which with h = 2 x_m + h_f is
+    eq. 3.4's d_min + (h_max - h)/2 for h > h_f and d_max while retracted).
+    Other joints: their fixed theta_c.
     """
-    tq_overlap, tq_theta_c = km.tq_overlap, km.tq_theta_c
-    x_m = 2.0 * slides[SLIDE_MAIN, 0]
-    for j in range(4):
-        if tq_overlap[j]:
-            out[j] = math.atan(km.alpha / (km.d_max - x_m))
+    for j in range(km.n_rot):
+        if km.tq_mode[j] == TQ_OVERLAP:
+            out[j] = math.atan(km.alpha / (km.tq_dmax[j] - km.tq_fac[j] * slides[km.tq_src[j], 0]))
         else:
-            out[j] = tq_theta_c[j]
+            out[j] = km.tq_theta_c[j]
 
 
 @nb.njit(cache=True)
 def theta_c(km, slides):
-    """:func:`theta_c_into` into a new (4,) array."""
-    out = np.empty(4)
+    """:func:`theta_c_into` into a new (n_rot,) array."""
+    out = np.empty(km.n_rot)
     theta_c_into(km, slides, out)
     return out
 
 
 @nb.njit(cache=True, _nrt=False)
 def joint_torques_into(q, qd, km, par, tc, tau):
-    """BISTOP torsion torques on j1..j4 into tau (4,), N m (section 4.4).
+    """BISTOP torsion torques on the revolute joints into tau (n_rot,), N m (section 4.4).
 
-    tc: clearance angles (rad); par = [kappa1..4 (N m/rad), c1..4 (N m s/rad)].
+    tc: clearance angles (rad); par = [kappa_1..R (N m/rad), c_1..R (N m s/rad)];
+    a joint with its damping switched off (tq_cfac 0) is a spring only.
     """
-    for j in range(4):
-        tau[j] = bistop_scalar(q[j], qd[j], -tc[j], tc[j], par[j], km.tq_exp, par[4 + j], km.tq_chi)
+    n = km.n_rot
+    for j in range(n):
+        tau[j] = bistop_scalar(q[j], qd[j], -tc[j], tc[j], par[j], km.tq_exp, km.tq_cfac[j] * par[n + j],
+                               km.tq_chi[j])
 
 
 @nb.njit(cache=True, _nrt=False)
@@ -299,12 +337,12 @@ def point_positions(q, slides, km):
 
 @nb.njit(cache=True)
 def point_series(Y, slides, km, rows):
-    """Global (x, z) of the points ``rows`` for every state in Y (n, 10): (n, len(rows), 2), m."""
+    """Global (x, z) of the points ``rows`` for every state in Y (n, 2 ndof): (n, len(rows), 2), m."""
     ws = make_workspace(km)
     ws.slides[:, :] = slides
     out = np.empty((Y.shape[0], rows.shape[0], 2))
     for i in range(Y.shape[0]):
-        propagate(Y[i, :NDOF], ws.zero, ws.zero, ws.slides, km, ws.o, ws.phi, ws.cs, ws.v, ws.w, ws.a, ws.al)
+        propagate(Y[i, :km.ndof], ws.zero, ws.zero, ws.slides, km, ws.o, ws.phi, ws.cs, ws.v, ws.w, ws.a, ws.al)
         points_into(km, ws.o, ws.cs, ws.pos)
         for r in range(rows.shape[0]):
             out[i, r, 0] = ws.pos[rows[r], 0]
@@ -314,19 +352,22 @@ def point_series(Y, slides, km, rows):
 
 @nb.njit(cache=True)
 def output_series(time, states, switches, km, par):
-    """Post-processing of a run, per sample i of states (n, 10) at time[i] with switches[i]:
-    point positions (n, n_points, 2) m, joint torques (n, 4) N m, chain tensions
-    (n, n_chains) N, frame reference positions (n, 6, 2) m and angles (n, 6) rad."""
+    """Post-processing of a run, per sample i of states (n, 2 ndof) at time[i] with switches[i]:
+    point positions (n, n_points, 2) m, joint torques (n, n_rot) N m, chain tensions
+    (n, n_chains) N, frame reference positions (n, nf, 2) m and angles (n, nf) rad
+    (frame 0 is the reach carriage)."""
     n = time.shape[0]
+    nd = km.ndof
+    nf = km.f_parent.shape[0]
     ws = make_workspace(km)
     pos = np.empty((n, km.p_frame.shape[0], 2))
-    torques = np.empty((n, 4))
+    torques = np.empty((n, km.n_rot))
     tensions = np.empty((n, km.ch_ea.shape[0]))
-    origins = np.empty((n, NFRAME, 2))
-    angles = np.empty((n, NFRAME))
+    origins = np.empty((n, nf, 2))
+    angles = np.empty((n, nf))
     for i in range(n):
-        q = states[i, :NDOF]
-        qd = states[i, NDOF:]
+        q = states[i, :nd]
+        qd = states[i, nd:]
         motion_values_into(time[i], km, switches[i], ws.slides)
         propagate(q, ws.zero, ws.zero, ws.slides, km, ws.o, ws.phi, ws.cs, ws.v, ws.w, ws.a, ws.al)
         points_into(km, ws.o, ws.cs, ws.pos)
@@ -369,13 +410,13 @@ def chain_tensions_into(lengths, km, sw, t):
     ch_ea, ch_l0 = km.ch_ea, km.ch_l0
     for c in range(lengths.shape[0]):
         ratio = 1.0 - ch_l0[c] / max(1e-3, lengths[c])
-        t[c] = ch_ea[c] * ratio if (ratio > 0.0 and sw[SW_CHAIN0 + c] > 0.5) else 0.0
+        t[c] = ch_ea[c] * ratio if (ratio > 0.0 and sw[km.sw_chain0 + c] > 0.5) else 0.0
 
 
 @nb.njit(cache=True, _nrt=False)
 def pull_force(t, km, sw):
     """Pull force magnitude at time t, N (STEP5 profile, section 4.6)."""
-    if sw[SW_PULL] < 0.5:
+    if sw[km.sw_pull] < 0.5:
         return 0.0
     v, _, _ = step5_rates(t, km.pull_prof[0], 0.0, km.pull_prof[1], 1.0)
     return km.pull_mag * v
@@ -383,7 +424,7 @@ def pull_force(t, km, sw):
 
 @nb.njit(cache=True, _nrt=False)
 def assemble(t, q, qd, km, par, sw, ws):
-    """Mass matrix ws.M (5,5) and right-hand side ws.rhs (5,) at (t, q, qd).
+    """Mass matrix ws.M (ndof, ndof) and right-hand side ws.rhs (ndof,) at (t, q, qd).
 
     Arrays are taken out of the tuples once: every attribute access inside a
     loop would cost numba a reference-count round trip.
@@ -393,6 +434,7 @@ def assemble(t, q, qd, km, par, sw, ws):
     b_frame, b_mass, b_cm, b_inertia = km.b_frame, km.b_mass, km.b_cm, km.b_inertia
     p_frame, p_xyz, s_a, s_b, s_chain = km.p_frame, km.p_xyz, km.s_a, km.s_b, km.s_chain
     gx, gz = km.gravity[0], km.gravity[1]
+    nd = km.ndof
     motion_values_into(t, km, sw, slides)
     propagate(q, qd, ws.zero, slides, km, o, ws.phi, cs, ws.v, w, a, al)
     frame_jacobians(o, cs, slides, km, jv, jw)
@@ -408,21 +450,21 @@ def assemble(t, q, qd, km, par, sw, ws):
         abz = a[f, 1] - al[f] * dx - w[f] * w[f] * dz
         fx = m * (gx - abx)
         fz = m * (gz - abz)
-        for k in range(NDOF):
+        for k in range(nd):
             jb[k, 0] = jv[k, f, 0] + jw[k, f] * dz
             jb[k, 1] = jv[k, f, 1] - jw[k, f] * dx
-        for k in range(NDOF):
+        for k in range(nd):
             rhs[k] += jb[k, 0] * fx + jb[k, 1] * fz - inertia * jw[k, f] * al[f]
-            for l in range(k, NDOF):
+            for l in range(k, nd):
                 M[k, l] += m * (jb[k, 0] * jb[l, 0] + jb[k, 1] * jb[l, 1]) + inertia * jw[k, f] * jw[l, f]
-    for k in range(NDOF):
+    for k in range(nd):
         for l in range(k):
             M[k, l] = M[l, k]
     # joint torsion elements act on the relative angles directly
     tau = ws.tau
     theta_c_into(km, slides, ws.tc)
     joint_torques_into(q, qd, km, par, ws.tc, tau)
-    for j in range(4):
+    for j in range(km.n_rot):
         rhs[j] += tau[j]
     # chains: tension along every segment
     points_into(km, o, cs, pos)
@@ -448,7 +490,7 @@ def assemble(t, q, qd, km, par, sw, ws):
 
 @nb.njit(cache=True)
 def mass_and_forces(t, q, qd, km, par, sw, M, rhs):
-    """Fill the mass matrix M (5,5) and right-hand side rhs (5,) at (t, q, qd)."""
+    """Fill the mass matrix M (ndof, ndof) and right-hand side rhs (ndof,) at (t, q, qd)."""
     ws = make_workspace(km)
     assemble(t, q, qd, km, par, sw, ws)
     M[:, :] = ws.M
@@ -460,29 +502,31 @@ def _add_point_force(p_frame, i, fx, fz, pos, o, jv, jw, rhs):
     f = p_frame[i]
     dx = pos[i, 0] - o[f, 0]
     dz = pos[i, 1] - o[f, 1]
-    for k in range(NDOF):
+    for k in range(rhs.shape[0]):
         rhs[k] += fx * (jv[k, f, 0] + jw[k, f] * dz) + fz * (jv[k, f, 1] - jw[k, f] * dx)
 
 
 @nb.njit(cache=True)
-def free_mask(sw):
-    """Which coordinates move: the four angles unless locked, and s4."""
-    free = np.ones(NDOF, dtype=np.bool_)
-    for j in range(4):
-        free[j] = sw[SW_LOCK0 + j] < 0.5
+def free_mask(km, sw):
+    """Which coordinates move: the angles unless locked, and every free slide."""
+    free = np.ones(km.ndof, dtype=np.bool_)
+    for j in range(km.n_rot):
+        free[j] = sw[j] < 0.5
     return free
 
 
 @nb.njit(cache=True, inline="always", _nrt=False)
-def _free_indices(sw, idx):
-    """Fill idx with the free coordinates (angles unless locked, then s4); return their count."""
+def _free_indices(km, sw, idx):
+    """Fill idx with the free coordinates (angles unless locked, then the slides); return their count."""
     n = 0
-    for j in range(4):
-        if sw[SW_LOCK0 + j] < 0.5:
+    for j in range(km.n_rot):
+        if sw[j] < 0.5:
             idx[n] = j
             n += 1
-    idx[n] = 4
-    return n + 1
+    for k in range(km.n_rot, km.ndof):
+        idx[n] = k
+        n += 1
+    return n
 
 
 @nb.njit(cache=True, _nrt=False)
@@ -515,7 +559,7 @@ def accelerations_into(t, q, qd, km, par, sw, ws):
     """q_ddot into ws.qdd from M q_ddot = rhs on the free coordinates (locked ones 0)."""
     assemble(t, q, qd, km, par, sw, ws)
     M, rhs, Mf, bf, idx, qdd = ws.M, ws.rhs, ws.Mf, ws.bf, ws.idx, ws.qdd
-    n = _free_indices(sw, idx)
+    n = _free_indices(km, sw, idx)
     for i in range(n):
         bf[i] = rhs[idx[i]]
         for j in range(n):
@@ -531,56 +575,119 @@ def accelerations_into(t, q, qd, km, par, sw, ws):
 def state_derivative(t, y, km, par, sw, ws, out):
     """First-order form y = [q, qd]: out = [qd, q_ddot] (locked rows zero)."""
     qd, qdd = ws.qd, ws.qdd
-    for k in range(NDOF):
-        qd[k] = y[NDOF + k]
-    for j in range(4):
-        if sw[SW_LOCK0 + j] > 0.5:
+    nd = km.ndof
+    for k in range(nd):
+        qd[k] = y[nd + k]
+    for j in range(km.n_rot):
+        if sw[j] > 0.5:
             qd[j] = 0.0
-    accelerations_into(t, y[:NDOF], qd, km, par, sw, ws)
-    for k in range(NDOF):
+    accelerations_into(t, y[:nd], qd, km, par, sw, ws)
+    for k in range(nd):
         out[k] = qd[k]
-        out[NDOF + k] = qdd[k]
+        out[nd + k] = qdd[k]
+
+
+@nb.njit(cache=True)
+def frozen(km, sw):
+    """A copy of the switches with every prescribed motion frozen (value kept, rates zero)."""
+    out = sw.copy()
+    out[km.sw_main] = 0.0
+    out[km.sw_free_lift] = 0.0
+    out[km.sw_base] = 0.0
+    return out
 
 
 @nb.njit(cache=True)
 def static_residual(t, q, km, par, sw):
     """Generalised force at rest (qd = 0, motions frozen at time t), N or N m."""
     ws = make_workspace(km)
-    sw_frozen = sw.copy()
-    sw_frozen[SW_MAIN] = 0.0        # frozen motions: value kept, rates zero
-    sw_frozen[SW_FREE_LIFT] = 0.0
-    assemble(t, q, ws.zero, km, par, sw_frozen, ws)
+    assemble(t, q, ws.zero, km, par, frozen(km, sw), ws)
     return ws.rhs.copy()
 
 
 @nb.njit(cache=True)
-def energy(t, y, km, par, sw):
-    """Total mechanical energy, J: kinetic + gravity + chains + torsion springs.
+def _body_kinematics(ws, km, b):
+    """Offset (dx, dz) of body b's centre from its frame reference, m, with ws filled by propagate."""
+    return point_offset(km, km.b_frame[b], km.b_cm[b, 0], km.b_cm[b, 1], ws.cs)
 
-    Valid as a conserved quantity when motions are at rest, damping is off
-    and the pull is inactive.  Chain energy integrates eq. 3.5's SimXpert
-    form: EA (L - L0 - L0 ln(L / L0)) for L > L0.
+
+@nb.njit(cache=True)
+def energy(t, y, km, par, sw):
+    """Total mechanical energy, J: kinetic (absolute velocities) + gravity + chains + torsion springs.
+
+    Conserved when damping is off, the pull is inactive and nothing is
+    prescribed to move; with a moving base its rate equals the power of
+    :func:`base_reaction`.  Chain energy integrates eq. 3.5's SimXpert form:
+    EA (L - L0 - L0 ln(L / L0)) for L > L0.
     """
-    b_cm, b_frame, b_mass, ch_ea, ch_l0, gravity = km.b_cm, km.b_frame, km.b_mass, km.ch_ea, km.ch_l0, km.gravity
-    q = y[:NDOF]
-    qd = y[NDOF:]
+    b_frame, b_mass, b_inertia, ch_ea, ch_l0, gravity = km.b_frame, km.b_mass, km.b_inertia, km.ch_ea, km.ch_l0, km.gravity
+    nd = km.ndof
+    q = y[:nd]
+    qd = y[nd:]
     ws = make_workspace(km)
     assemble(t, q, qd, km, par, sw, ws)
-    kinetic = 0.5 * qd @ (ws.M @ qd)
+    kinetic = 0.0
     potential = 0.0
     for b in range(b_frame.shape[0]):
         f = b_frame[b]
-        dx, dz = point_offset(km, f, b_cm[b, 0], b_cm[b, 1], ws.cs)
+        dx, dz = _body_kinematics(ws, km, b)
+        vx = ws.v[f, 0] + ws.w[f] * dz
+        vz = ws.v[f, 1] - ws.w[f] * dx
+        kinetic += 0.5 * b_mass[b] * (vx * vx + vz * vz) + 0.5 * b_inertia[b] * ws.w[f] * ws.w[f]
         potential -= b_mass[b] * (gravity[0] * (ws.o[f, 0] + dx) + gravity[1] * (ws.o[f, 1] + dz))
     for c in range(ws.lengths.shape[0]):
         ln, l0 = ws.lengths[c], ch_l0[c]
-        if ln > l0 and sw[SW_CHAIN0 + c] > 0.5:
+        if ln > l0 and sw[km.sw_chain0 + c] > 0.5:
             potential += ch_ea[c] * (ln - l0 - l0 * math.log(ln / l0))
-    for j in range(4):
+    for j in range(km.n_rot):
         pen = abs(q[j]) - ws.tc[j]
         if pen > 0.0:
             potential += par[j] * pen ** (km.tq_exp + 1.0) / (km.tq_exp + 1.0)
     return kinetic + potential
+
+
+@nb.njit(cache=True)
+def base_reaction(t, y, km, par, sw):
+    """Force (Fx, Fz) N and moment My N m the reach carriage exerts on the mast.
+
+    Newton-Euler for the whole mast: F = sum_b m_b (a_b - g) - F_pull, and about
+    the base reference point o_0 (moment conjugate to the pitch angle, so
+    ``M = r_z F_x - r_x F_z``) M = sum_b [r_b x m_b (a_b - g)] + I_b alpha_b - M_pull.
+    The power the base feeds in is ``F . v_0 + M pitch_rate``.
+    """
+    nd = km.ndof
+    ws = make_workspace(km)
+    qd = y[nd:].copy()
+    for j in range(km.n_rot):
+        if sw[j] > 0.5:
+            qd[j] = 0.0
+    accelerations_into(t, y[:nd], qd, km, par, sw, ws)
+    propagate(y[:nd], qd, ws.qdd, ws.slides, km, ws.o, ws.phi, ws.cs, ws.v, ws.w, ws.a, ws.al)
+    points_into(km, ws.o, ws.cs, ws.pos)
+    gx, gz = km.gravity[0], km.gravity[1]
+    fx_t = 0.0
+    fz_t = 0.0
+    m_t = 0.0
+    for b in range(km.b_frame.shape[0]):
+        f = km.b_frame[b]
+        dx, dz = _body_kinematics(ws, km, b)
+        ax = ws.a[f, 0] + ws.al[f] * dz - ws.w[f] * ws.w[f] * dx - gx
+        az = ws.a[f, 1] - ws.al[f] * dx - ws.w[f] * ws.w[f] * dz - gz
+        m = km.b_mass[b]
+        rx = ws.o[f, 0] + dx - ws.o[0, 0]
+        rz = ws.o[f, 1] + dz - ws.o[0, 1]
+        fx_t += m * ax
+        fz_t += m * az
+        m_t += rz * m * ax - rx * m * az + km.b_inertia[b] * ws.al[f]
+    fp = pull_force(t, km, sw)
+    if fp != 0.0:
+        px, pz = fp * km.pull_dir[0], fp * km.pull_dir[1]
+        rx = ws.pos[km.pull_point, 0] - ws.o[0, 0]
+        rz = ws.pos[km.pull_point, 1] - ws.o[0, 1]
+        fx_t -= px
+        fz_t -= pz
+        m_t -= rz * px - rx * pz
+    return fx_t, fz_t, m_t
 
 
 @nb.njit(cache=True, _nrt=False)

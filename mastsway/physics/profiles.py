@@ -15,12 +15,15 @@ against s).  :func:`pack` concatenates profiles into the flat arrays that
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
 import numba as nb
 import numpy as np
 from scipy.interpolate import BPoly, CubicSpline, PPoly
+
+from mastsway.physics.adams import step5_rates
 
 DEGREE = 5
 NCOEF = DEGREE + 1
@@ -32,6 +35,11 @@ class Profile:
 
     breaks: np.ndarray
     coefs: np.ndarray
+    step5_args: tuple | None = None     # (t0, h0, t1, h1) when the profile is one Adams STEP5
+
+    def __post_init__(self):
+        if self.step5_args is not None and self.breaks.size != 2:
+            object.__setattr__(self, "step5_args", None)
 
     # ------------------------------------------------------------ makers --
     @classmethod
@@ -48,7 +56,7 @@ class Profile:
         dh = h1 - h0
         coefs = np.array([[6.0 * dh / w ** 5], [-15.0 * dh / w ** 4], [10.0 * dh / w ** 3],
                           [0.0], [0.0], [h0]])
-        return cls(np.array([t0, t1], dtype=float), coefs)
+        return cls(np.array([t0, t1], dtype=float), coefs, (float(t0), float(h0), float(t1), float(h1)))
 
     @classmethod
     def step(cls, t0: float, h0: float, t1: float, h1: float) -> "Profile":
@@ -140,11 +148,35 @@ class Profile:
         return cls.from_ppoly(PPoly.from_bernstein_basis(bp))
 
     # ------------------------------------------------------------ algebra --
+    def refined(self, breaks) -> "Profile":
+        """The same function on ``breaks`` (which must include this profile's own), by Taylor shifts.
+
+        Each new interval lies inside one old piece (or in a hold region,
+        where the function is its constant end value): exact.
+        """
+        x = np.unique(np.concatenate([np.asarray(breaks, dtype=float), self.breaks]))
+        coefs = np.zeros((NCOEF, x.size - 1))
+        for j, (a, b) in enumerate(zip(x[:-1], x[1:])):
+            coefs[:, j] = self.taylor_at(a, 0.5 * (a + b))
+        return Profile(x, coefs)
+
+    def taylor_at(self, a: float, inside: float) -> np.ndarray:
+        """Coefficients (6,) in powers of (t - a), highest first, of the piece that holds ``inside``."""
+        if inside <= self.breaks[0] or inside >= self.breaks[-1]:
+            out = np.zeros(NCOEF)
+            out[-1] = self.evaluate(inside)[0][0]
+            return out
+        i = int(np.searchsorted(self.breaks, inside, side="right")) - 1
+        poly = np.poly1d(self.coefs[:, i])
+        ds = a - self.breaks[i]
+        out = np.array([np.polyder(poly, n)(ds) / math.factorial(n) if n else poly(ds)
+                        for n in range(DEGREE, -1, -1)])
+        return out
+
     def __add__(self, other: "Profile") -> "Profile":
-        """The sum of two profiles (breaks merged)."""
+        """The sum of two profiles (breaks merged; exact)."""
         x = np.union1d(self.breaks, other.breaks)
-        return Profile._hermite(lambda t: tuple(p + q for p, q in zip(self.evaluate(t), other.evaluate(t))), x) \
-            if x.size > 1 else self
+        return Profile(x, self.refined(x).coefs + other.refined(x).coefs)
 
     def shifted(self, dt: float) -> "Profile":
         """The profile delayed by dt seconds."""
@@ -154,13 +186,22 @@ class Profile:
         """factor times the profile."""
         return Profile(self.breaks, self.coefs * factor)
 
+    @property
+    def kernel_step5(self) -> np.ndarray:
+        """[kind, t0, h0, t1, h1]: kind 1 when the kernel evaluates it by Adams' own STEP5 formula."""
+        if self.step5_args is None:
+            return np.zeros(5)
+        return np.array([1.0, *self.step5_args])
+
     # ------------------------------------------------------------ use --
     def evaluate(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(value, rate, accel) at times t (array)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         out = np.empty((t.size, 3))
+        step = self.kernel_step5
+        coef = self.coefs.T.copy()
         for i, ti in enumerate(t):
-            profile_eval(self.breaks, self.coefs.T.copy(), 0, self.breaks.size, ti, out[i])
+            profile_eval(self.breaks, coef, step, 0, self.breaks.size, ti, out[i])
         return out[:, 0], out[:, 1], out[:, 2]
 
     @property
@@ -169,11 +210,12 @@ class Profile:
         return float(self.breaks[-1])
 
 
-def pack(profiles: list[Profile]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Flat kernel tables: offsets (n+1,) into breaks, breaks (total,), coef rows (total, 6).
+def pack(profiles: list[Profile]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Flat kernel tables: offsets (n+1,) into breaks, breaks (total,), coef rows (total, 6), step5 (n, 5).
 
     Profile j's breaks are ``breaks[off[j]:off[j+1]]``; its piece i has
-    coefficients ``coef[off[j] + i]`` (the row after its last piece is unused).
+    coefficients ``coef[off[j] + i]`` (the row after its last piece is unused);
+    ``step5[j]`` is its :attr:`Profile.kernel_step5` row.
     """
     off = np.zeros(len(profiles) + 1, dtype=np.int64)
     for j, p in enumerate(profiles):
@@ -183,13 +225,21 @@ def pack(profiles: list[Profile]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     for j, p in enumerate(profiles):
         breaks[off[j]:off[j + 1]] = p.breaks
         coef[off[j]:off[j + 1] - 1] = p.coefs.T
-    return off, breaks, coef
+    return off, breaks, coef, np.array([p.kernel_step5 for p in profiles]).reshape(len(profiles), 5)
 
 
 @nb.njit(cache=True, _nrt=False)
-def profile_eval(breaks, coef, lo, hi, t, out):
-    """(value, rate, accel) at t of the profile stored in breaks[lo:hi], coef[lo:hi-1] into out (3,)."""
-    if t <= breaks[lo]:
+def profile_eval(breaks, coef, step, lo, hi, t, out):
+    """(value, rate, accel) at t of the profile stored in breaks[lo:hi], coef[lo:hi-1] into out (3,).
+
+    step: its [kind, t0, h0, t1, h1] row; kind 1 is one Adams STEP5, evaluated by
+    Adams' formula (:func:`mastsway.physics.adams.step5_rates`) rather than the
+    equal polynomial, so its values are those of the Adams function to the last bit.
+    """
+    if step[0] == 1.0:
+        out[0], out[1], out[2] = step5_rates(t, step[1], step[2], step[3], step[4])
+        return
+    if t < breaks[lo]:
         i = lo
         dt = 0.0
         hold = True

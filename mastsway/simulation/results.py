@@ -11,7 +11,6 @@ from mastsway.model.system import MM, MastSystem
 from mastsway.physics import kernel as K
 from mastsway.trace import SwayTrace
 
-BODY_OUTPUT = ("mast_frame", "middle_guide", "inner_guide", "forks", "load")
 
 
 @dataclass
@@ -19,10 +18,10 @@ class SimulationResult:
     """Output of :meth:`Simulation.run`.
 
     time: (N,) s script time of every output sample; step: (N,) script step index;
-    joint_angles: (N, 4) rad, theta1..4 (positive = upper body tilts forward);
-    fork_slide: (N,) mm, s4 along the inner guide; marker_positions: name ->
+    joint_angles: (N, R) rad, theta1..R (positive = upper body tilts forward);
+    fork_slide: (N,) mm, the fork carriage's slide along the inner stage; marker_positions: name ->
     (N, 2) global [x, z] mm; reference: name -> [x, z] mm at the equilibrium
-    before the pull; joint_torques: (N, 4) N mm (BISTOP); chain_tensions:
+    before the pull; joint_torques: (N, R) N mm (BISTOP); chain_tensions:
     name -> (N,) N; body_positions: name -> (N, 3) [x mm, z mm, angle rad] of
     the centre of mass; pre_pull_time, release_time: s; statics: the
     SIMULATE/STATIC results; stats: integrator counters.
@@ -51,9 +50,10 @@ class SimulationResult:
         km = system.km
         par = parameters.si()
         time = np.concatenate(raw.time) if raw.time else np.zeros(0)
-        states = np.concatenate(raw.states) if raw.states else np.zeros((0, 2 * K.NDOF))
+        r = system.n_rot
+        states = np.concatenate(raw.states) if raw.states else np.zeros((0, 2 * system.ndof))
         sws = np.concatenate([np.repeat(sw[None], len(t), 0) for sw, t in zip(raw.switches, raw.time)]) \
-            if raw.time else np.zeros((0, K.SW_CHAIN0 + len(system.chains)))
+            if raw.time else np.zeros((0, km.sw_chain0 + len(system.chains)))
         pos, torques, tensions, origins, angles = K.output_series(time, states, sws, km, par)
         markers = {m: pos[:, row] / MM for m, row in system.markers.items()}
         bodies = {b: _body_poses(km, origins, angles, frame, cm) for b, (frame, cm) in _body_rows(system).items()}
@@ -63,7 +63,7 @@ class SimulationResult:
             ref_pos = K.point_positions(pre.q, K.motion_values(pre.time, km, _sw_at(raw, pre)), km)
             reference = {m: ref_pos[row] / MM for m, row in system.markers.items()}
         return cls(system, parameters, time, np.concatenate(raw.step_index) if raw.time else np.zeros(0, int),
-                   states[:, :4].copy(), states[:, 4] / MM, markers, reference, torques / MM,
+                   states[:, :r].copy(), states[:, r] / MM, markers, reference, torques / MM,
                    {c: tensions[:, i] for i, c in enumerate(system.chains)}, bodies,
                    pre.time if pre else None, raw.release_time, raw.statics, raw.stats,
                    pre.q if pre else None, full.q if full else None)
@@ -82,12 +82,10 @@ class SimulationResult:
 
     def full_pull_deflection(self) -> dict[str, float]:
         """Marker x deflection (mm) at the full-pull equilibrium before release."""
-        from mastsway.simulation.simulate import initial_switches
-
         if self.full_pull_q is None or not self.reference:
             return {}
-        sw = initial_switches(self.system)
-        sw[:4] = 0.0
+        sw = self.system.initial_switches()
+        sw[:self.system.n_rot] = 0.0
         pos = K.point_positions(self.full_pull_q, K.motion_values(self.release_time, self.system.km, sw),
                                 self.system.km)
         return {m: pos[r, 0] / MM - self.reference[m][0] for m, r in self.system.markers.items()}
@@ -107,7 +105,7 @@ class SimulationResult:
         if self.full_pull_q is None or self.release_time is None or not self.reference:
             return dict(self.marker_positions)
         km = self.system.km
-        pos = K.point_positions(self.full_pull_q, K.motion_values(self.release_time, km, np.ones(K.SW_CHAIN0)), km)
+        pos = K.point_positions(self.full_pull_q, K.motion_values(self.release_time, km, np.ones(km.sw_chain0)), km)
         share = STEP5(self.time, km.pull_prof[0], 0.0, km.pull_prof[1], 1.0)
         hold = (self.time >= self.pre_pull_time - 1e-9) & (self.time < self.release_time - 1e-9)
         hold |= (self.time <= self.release_time + 1e-9) & (self.step < self.step.max())
@@ -121,12 +119,13 @@ class SimulationResult:
 
     def table(self) -> tuple[list[str], np.ndarray]:
         """All time series as (column names, 2-D array) for CSV/Parquet."""
-        cols = ["time", "step"] + [f"theta{j + 1}" for j in range(4)] + ["fork_slide"]
+        r = self.system.n_rot
+        cols = ["time", "step"] + [f"theta{j + 1}" for j in range(r)] + ["fork_slide"]
         data = [self.time, self.step, *self.joint_angles.T, self.fork_slide]
         for m, xz in self.marker_positions.items():
             cols += [f"{m}_x", f"{m}_z"]
             data += [xz[:, 0], xz[:, 1]]
-        cols += [f"torque_j{j + 1}" for j in range(4)]
+        cols += [f"torque_{j}" for j in self.system.joint_names]
         data += list(self.joint_torques.T)
         for c, v in self.chain_tensions.items():
             cols.append(f"tension_{c}")
@@ -143,11 +142,11 @@ class SimulationResult:
 
 
 def _body_rows(system: MastSystem) -> dict:
-    from mastsway.model.loader import BODY_FRAMES
-
+    """Bodies reported in the full output: every moving body except the free-lift piston."""
     bodies = system.model.data["bodies"]
-    return {b: (BODY_FRAMES[b], np.array([bodies[b]["cm"][0], bodies[b]["cm"][2]]) * MM)
-            for b in BODY_OUTPUT}
+    pistons = {j["child"] for j in system.model.data["joints"].values() if j.get("slide") == "free_lift"}
+    return {b: (f, np.array([bodies[b]["cm"][0], bodies[b]["cm"][2]]) * MM)
+            for b, f in system.bodies.items() if f > 0 and b not in pistons}
 
 
 def _body_poses(km, origins, angles, frame, cm):

@@ -8,12 +8,13 @@ Steps are written as in SimXpert's script::
     DEACTIVATE/GFORCE, pull
 
 Elements: MOTION ``locks`` (all rotation locks of [motions].locks) or one
-joint's lock ``j1``..``j4``; GFORCE ``pull``; SFORCE a chain name.  The
+joint's lock (``j1``.. ``jN``); GFORCE ``pull``; SFORCE a chain name.  The
 lift motions ``free_lift`` and ``main`` cannot be deactivated: their joints
 have nothing else to hold them.
 """
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ from pathlib import Path
 
 from mastsway.errors import MastswayInputError
 
+MAX_OUTPUT_SAMPLES = 1e6     # per dynamic step: bounds the memory of a run up front
 _KV = re.compile(r"^\s*(\w+)\s*=\s*(\S+)\s*$")
 
 
@@ -67,20 +69,25 @@ def parse_step(text: str, where: str, model) -> Step:
                 bad(f"{m.group(1)} is not a number")
         if set(args) != {"DURATION", "DTOUT"}:
             bad("SIMULATE/DYNAMIC needs DURATION=... and DTOUT=...")
+        if not all(math.isfinite(v) for v in args.values()):
+            bad("DURATION and DTOUT must be finite numbers")
         if args["DURATION"] <= 0 or args["DTOUT"] <= 0 or args["DTOUT"] > args["DURATION"]:
             bad("need DURATION > 0 and 0 < DTOUT <= DURATION")
+        if args["DURATION"] / args["DTOUT"] > MAX_OUTPUT_SAMPLES:
+            bad(f"DURATION/DTOUT = {args['DURATION'] / args['DTOUT']:.3g} output samples; at most "
+                f"{MAX_OUTPUT_SAMPLES:g} per step (raise DTOUT)")
         return Step("dynamic", args["DURATION"], args["DTOUT"])
     verb, _, category = head.partition("/")
     if verb not in ("ACTIVATE", "DEACTIVATE") or len(rest) != 1:
         bad("expected SIMULATE/STATIC, SIMULATE/DYNAMIC, ACTIVATE/... or DEACTIVATE/..., ELEMENT")
     element = rest[0]
     if element.upper().startswith("ID="):
-        bad("name the element (locks, j1..j4, pull, a chain) instead of an Adams ID")
-    known = {"MOTION": ["locks", "j1", "j2", "j3", "j4"], "GFORCE": ["pull"],
+        bad("name the element (locks, a joint, pull, a chain) instead of an Adams ID")
+    known = {"MOTION": ["locks", *model.joint_names], "GFORCE": ["pull"],
              "SFORCE": list(model.data["chains"])}
     if category not in known:
         bad(f"unknown element type {category!r} (MOTION, GFORCE, SFORCE)")
-    if category == "MOTION" and element in ("free_lift", "main"):
+    if category == "MOTION" and element in ("free_lift", "main", "base"):
         bad("the lift motions cannot be deactivated (nothing else holds their joints)")
     if element not in known[category]:
         bad(f"unknown {category} {element!r} (known: {', '.join(known[category])})")

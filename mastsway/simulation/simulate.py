@@ -10,9 +10,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mastsway.errors import MastswayInputError, NoEquilibriumError
+from mastsway.errors import IntegrationError, NoEquilibriumError
 from mastsway.model.parameters import Parameters
-from mastsway.model.system import MastSystem, initial_state
+from mastsway.model.system import MastSystem
 from mastsway.physics import kernel as K
 from mastsway.simulation.script import Step, parse_script
 from mastsway.solvers.rosenbrock import integrate
@@ -45,12 +45,8 @@ class RawRun:
 
 
 def initial_switches(system: MastSystem) -> np.ndarray:
-    """Locks of [motions].locks on, pull on, motions on, chains on."""
-    sw = np.ones(K.SW_CHAIN0 + len(system.chains))
-    locks = system.model.data["motions"]["locks"]
-    for j in range(4):
-        sw[K.SW_LOCK0 + j] = 1.0 if f"j{j + 1}" in locks else 0.0
-    return sw
+    """Locks of [motions].locks on, pull on, motions on, chains on (:meth:`MastSystem.initial_switches`)."""
+    return system.initial_switches()
 
 
 class Simulation:
@@ -67,14 +63,14 @@ class Simulation:
     def static(self, t: float, y: np.ndarray, sw: np.ndarray) -> np.ndarray:
         """SIMULATE/STATIC at time t from state y; returns the new state (qd = 0)."""
         s = self.system
-        q, status, _, res = solve_static(t, y[:K.NDOF].copy(), s.km, self.parameters.si(), sw,
+        q, status, _, res = solve_static(t, y[:s.ndof].copy(), s.km, self.parameters.si(), sw,
                                          s.solver["static_tol"], 500)
         if status != 0:
             why = ("the mast tips over: the joint stiffness cannot carry this load"
                    if status == STATIC_TIPS_OVER else f"Newton did not converge (residual {res:.3g})")
             raise NoEquilibriumError(f"no static equilibrium at t={t:g} s for height={s.height:g} mm, "
                                      f"load={s.load:g} kg: {why}")
-        return np.concatenate([q, np.zeros(K.NDOF)])
+        return np.concatenate([q, np.zeros(s.ndof)])
 
     def dynamic(self, t: float, y: np.ndarray, sw: np.ndarray, duration: float, dtout: float,
                 h0: float = 0.0):
@@ -86,20 +82,20 @@ class Simulation:
                                              y, t, t_out, self.rtol, s.atol, h0,
                                              s.solver["max_step"], 2_000_000)
         if status != 0:
-            raise MastswayInputError(f"integration failed at height={s.height:g} mm, load={s.load:g} kg: "
-                                     f"{STATUS_TEXT.get(status, status)}")
+            raise IntegrationError(f"integration failed at t={t:g} s, height={s.height:g} mm, load={s.load:g} kg: "
+                                   f"{STATUS_TEXT.get(status, status)}")
         return t_out, Y, (ns, nr, nf, h)
 
     def run(self) -> "SimulationResult":
         from mastsway.simulation.results import SimulationResult
 
         sw = initial_switches(self.system)
-        t, y, h = 0.0, initial_state(), 0.0
+        t, y, h = 0.0, self.system.initial_state(), 0.0
         raw = RawRun()
         for i, step in enumerate(self.steps):
             if step.kind == "static":
                 y = self.static(t, y, sw)
-                raw.statics.append(StaticPoint(t, y[:K.NDOF].copy(),
+                raw.statics.append(StaticPoint(t, y[:self.system.ndof].copy(),
                                                K.pull_force(t, self.system.km, sw), i))
             elif step.kind == "dynamic":
                 t_out, Y, (ns, nr, nf, h) = self.dynamic(t, y, sw, step.duration, step.dtout, h)
@@ -123,9 +119,9 @@ def _switch(system: MastSystem, sw: np.ndarray, step: Step) -> None:
     if step.category == "MOTION":
         joints = system.model.data["motions"]["locks"] if step.element == "locks" else [step.element]
         for j in joints:
-            sw[K.SW_LOCK0 + int(j[1]) - 1] = value
+            sw[system.joint_names.index(j)] = value
     elif step.category == "GFORCE":
-        sw[K.SW_PULL] = value
+        sw[system.km.sw_pull] = value
     else:
-        sw[K.SW_CHAIN0 + system.chains.index(step.element)] = value
+        sw[system.km.sw_chain0 + system.chains.index(step.element)] = value
 

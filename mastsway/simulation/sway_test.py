@@ -15,7 +15,7 @@ import numpy as np
 
 from mastsway.errors import MastswayInputError
 from mastsway.model.parameters import Parameters
-from mastsway.model.system import MM, MastSystem, initial_state
+from mastsway.model.system import MM, MastSystem
 from mastsway.physics import kernel as K
 from mastsway.simulation.script import Step, parse_script
 from mastsway.simulation.simulate import Simulation, _switch, initial_switches
@@ -58,7 +58,7 @@ class SwayTest:
         if self._raised is None:
             sim = Simulation(self.system, parameters, self.prefix, rtol=self.rtol)
             sw = initial_switches(self.system)
-            t, y = 0.0, initial_state()
+            t, y = 0.0, self.system.initial_state()
             for step in self.prefix:
                 if step.kind == "static":
                     y = sim.static(t, y, sw)
@@ -118,8 +118,8 @@ class SwayTest:
         _, sw = self._raised
         sw = sw.copy()
         sim = Simulation(self.system, parameters, [], rtol=self.rtol)
-        ref = K.point_positions(pre[:K.NDOF], K.motion_values(self.t_unlock, self.system.km, sw), self.system.km)
-        sw[K.SW_PULL] = 0.0
+        ref = K.point_positions(pre[:self.system.ndof], K.motion_values(self.t_unlock, self.system.km, sw), self.system.km)
+        sw[self.system.km.sw_pull] = 0.0
         t_out, Y, stats = sim.dynamic(self.t_release, pulled, sw, duration, self.dtout)
         slides = K.motion_values(self.t_release, self.system.km, sw)
         rows = np.array(list(self.system.markers.values()))

@@ -15,7 +15,7 @@ import math
 import numba as nb
 import numpy as np
 
-from mastsway.physics.kernel import NDOF, free_mask, motion_values, static_residual, theta_c
+from mastsway.physics.kernel import free_mask, motion_values, static_residual, theta_c
 
 STATIC_OK, STATIC_NO_CONVERGENCE, STATIC_TIPS_OVER = 0, 1, 2
 MAX_ANGLE = 0.3  # rad: beyond this the mast has fallen over, not swayed
@@ -25,16 +25,17 @@ MAX_DSLIDE = 0.1  # m per Newton step
 
 @nb.njit(cache=True)
 def stiffness(t, q, km, par, sw, h):
-    """Tangent stiffness K = -dG/dq (5, 5) by central differences of step h."""
-    K = np.empty((NDOF, NDOF))
-    for k in range(NDOF):
+    """Tangent stiffness K = -dG/dq (ndof, ndof) by central differences of step h."""
+    n = km.ndof
+    K = np.empty((n, n))
+    for k in range(n):
         qp = q.copy()
         qm = q.copy()
         qp[k] += h
         qm[k] -= h
         gp = static_residual(t, qp, km, par, sw)
         gm = static_residual(t, qm, km, par, sw)
-        for i in range(NDOF):
+        for i in range(n):
             K[i, k] = -(gp[i] - gm[i]) / (2.0 * h)
     return K
 
@@ -58,7 +59,7 @@ def dead_zone_stiffness(theta, g, tc, kappa):
 @nb.njit(cache=True)
 def _norm(g, free):
     s = 0.0
-    for i in range(NDOF):
+    for i in range(g.shape[0]):
         if free[i]:
             s += g[i] * g[i]
     return math.sqrt(s)
@@ -71,14 +72,15 @@ def solve_static(t, q0, km, par, sw, tol, max_iter):
     tol: residual tolerance relative to the weight moment of the mast
     (sum m |g| * 1 m).  Returns (q, status, iterations, residual N or N m).
     """
-    free = free_mask(sw)
+    free = free_mask(km, sw)
+    n_rot = km.n_rot
     idx = np.nonzero(free)[0]
     n = idx.shape[0]
     scale = 0.0
     for b in range(km.b_mass.shape[0]):
         scale += km.b_mass[b] * math.hypot(km.gravity[0], km.gravity[1])
     q = q0.copy()
-    for k in range(NDOF):
+    for k in range(km.ndof):
         if not free[k]:
             q[k] = 0.0
     g = static_residual(t, q, km, par, sw)
@@ -97,7 +99,7 @@ def solve_static(t, q0, km, par, sw, tol, max_iter):
             for b in range(n):
                 Kf[a, b] = K[idx[a], idx[b]]
             j = idx[a]
-            if j < 4 and abs(q[j]) <= tc[j] * (1.0 + 1e-9):
+            if j < n_rot and abs(q[j]) <= tc[j] * (1.0 + 1e-9):
                 Kf[a, a] += dead_zone_stiffness(q[j], g[j], tc[j], par[j])
         dq = np.linalg.solve(Kf, gf)
         # trust region: a Newton step never moves an angle by more than
@@ -105,7 +107,7 @@ def solve_static(t, q0, km, par, sw, tol, max_iter):
         # the right side of their pulleys when starting far away)
         lam = 1.0
         for a in range(n):
-            cap = MAX_DANGLE if idx[a] < 4 else MAX_DSLIDE
+            cap = MAX_DANGLE if idx[a] < n_rot else MAX_DSLIDE
             if abs(dq[a]) * lam > cap:
                 lam = cap / abs(dq[a])
         accepted = False
@@ -120,7 +122,7 @@ def solve_static(t, q0, km, par, sw, tol, max_iter):
                 accepted = True
                 break
             lam *= 0.5
-        for j in range(4):
+        for j in range(n_rot):
             if abs(q[j]) > MAX_ANGLE:
                 return q, 2, it, res
         if not accepted:
