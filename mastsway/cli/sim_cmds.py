@@ -147,3 +147,23 @@ def modes(height, load, model_file, sets, params, as_json):
 
 
 COMMANDS = [simulate, static, modes]
+
+
+@click.command()
+@click.option("--json", "as_json", is_flag=True, help="Print JSON: a list of masts.")
+def masts(as_json):
+    """List the built-in masts (name, type, class, stages, heights, rated load)."""
+    from mastsway.model.library import catalogue
+
+    entries = catalogue()
+    if as_json:
+        click.echo(json.dumps(entries, indent=2))
+        return
+    click.echo(f"{'name':<22}{'type':<14}{'class':<9}{'stages':>6}{'h_min':>8}{'h_max':>8}{'rated':>7}  heights [m]")
+    for e in entries:
+        heights = ", ".join(f"{h / 1000:g}" for h in e["heights"])
+        click.echo(f"{e['name']:<22}{e['type'] or '-':<14}{e['class'] or '-':<9}{e['stages']:>6}"
+                   f"{e['h_min']:>8g}{e['h_max']:>8g}{e['rated_load']:>7g}  {heights}")
+
+
+COMMANDS.append(masts)

@@ -73,6 +73,8 @@ def load_model(path: str | Path | None = None, sets: tuple[str, ...] | list[str]
     ``--set`` overrides, validate."""
     if path is not None and mast is not None:
         raise MastswayInputError("--model and --mast: give one of them")
+    if path is not None and str(path).startswith("mast:"):
+        path, mast = None, str(path)[5:]
     if path is None:
         from mastsway.model.library import builtin_mast_text
 

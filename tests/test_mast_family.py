@@ -1,0 +1,89 @@
+"""The built-in mast family: topology as data, lift schemes, stable sway at every listed height."""
+import numpy as np
+import pytest
+
+from mastsway.errors import MastswayInputError
+from mastsway.model.library import catalogue, mast_names
+from mastsway.model.lift import LiftScheme
+from mastsway.model.loader import load_model
+from mastsway.model.parameters import resolve_parameters
+from mastsway.model.system import MM, build_system
+from mastsway.physics import kernel as K
+from mastsway.simulation.modes import natural_modes
+
+TELE = ["duplex-tele-1.6t", "triplex-tele-1.6t"]
+
+
+def test_catalogue_lists_types_classes_and_heights():
+    entries = {e["name"]: e for e in catalogue()}
+    assert set(entries) == set(mast_names()) and "triplex-hilo-1.6t" in entries
+    assert entries["duplex-tele-1.6t"]["stages"] == 2 and entries["triplex-tele-1.6t"]["stages"] == 3
+    for e in entries.values():
+        assert e["type"] in ("duplex-tele", "triplex-tele", "triplex-hilo")
+        assert all(e["h_min"] <= h <= e["h_max"] for h in e["heights"])
+
+
+def test_duplex_has_no_middle_guide_and_three_joints():
+    model = load_model(None, [], mast="duplex-tele-1.6t")
+    assert model.joint_names == ("j1", "j2", "j3")
+    assert model.parameter_names == ("kappa1", "kappa2", "kappa3", "c1", "c2", "c3")
+    system = build_system(model, 6000.0, 800.0)
+    assert list(system.markers) == ["mast_frame", "inner_guide"] and system.ndof == 4
+    with pytest.raises(MastswayInputError, match="unknown parameter"):
+        load_model(None, ["kappa4=1e9"], mast="duplex-tele-1.6t")
+
+
+@pytest.mark.parametrize("name", TELE)
+def test_tele_carriage_follows_its_chain(name):
+    """Fork height from the statics at several heights equals the lift scheme's: the carriage
+    chain's constant length makes the carriage rise x_m over the inner stage (model/lift.py)."""
+    model = load_model(None, ["clearance.alpha=0"], mast=name)
+    lift = LiftScheme.from_data(model.data)
+    from mastsway.simulation.sway_test import SwayTest
+
+    z0 = None
+    for h in np.linspace(lift.h_min + 500, lift.h_max, 3):
+        system = build_system(model, h, 0.0)
+        test = SwayTest(system)
+        pre, _ = test.equilibria(resolve_parameters(model, None, h, 0.0))
+        slides = K.motion_values(test.t_unlock, system.km, test.switches)
+        forks = system.bodies["forks"]
+        km = system.km
+        pos = K.point_positions(pre[:system.ndof], slides, km)
+        lengths = K.chain_lengths(pos, km)
+        i = system.chains.index("carriage")
+        stretch = lengths[i] - km.ch_l0[i]
+        z = pre[system.n_rot] / MM            # carriage slide along the inner stage, mm
+        rise = (lift.stages + 1) * lift.strokes(h).x_m
+        # slide along the inner stage = the carriage's own stroke x_m minus the chain stretch
+        assert abs(z - lift.strokes(h).x_m) < 2.0 + 1.2 * stretch / MM, (h, z, rise)
+        assert 0 < stretch < 5e-3               # taut, a few mm at most
+        z0 = z if z0 is None else z0
+        assert forks > 0
+
+
+def _first_frequency(name, h, m):
+    model = load_model(None, [], mast=name)
+    system = build_system(model, h, m)
+    return natural_modes(system, resolve_parameters(model, None, h, m)).frequencies[0]
+
+
+@pytest.mark.parametrize("entry", [e for e in catalogue()], ids=lambda e: e["name"])
+def test_stable_equilibrium_and_frequency_falls_with_height(entry):
+    heights = sorted({entry["heights"][0], entry["heights"][-1]})
+    for load in (0.0, entry["rated_load"] / 2, entry["rated_load"]):
+        freqs = [_first_frequency(entry["name"], h, load) for h in heights]
+        assert all(f > 0.05 for f in freqs)
+        if len(freqs) == 2:
+            assert freqs[1] < freqs[0]
+
+
+def test_bad_topologies_name_the_field():
+    with pytest.raises(MastswayInputError, match="joints.j2.child"):
+        load_model(None, ["joints.j2.child=forks"])
+    with pytest.raises(MastswayInputError, match="unknown body"):
+        load_model(None, ['chains.main_left.segments=[[["nobody", 0, 0, 0], ["forks", 0, 0, 1]]]'])
+    with pytest.raises(MastswayInputError, match="roller overlap"):
+        load_model(None, ["lift.h_max=20000"])
+    with pytest.raises(MastswayInputError, match="unknown mast"):
+        load_model(None, [], mast="quintuplex")
