@@ -6,6 +6,16 @@ from mastsway.model.loader import load_model
 from mastsway.model.parameters import resolve_parameters
 from mastsway.model.system import build_system
 
+from paths import REQUIRE_ENV, missing_testdata, testdata_required
+
+
+def pytest_configure(config):
+    """Under ``MASTSWAY_REQUIRE_TESTDATA=1`` (CI) missing QTM test data fails the run
+    instead of skipping the ~50 tests that read the real files."""
+    why = missing_testdata()
+    if why and testdata_required():
+        raise pytest.UsageError(f"{why}; {REQUIRE_ENV}=1 requires it")
+
 
 def mast(sets=(), height=11000.0, load=1000.0, params="table-7.2"):
     """(system, parameters) for the built-in mast with --set overrides."""

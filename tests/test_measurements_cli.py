@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,8 +13,10 @@ from mastsway.measurements.io import read_recording
 from mastsway.measurements.synth import analytic_sway_result, write_synthetic_recording
 from mastsway.trace import MODEL_MARKERS
 
-DATA = Path("/work/shared/testdata/qtm")
-EXPECTED = json.loads((DATA / "expected.json").read_text()) if DATA.exists() else {}
+from paths import QTM_DATA, missing_testdata, needs_qtm_data
+
+DATA = QTM_DATA
+EXPECTED = json.loads((DATA / "expected.json").read_text()) if missing_testdata() is None else {}
 FILES = sorted(k for k in EXPECTED if not k.startswith("_"))
 
 
@@ -31,6 +32,7 @@ def synthetic(tmp_path_factory):
     return write_synthetic_recording(analytic_sway_result(), path)
 
 
+@needs_qtm_data
 @pytest.mark.parametrize("name", FILES)
 def test_inspect_json_matches_expected(name):
     info = json.loads(run_cli("inspect", DATA / name, "--json").stdout)

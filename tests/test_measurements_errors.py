@@ -11,10 +11,12 @@ from mastsway.cli import main
 from mastsway.measurements.synth import analytic_sway_result, format_qtm_tsv, \
     write_synthetic_recording
 
-DATA = Path("/work/shared/testdata/qtm")
+from paths import QTM_DATA, needs_qtm_data
+
+DATA = QTM_DATA
 REAL_TSV = DATA / "paf_excel_rec2016_dynamic2_zero_gaps.tsv"
 REAL_C3D = DATA / "paf_python_qtm2.16_dynamic3.c3d"
-needs_data = pytest.mark.skipif(not DATA.exists(), reason="QTM test data not available")
+needs_data = needs_qtm_data
 
 
 def run_cli(*args: str):

@@ -15,6 +15,8 @@ from mastsway.measurements.synth import (analytic_sway_result, capture_rotation,
                                          write_synthetic_recording)
 from mastsway.trace import MODEL_MARKERS, SwayTrace
 
+from paths import QTM_DATA, needs_qtm_data
+
 NOISE = 0.1  # mm
 
 
@@ -208,12 +210,9 @@ def test_reference_at_the_end(tmp_path):
     assert max(abs(np.mean(v)) for v in e.values()) < 0.05
 
 
+@needs_qtm_data
 def test_sixdof_body_serves_as_marker():
-    from pathlib import Path
-
-    path = Path("/work/shared/testdata/qtm/isabella_rec2022_truv_6dof_two_bodies.tsv")
-    if not path.exists():
-        pytest.skip("QTM test data not available")
+    path = QTM_DATA / "isabella_rec2022_truv_6dof_two_bodies.tsv"
     rec = read_recording(path)
     assert resolve_marker_map(rec, {"inner_guide": "DroneElCapitan"}) == \
         {"inner_guide": "DroneElCapitan"}

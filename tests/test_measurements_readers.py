@@ -13,12 +13,14 @@ from scipy.spatial.transform import Rotation
 from mastsway.errors import MastswayInputError
 from mastsway.measurements.io import detect_format, read_recording
 
-DATA = Path("/work/shared/testdata/qtm")
-EXPECTED = json.loads((DATA / "expected.json").read_text()) if DATA.exists() else {}
+from paths import QTM_DATA, missing_testdata, needs_qtm_data
+
+DATA = QTM_DATA
+EXPECTED = json.loads((DATA / "expected.json").read_text()) if missing_testdata() is None else {}
 FILES = sorted(k for k in EXPECTED if not k.startswith("_"))
 TSV_3D = [f for f in FILES if f.endswith(".tsv") and EXPECTED[f].get("DATA_INCLUDED") == "3D"]
 
-pytestmark = pytest.mark.skipif(not DATA.exists(), reason="QTM test data not available")
+pytestmark = needs_qtm_data
 
 
 @pytest.fixture(scope="module")
