@@ -124,3 +124,44 @@ def test_sensitivity_of_the_criterion_profiles_out_the_reference_offset(tmp_path
         assert runs["b"]["indices"][n]["mu_star"] == pytest.approx(runs["a"]["indices"][n]["mu_star"], rel=1e-6)
     assert runs["plain"]["indices"]["kappa2"]["mu_star"] != pytest.approx(runs["a"]["indices"]["kappa2"]["mu_star"],
                                                                          rel=1e-3)
+
+
+class IshigamiEvaluator:
+    """Stands in for the simulator: the Ishigami function of the log10-parameters (the sampled
+    coordinates) of kappa1..kappa3; c1 is sampled too but has no effect."""
+
+    A, B = 7.0, 0.1
+
+    def __init__(self):
+        self.calls = 0
+
+    def evaluate(self, candidates, desc=""):
+        from mastsway.identification.batch import Evaluation
+
+        out = []
+        for p in candidates:
+            self.calls += 1
+            x1, x2, x3 = (np.log10(p[n]) for n in ("kappa1", "kappa2", "kappa3"))
+            y = np.sin(x1) + self.A * np.sin(x2) ** 2 + self.B * x3 ** 4 * np.sin(x1)
+            out.append(Evaluation(str(self.calls), "ishigami", dict(p), True, trace=float(y)))
+        return out
+
+
+def test_sobol_indices_of_the_ishigami_function():
+    """Known answer (Ishigami & Homma 1990; Saltelli et al. 2008, section 4.5): with X_i uniform
+    on [-pi, pi], V = a^2/8 + b pi^4/5 + b^2 pi^8/18 + 1/2, V1 = (1 + b pi^4/5)^2 / 2,
+    V2 = a^2/8, V3 = 0 and the only interaction V13 = 8 b^2 pi^8 / 225."""
+    a, b, pi = IshigamiEvaluator.A, IshigamiEvaluator.B, np.pi
+    var = a ** 2 / 8 + b * pi ** 4 / 5 + b ** 2 * pi ** 8 / 18 + 0.5
+    v1, v2, v13 = (1 + b * pi ** 4 / 5) ** 2 / 2, a ** 2 / 8, 8 * b ** 2 * pi ** 8 / 225
+    s1 = {"kappa1": v1 / var, "kappa2": v2 / var, "kappa3": 0.0, "c1": 0.0}
+    st = {"kappa1": (v1 + v13) / var, "kappa2": v2 / var, "kappa3": v13 / var, "c1": 0.0}
+    bounds = {n: (10 ** -pi, 10 ** pi) for n in s1}           # log10-uniform on [-pi, pi]
+    ev = IshigamiEvaluator()
+    base = {n: 1.0 for n in ("kappa1", "kappa2", "kappa3", "kappa4", "c1", "c2", "c3", "c4")}
+    result = sensitivity(ev, base, bounds, lambda y: y, "ishigami", "sobol", samples=2 ** 13, seed=4)
+    assert ev.calls == result.evaluations == 2 ** 13 * (len(bounds) + 2)
+    for name in bounds:
+        assert result.indices[name]["S1"] == pytest.approx(s1[name], abs=0.03), name
+        assert result.indices[name]["ST"] == pytest.approx(st[name], abs=0.03), name
+    assert result.no_effect == ["c1"]
