@@ -14,6 +14,29 @@ def run(*args, check=True):
     return proc
 
 
+def sway_frequency_and_damping(t, x):
+    """Damped frequency (Hz) and damping ratio of x(t), from a least-squares fit of
+    A exp(-zeta w t) cos(w_d t + phi) + c done here (scipy's curve_fit), started from the
+    zero-crossing period."""
+    import scipy.optimize
+
+    up = np.where((x[:-1] < 0) & (x[1:] >= 0))[0]
+    f0 = 1.0 / np.mean(np.diff(t[up]))
+
+    def decay(tt, a, f, zeta, phi, c):
+        w = 2 * np.pi * f / np.sqrt(1 - zeta ** 2)
+        return a * np.exp(-zeta * w * tt) * np.cos(2 * np.pi * f * tt + phi) + c
+
+    p, _ = scipy.optimize.curve_fit(decay, t, x, p0=[x[0], f0, 0.02, 0.0, 0.0])
+    return p[1], p[2]
+
+
+def model_data():
+    from mastsway.model.loader import load_model
+
+    return load_model(None, []).data
+
+
 def test_simulate_writes_60hz_csv_and_plot(tmp_path):
     out, png = tmp_path / "sway.csv", tmp_path / "sway.png"
     proc = run("simulate", "--height", "11000", "--load", "1000", "--params", "table-7.2",
@@ -24,24 +47,87 @@ def test_simulate_writes_60hz_csv_and_plot(tmp_path):
     data = np.loadtxt(out, delimiter=",", skiprows=1)
     assert data.shape == (601, 4)
     assert np.allclose(np.diff(data[:, 0]), 1 / 60, atol=2e-6) and data[0, 0] == 0.0
-    assert png.stat().st_size > 10_000
-    mf = summary["markers"]["mast_frame"]
-    assert mf["deflection"] == pytest.approx(data[0, 1], abs=1e-3)
-    assert 0.1 < mf["frequency"] < 5 and 0 < mf["damping_ratio"] < 0.5
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    window = data[:, 0] <= summary["window_s"] + 1e-9
+    for i, m in enumerate(("mast_frame", "middle_guide", "inner_guide"), start=1):
+        s = summary["markers"][m]
+        assert s["deflection"] == pytest.approx(data[0, i], abs=1e-3)
+        f, zeta = sway_frequency_and_damping(data[window, 0], data[window, i])
+        assert s["frequency"] == pytest.approx(f, rel=1e-4), m
+        assert s["damping_ratio"] == pytest.approx(zeta, rel=1e-3), m
+    # the lowest natural frequency (eigenvalues, clearance zero) is the sway's within 1 %
+    md = json.loads(run("modes", "--height", "11000", "--load", "1000", "--params", "table-7.2", "--json").stdout)
+    assert md["frequencies"][0] == pytest.approx(summary["markers"]["mast_frame"]["frequency"], rel=0.01)
     # the inner guide, highest up, swings furthest
     assert np.abs(data[:, 3]).max() > np.abs(data[:, 2]).max() > np.abs(data[:, 1]).max()
 
 
 def test_static_and_modes_json():
+    """Units: marker heights in mm follow the strokes (the middle guide rises x_m, the inner
+    guide 2 x_m), the fork slide is 2 x_f mm, angles are rad and the mast-frame marker's
+    deflection (mm) is the j1 rotation (rad) times its height above j1 (mm)."""
+    d = model_data()
+    lift, j1 = d["lift"], d["joints"]["j1"]["location"]
+    height = 11000.0
+    x_f = (min(height, lift["h_f"]) - lift["h_min"]) / 2
+    x_m = max(0.0, height - lift["h_f"]) / 2
     st = json.loads(run("static", "--height", "11000", "--load", "1000", "--params", "table-7.2", "--json").stdout)
     assert set(st["markers"]) == {"mast_frame", "middle_guide", "inner_guide"}
     assert all(v["deflection"] > 0 for v in st["markers"].values())      # pulled forward
-    assert len(st["joint_angles"]["pre_pull"]) == 4
-    assert all(b >= a for a, b in zip(st["joint_angles"]["pre_pull"], st["joint_angles"]["full_pull"]))
+    rise = {"mast_frame": 0.0, "middle_guide": x_m, "inner_guide": 2 * x_m}
+    for m, v in st["markers"].items():
+        x0, z0 = d["markers"][m][1], d["markers"][m][3]
+        assert v["z_pre_pull"] == pytest.approx(z0 + rise[m], abs=2.0), m
+        assert abs(v["x_pre_pull"] - x0) < 0.02 * (z0 + rise[m])          # tilted by < 0.02 rad
+    assert st["fork_slide"]["pre_pull"] == pytest.approx(2 * x_f, abs=10.0)   # minus the chain's stretch
+    pre, full = st["joint_angles"]["pre_pull"], st["joint_angles"]["full_pull"]
+    assert len(pre) == 4 and all(b >= a for a, b in zip(pre, full))
+    arm = d["markers"]["mast_frame"][3] - j1[2]
+    assert st["markers"]["mast_frame"]["deflection"] == pytest.approx((full[0] - pre[0]) * arm, rel=0.01)
+    assert st["markers"]["mast_frame"]["x_pre_pull"] - d["markers"]["mast_frame"][1] == \
+        pytest.approx(pre[0] * arm, rel=0.01)
     md = json.loads(run("modes", "--height", "11000", "--load", "1000", "--params", "table-7.2", "--json").stdout)
     f = md["frequencies"]
-    assert len(f) == 5 and f == sorted(f) and f[0] > 0
-    assert len(md["mode_shapes"]) == 5
+    assert len(f) == len(md["coordinates"]) == len(md["mode_shapes"]) and f == sorted(f) and f[0] > 0
+    first = md["mode_shapes"][0]
+    assert first["markers"]["inner_guide"] == pytest.approx(1.0)
+    # coordinates in rad (and mm) per mm of inner-guide motion: the mast frame moves with j1 alone
+    assert first["markers"]["mast_frame"] == pytest.approx(first["coordinates"][0] * arm, rel=0.01)
+
+
+def test_simulate_full_tensions_and_torques_carry_the_weight(tmp_path):
+    """`simulate --full`: at the pre-pull equilibrium (first sample after the second STATIC)
+    the free-lift chain carries the forks and the load, (m_forks + m_load) g, and the j1 torque
+    balances the gravity moment of every moving body about j1; under the full pull the pull's
+    moment is added.  Weights from the model file's masses and gravity (kg, mm/s^2)."""
+    d = model_data()
+    load = 1000.0
+    g = -d["gravity"]["vector"][2] * 1e-3                      # m/s^2
+    mass = {b: (load if b == "load" else v["mass"]) for b, v in d["bodies"].items() if not v.get("grounded")}
+    full = tmp_path / "full.csv"
+    run("simulate", "--height", "11000", "--load", str(load), "--params", "table-7.2",
+        "--out", str(tmp_path / "s.csv"), "--full", str(full))
+    data = np.genfromtxt(full, delimiter=",", names=True)
+    x_j1, z_j1 = d["joints"]["j1"]["location"][0], d["joints"]["j1"]["location"][2]
+    statics = [i for i in range(1, data.size) if data["step"][i] != data["step"][i - 1]]
+    pre, pulled = data[statics[0]], data[statics[1]]           # 7 s and 11 s
+    assert pre["time"] == pytest.approx(7.0) and pulled["time"] == pytest.approx(11.0)
+    lifted = (mass["forks"] + mass["load"]) * g
+    assert pre["tension_free_lift"] == pytest.approx(lifted, rel=1e-4)
+    assert data["tension_free_lift"][0] == pytest.approx(lifted, rel=1e-4)     # forks lowest, mast upright
+
+    def gravity_moment(row):
+        """N mm about j1, positive tilting forward; the 1 kg piston from its initial centre."""
+        total = 0.0
+        for b, m in mass.items():
+            x = row[f"{b}_cm_x"] if f"{b}_cm_x" in data.dtype.names else d["bodies"][b]["cm"][0]
+            total += m * g * (x - x_j1)
+        return total
+
+    assert pre["torque_j1"] == pytest.approx(-gravity_moment(pre), rel=2e-4)
+    pull_z = pulled["load_cm_z"] + d["pull"]["point"][2] - d["bodies"]["load"]["cm"][2]
+    pull_moment = d["pull"]["magnitude"] * (pull_z - z_j1)
+    assert pulled["torque_j1"] == pytest.approx(-(gravity_moment(pulled) + pull_moment), rel=2e-4)
 
 
 @pytest.mark.parametrize("args, fragment", [
