@@ -14,6 +14,7 @@ from mastsway.measurements.synth import analytic_sway_result, write_synthetic_re
 from mastsway.trace import MODEL_MARKERS
 
 from paths import QTM_DATA, missing_testdata, needs_qtm_data
+from sway_fit import sway_frequency_and_damping
 
 DATA = QTM_DATA
 EXPECTED = json.loads((DATA / "expected.json").read_text()) if missing_testdata() is None else {}
@@ -126,15 +127,26 @@ def test_synth_command_passes_mast_options(tmp_path, monkeypatch):
 
 
 def test_synth_with_the_real_simulator(tmp_path):
-    try:
-        from mastsway.simulation import run_sway_test  # noqa: F401
-        import mastsway.simulation.simulate  # noqa: F401
-    except ImportError as exc:
-        pytest.skip(f"simulator not available: {exc}")
-    out = tmp_path / "real.tsv"
-    run_cli("synth", "--height", "11000", "--load", "1000", "--out", out)
+    """synth's truth is `mastsway simulate`'s sway for the same options, and characterize finds
+    in the noisy recording the frequency and deflection of that sway (fitted here)."""
+    out, truth, sim = tmp_path / "real.tsv", tmp_path / "truth.csv", tmp_path / "sim.csv"
+    options = ["--height", "11000", "--load", "1000", "--params", "table-7.2"]
+    run_cli("synth", *options, "--out", out, "--truth", truth)
+    run_cli("simulate", *options, "--out", sim)
     rec = read_recording(out)
     assert rec.rate == 60.0 and len(rec.markers) == 3
+    expected = np.loadtxt(sim, delimiter=",", skiprows=1)
+    got = np.loadtxt(truth, delimiter=",", skiprows=1)
+    n = min(len(expected), len(got))
+    assert n >= 360
+    np.testing.assert_allclose(got[:n], expected[:n], atol=1e-5)
     js = json.loads(run_cli("characterize", out, "--json").stdout)
     assert set(js["markers"]) == set(MODEL_MARKERS)
-    assert all(np.isfinite(v["frequency"]) for v in js["markers"].values())
+    window = expected[:, 0] <= js["window"] + 1e-9
+    for i, m in enumerate(MODEL_MARKERS, start=1):
+        f, zeta = sway_frequency_and_damping(expected[window, 0], expected[window, i])
+        assert js["markers"][m]["frequency"] == pytest.approx(f, rel=0.005), m
+        assert js["markers"][m]["damping_ratio"] == pytest.approx(zeta, rel=0.1), m
+        assert js["markers"][m]["deflection"] == pytest.approx(expected[0, i], abs=0.3), m
+
+

@@ -250,11 +250,9 @@ def test_plain_csv_recording(tmp_path, synthetic):
 
 def test_with_the_real_simulator(tmp_path):
     """One end-to-end check through mastsway.simulation.run_sway_test."""
-    try:
-        from mastsway.simulation import run_sway_test
-        result = run_sway_test(11000.0, 1000.0)
-    except (ImportError, NotImplementedError, AttributeError) as exc:
-        pytest.skip(f"simulator not available: {exc}")
+    from mastsway.simulation import run_sway_test
+
+    result = run_sway_test(11000.0, 1000.0)
     info = write_synthetic_recording(result, tmp_path / "sim.tsv", noise=NOISE)
     ex = extract_sway(read_recording(info.path), axis="auto", window=None)
     assert abs(ex.events.release_time - info.release_time) <= 1 / info.rate

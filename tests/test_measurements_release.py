@@ -14,12 +14,12 @@ from pathlib import Path
 
 import pytest
 
+import mastsway.simulation as simulation
 from mastsway.errors import MastswayInputError
 from mastsway.measurements.io import read_recording
 from mastsway.measurements.preprocess import extract_sway
 from mastsway.measurements.synth import analytic_sway_result, write_synthetic_recording
 
-simulation = pytest.importorskip("mastsway.simulation")
 
 HEIGHTS = (7000.0, 9500.0, 11000.0)
 LOADS = (0.0, 500.0, 1000.0)
@@ -62,12 +62,14 @@ def noise_cases(key: int) -> list[tuple[float, int]]:
     return [(0.3 if key % 1000 == 0 else 0.05, key % 7)]
 
 
-@pytest.mark.parametrize("params", ["table-7.2", "table-6.1"])
-@pytest.mark.parametrize("height", HEIGHTS)
-@pytest.mark.parametrize("load", LOADS)
+#: every configuration with both parameter sets, except table-6.1 at 0 kg: that is the
+#: table-7.2 case at 0 kg already (table 7.2 has no 0 kg column, see simulate)
+CASES = [(load, height, params) for params in ("table-7.2", "table-6.1") for height in HEIGHTS
+         for load in LOADS if not (params == "table-6.1" and load == 0)]
+
+
+@pytest.mark.parametrize("load, height, params", CASES)
 def test_release_within_one_sample(tmp_path, params, height, load):
-    if params == "table-6.1" and load == 0:
-        pytest.skip("the same simulation as table-7.2 at 0 kg")
     result = simulate(height, load, params, 60.0)
     for noise, seed in noise_cases(int(height + load)):
         err = release_error(result, tmp_path, noise, seed)
