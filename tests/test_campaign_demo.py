@@ -62,9 +62,8 @@ def test_demo_recovers_the_generating_parameters_within_the_intervals(demo):
 def test_demo_fits_reach_the_noise_level_and_are_stored(demo):
     campaign, out, rows, truth = demo
     assert [r.key for r in rows] == list(truth)
-    good = [r for r in rows if r.rms < 0.15]        # recordings carry 0.1 mm noise
-    assert len(good) >= 8
-    for r in good:
+    assert [r.key for r in rows if r.rms >= 0.12] == []    # all 9: recordings carry 0.1 mm noise
+    for r in rows:
         assert abs(r.parameters["kappa1"] / truth[r.key]["parameters"]["kappa1"] - 1) < 0.01
         fit = json.loads((out / "fits" / f"{r.key}.json").read_text())
         assert set(fit["traces"]["measured"]) == set(fit["traces"]["simulated"]) == \

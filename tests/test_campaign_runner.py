@@ -96,6 +96,20 @@ def test_predict_and_report_commands(tmp_path):
     assert "load 1200 kg is outside the measured 500-1000 kg" in res.stderr
     summary = json.loads(res.stdout)
     assert summary["extrapolated"] and (tmp_path / "p.csv").stat().st_size > 1000
+    # its parameters are the map's where the map has them, the model's defaults elsewhere
+    # (as `simulate` states them) ...
+    predicted = load_map(tmp_path / "out" / "maps" / "polynomial.json").predict(9000.0, 1200.0)
+    assert set(predicted) >= {"kappa1", "kappa3", "c3"}       # and c1, fixed in every fit
+    sim_args = ["simulate", "--height", "9000", "--load", "1200", "--set", "solver.rtol=1e-4"]
+    defaults = json.loads(runner.invoke(main, [*sim_args, "--out", str(tmp_path / "d.csv"), "--json"]).stdout)
+    for name, value in summary["parameters"].items():
+        assert value == pytest.approx(predicted.get(name, defaults["parameters"][name]), rel=1e-12), name
+    assert any(predicted[n] != pytest.approx(defaults["parameters"][n], rel=0.01) for n in predicted)
+    # ... and its sway is `simulate`'s with those parameters
+    sets = [a for n in predicted for a in ("--set", f"{n}={predicted[n]!r}")]
+    res = runner.invoke(main, [*sim_args, *sets, "--out", str(tmp_path / "s.csv")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "p.csv").read_text() == (tmp_path / "s.csv").read_text()
     res = runner.invoke(main, ["report", str(tmp_path / "out")])
     assert res.exit_code == 0, res.output
     assert (tmp_path / "out" / "report.html").read_text().count('class="plot"') == 6
