@@ -61,6 +61,26 @@ def test_resumable_and_finished_fits_kept(tmp_path):
     assert len(loo["predictions"]) == 6 and loo["rms_log10_error"]["kappa1"] < 0.01
 
 
+def test_a_stored_fit_is_redone_when_its_inputs_change(tmp_path):
+    """A finished fit is kept only while what it was fitted from is unchanged: a replaced
+    recording refits that configuration alone, a changed [fit] window every one."""
+    c = campaign_file(tmp_path, [(h, m) for h in (7000, 11000) for m in (500, 1000)])
+    CALLS.clear()
+    run_campaign(c, tmp_path / "out", fake_fit, "serial")
+    assert len(CALLS) == 4
+    CALLS.clear()
+    run_campaign(c, tmp_path / "out", fake_fit, "serial")
+    assert CALLS == []
+    (tmp_path / "11000_500.tsv").write_text("a new recording")
+    run_campaign(c, tmp_path / "out", fake_fit, "serial")
+    assert CALLS == ["h11000_m500"]
+    CALLS.clear()
+    text = (tmp_path / "c.toml").read_text()
+    (tmp_path / "c.toml").write_text("[fit]\nwindow = 4.0\n" + text)
+    run_campaign(load_campaign(tmp_path / "c.toml"), tmp_path / "out", fake_fit, "serial")
+    assert sorted(CALLS) == ["h11000_m1000", "h11000_m500", "h7000_m1000", "h7000_m500"]
+
+
 @pytest.mark.parametrize("form", ["interpolation", "joint"])
 def test_campaign_that_cannot_support_its_maps_fails_before_fitting(tmp_path, form):
     c = campaign_file(tmp_path, [(7000, 1000), (9500, 1000), (11000, 1000)], forms=[form])

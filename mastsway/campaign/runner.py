@@ -2,7 +2,8 @@
 
 Layout of the output folder ``DIR``::
 
-    DIR/fits/<key>.json     one finished fit per configuration (kept across runs and errors),
+    DIR/fits/<key>.json     one finished fit per configuration (kept across runs and errors while
+                            its inputs -- recording, [fit] settings, space, model -- are unchanged),
                             with measured and simulated traces and f, zeta, A of both
     DIR/evaluations/        the simulations of each fit (resumed fits compute nothing twice)
     DIR/table.csv, DIR/table.md   the campaign table (parameters, 95 % intervals, J, RMS)
@@ -21,6 +22,7 @@ and optionally ``"traces"``, ``"characteristics"``;
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import os
 from contextlib import nullcontext
@@ -36,6 +38,7 @@ from mastsway.campaign.report import CampaignRow
 from mastsway.campaign.spec import Campaign
 from mastsway.campaign.tasks import simulate_sway
 from mastsway.identification.batch import PERSISTENT_FAILURES
+from mastsway.identification.campaign import THESIS_SPACES
 
 FitFunc = Callable[[str, str, str], dict[str, Any]]
 
@@ -52,13 +55,40 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def _file_digest(path: Path | None) -> str | None:
+    """SHA-256 of a file's bytes, or None where there is no such file."""
+    if path is None or not Path(path).is_file():
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def fit_inputs(campaign: Campaign, conf) -> str:
+    """Hash of what one configuration's fit depends on: the recording's bytes, the configuration
+    (height mm, load kg, marker map, release time s), the campaign's [fit] settings with the space
+    file's bytes, the model file's bytes, its --set overrides and base parameter set.  A stored fit
+    whose hash differs is refitted: a replaced recording or a changed window is never served stale."""
+    space = campaign.fit.space
+    space_file = None if space.lower() in THESIS_SPACES else campaign.folder / space
+    inputs = {"measurement": _file_digest(conf.measurement), "height": conf.height, "load": conf.load,
+              "markers": dict(conf.markers), "release_time": conf.release_time,
+              "fit": [campaign.fit.method, space, list(campaign.fit.markers), campaign.fit.window,
+                      campaign.fit.fit_offset], "space": _file_digest(space_file),
+              "model": _file_digest(campaign.model), "sets": list(campaign.sets),
+              "base_parameters": campaign.base_parameters}
+    return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()[:24]
+
+
 def finished_fits(campaign: Campaign, out: Path) -> dict[str, CampaignRow]:
-    """Fits already stored under ``out/fits`` for configurations of the campaign."""
-    keys = {c.key for c in campaign.configurations}
+    """Fits already stored under ``out/fits`` for configurations of the campaign, with the inputs
+    they were fitted from (:func:`fit_inputs`; a fit stored without them, by an older mastsway,
+    is kept)."""
+    confs = {c.key: c for c in campaign.configurations}
     rows = {}
     for f in sorted((out / "fits").glob("*.json")):
-        if f.stem in keys:
-            rows[f.stem] = row_from_json(json.loads(f.read_text(encoding="utf-8")))
+        if f.stem in confs:
+            d = json.loads(f.read_text(encoding="utf-8"))
+            if d.get("inputs", None) in (None, fit_inputs(campaign, confs[f.stem])):
+                rows[f.stem] = row_from_json(d)
     return rows
 
 
@@ -77,7 +107,10 @@ def run_campaign(campaign: Campaign, out: str | Path, fit_func: FitFunc, schedul
     done = finished_fits(campaign, out)
     todo = {c.key: (str(campaign.path), c.key, str(out)) for c in campaign.configurations if c.key not in done}
 
+    inputs = {c.key: fit_inputs(campaign, c) for c in campaign.configurations}
+
     def store(key: str, row: dict) -> None:
+        row = {**row, "inputs": inputs[key]}
         _write_atomic(out / "fits" / f"{key}.json", json.dumps(row, indent=2) + "\n")
         done[key] = row_from_json(row)
         if on_row:
