@@ -11,7 +11,15 @@ from paths import REQUIRE_ENV, missing_testdata, testdata_required
 
 def pytest_configure(config):
     """Under ``MASTSWAY_REQUIRE_TESTDATA=1`` (CI) missing QTM test data fails the run
-    instead of skipping the ~50 tests that read the real files."""
+    instead of skipping the ~50 tests that read the real files.
+
+    With ``-n N`` and no ``--dist``, tests are distributed by ``loadgroup``: those marked
+    ``xdist_group(name)`` (the demo campaign's, which share one ~2 min fixture) run on one
+    worker, so the fixture is built once, not once per worker.  (Set here rather than in
+    ``addopts``, which would break ``-p no:xdist``.)
+    """
+    if getattr(config.option, "dist", None) == "load":
+        config.option.dist = "loadgroup"
     why = missing_testdata()
     if why and testdata_required():
         raise pytest.UsageError(f"{why}; {REQUIRE_ENV}=1 requires it")
