@@ -9,17 +9,27 @@ from mastsway.model.system import build_system
 from paths import REQUIRE_ENV, missing_testdata, testdata_required
 
 
+def _explicit_dist(config) -> bool:
+    """Whether the command line chose the xdist distribution itself."""
+    return any(a in ("--dist", "-d", "--distload") or a.startswith("--dist=")
+               for a in config.invocation_params.args)
+
+
 def pytest_configure(config):
     """Under ``MASTSWAY_REQUIRE_TESTDATA=1`` (CI) missing QTM test data fails the run
     instead of skipping the ~50 tests that read the real files.
 
     With ``-n N`` and no ``--dist``, tests are distributed by ``loadgroup``: those marked
     ``xdist_group(name)`` (the demo campaign's, which share one ~2 min fixture) run on one
-    worker, so the fixture is built once, not once per worker.  (Set here rather than in
-    ``addopts``, which would break ``-p no:xdist``.)
+    worker, so the fixture is built once, not once per worker.  Set here rather than in
+    ``addopts`` (which would break ``-p no:xdist``) on both sides: the controller picks the
+    scheduler, each worker (which parses the command line itself) reports the groups.
     """
-    if getattr(config.option, "dist", None) == "load":
-        config.option.dist = "loadgroup"
+    if not _explicit_dist(config):
+        if hasattr(config, "workerinput"):
+            config.option.loadgroup = True
+        elif getattr(config.option, "dist", None) == "load":
+            config.option.dist = "loadgroup"
     why = missing_testdata()
     if why and testdata_required():
         raise pytest.UsageError(f"{why}; {REQUIRE_ENV}=1 requires it")

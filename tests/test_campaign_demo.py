@@ -22,6 +22,14 @@ from mastsway.identification.measurement import load_measurement
 from dask_cluster import DASK, dask_processes, isolated, kill_a_busy_worker
 
 DEMO = Path(__file__).resolve().parents[1] / "examples" / "demo_campaign"
+#: the tests that share the demo fixture (~2 min of fits): one xdist worker builds it once
+on_the_demo = [pytest.mark.slow, pytest.mark.xdist_group("demo")]
+
+
+def uses_demo(test):
+    for mark in on_the_demo:
+        test = mark(test)
+    return test
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +42,7 @@ def demo(tmp_path_factory):
     return campaign, folder / "results", rows, json.loads((folder / "truth.json").read_text())
 
 
+@uses_demo
 def test_demo_recovers_the_generating_parameters_within_the_intervals(demo):
     """Every configuration's truth lies inside its confidence intervals, read as a statement about
     the whole campaign: 36 intervals at 95 % each would all hold only with probability 0.95**36
@@ -59,6 +68,7 @@ def test_demo_recovers_the_generating_parameters_within_the_intervals(demo):
     assert outside <= binom.ppf(0.995, n, 0.05)
 
 
+@uses_demo
 def test_demo_fits_reach_the_noise_level_and_are_stored(demo):
     campaign, out, rows, truth = demo
     assert [r.key for r in rows] == list(truth)
@@ -87,6 +97,7 @@ def loo_map_without(campaign, rows, out, form: str, left):
     return pmap
 
 
+@uses_demo
 @pytest.mark.parametrize("form", ["interpolation", "joint"])
 def test_report_states_the_leave_one_out_sway_error_and_it_is_right(demo, tmp_path, form):
     from click.testing import CliRunner
@@ -115,6 +126,7 @@ def test_report_states_the_leave_one_out_sway_error_and_it_is_right(demo, tmp_pa
     assert load_map(out / "maps" / f"{form}.json").outside(left.height, left.load) is None
 
 
+@uses_demo
 def test_joint_map_is_fitted_to_all_recordings_at_once(demo, tmp_path):
     """The joint map lowers J summed over the nine recordings below the polynomial through the
     fitted points (its start), stays above the nine separate fits, and states both in the report;

@@ -22,6 +22,8 @@ NAMES = {"mast_frame": "MF", "middle_guide": "MG", "inner_guide": "IG"}
 MAP = ",".join(f"{m}={n}" for m, n in NAMES.items())
 NOISE = 0.1   # mm
 
+pytestmark = pytest.mark.xdist_group("fit_recording")     # one worker builds the fixtures
+
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):

@@ -1,6 +1,5 @@
 """Script steps beyond the default sway test: per-joint locks, ACTIVATE, SFORCE; and an integration
 that fails (one line naming the configuration and the reason, a fit that reports it)."""
-import json
 
 import numpy as np
 import pytest
