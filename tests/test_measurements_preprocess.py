@@ -15,6 +15,8 @@ from mastsway.measurements.synth import (analytic_sway_result, capture_rotation,
                                          write_synthetic_recording)
 from mastsway.trace import MODEL_MARKERS, SwayTrace
 
+from paths import QTM_DATA, needs_qtm_data
+
 NOISE = 0.1  # mm
 
 
@@ -208,12 +210,9 @@ def test_reference_at_the_end(tmp_path):
     assert max(abs(np.mean(v)) for v in e.values()) < 0.05
 
 
+@needs_qtm_data
 def test_sixdof_body_serves_as_marker():
-    from pathlib import Path
-
-    path = Path("/work/shared/testdata/qtm/isabella_rec2022_truv_6dof_two_bodies.tsv")
-    if not path.exists():
-        pytest.skip("QTM test data not available")
+    path = QTM_DATA / "isabella_rec2022_truv_6dof_two_bodies.tsv"
     rec = read_recording(path)
     assert resolve_marker_map(rec, {"inner_guide": "DroneElCapitan"}) == \
         {"inner_guide": "DroneElCapitan"}
@@ -251,11 +250,9 @@ def test_plain_csv_recording(tmp_path, synthetic):
 
 def test_with_the_real_simulator(tmp_path):
     """One end-to-end check through mastsway.simulation.run_sway_test."""
-    try:
-        from mastsway.simulation import run_sway_test
-        result = run_sway_test(11000.0, 1000.0)
-    except (ImportError, NotImplementedError, AttributeError) as exc:
-        pytest.skip(f"simulator not available: {exc}")
+    from mastsway.simulation import run_sway_test
+
+    result = run_sway_test(11000.0, 1000.0)
     info = write_synthetic_recording(result, tmp_path / "sim.tsv", noise=NOISE)
     ex = extract_sway(read_recording(info.path), axis="auto", window=None)
     assert abs(ex.events.release_time - info.release_time) <= 1 / info.rate
