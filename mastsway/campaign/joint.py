@@ -28,7 +28,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -38,6 +38,7 @@ from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import SimConfig, evaluate_one
 from mastsway.identification.criterion import Objective
 from mastsway.identification.search import JAC_STEP
+from mastsway.outputs import write_text
 from mastsway.trace import SwayTrace
 
 LOG10_STEP = JAC_STEP / math.log(10.0)   #: finite-difference step in log10 p (1 % in p)
@@ -98,8 +99,10 @@ def members_of(campaign, out: Path) -> dict[tuple[float, float], JointMember]:
     criterion = campaign_criterion(campaign)
     model_file = None if campaign.model is None else str(campaign.model)
     members = {}
+    from mastsway.campaign.runner import read_fit
+
     for conf in campaign.configurations:
-        fit = json.loads((out / "fits" / f"{conf.key}.json").read_text(encoding="utf-8"))
+        fit = read_fit(out / "fits" / f"{conf.key}.json")
         measured = fit.get("traces", {}).get("measured")
         if not measured or "sim_sets" not in fit:
             raise MastswayInputError(f"joint map: {out / 'fits' / (conf.key + '.json')} stores no measured sway "
@@ -124,10 +127,21 @@ def task_token(start: ParameterMap, members: Sequence[JointMember]) -> str:
     return digest.hexdigest()[:24]
 
 
-def fit_joint_maps(campaign, points: Sequence[FittedPoint], out: Path,
-                   runner: TaskRunner) -> tuple[JointFit, list[JointFit | str]]:
+def _stored_fit(path: Path, token: str) -> JointFit | None:
+    """The joint fit stored at ``path`` if it was made from the inputs ``token`` names; None when
+    absent, from other inputs, or damaged (then it is simply fitted again)."""
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+        return JointFit.from_json(d) if isinstance(d, dict) and d.get("token") == token else None
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError):
+        return None
+
+
+def fit_joint_maps(campaign, points: Sequence[FittedPoint], out: Path, runner: TaskRunner,
+                   note: Callable[[str], None] | None = None) -> tuple[JointFit, list[JointFit | str]]:
     """The joint fit over all ``points`` and, for each point k, the joint fit without it (or why
-    none can be built without it), reusing those stored in ``out/joint`` with the same inputs."""
+    none can be built without it), reusing those stored in ``out/joint`` with the same inputs;
+    ``note`` hears of each fit as it finishes (k of n)."""
     names, degree = campaign.maps.parameters, campaign.maps.degree
     members = members_of(campaign, out)
     subsets = {ALL: list(points), **{f"without-{members[p.height, p.load].key}": [q for q in points if q is not p]
@@ -145,21 +159,23 @@ def fit_joint_maps(campaign, points: Sequence[FittedPoint], out: Path,
             continue
         group = tuple(members[p.height, p.load] for p in subset)
         tokens[task_id] = task_token(start, group)
-        stored = folder / f"{task_id}.json"
-        if stored.is_file():
-            d = json.loads(stored.read_text(encoding="utf-8"))
-            if d.get("token") == tokens[task_id]:
-                fits[task_id] = JointFit.from_json(d)
-                continue
+        stored = _stored_fit(folder / f"{task_id}.json", tokens[task_id])
+        if stored is not None:
+            fits[task_id] = stored
+            continue
         tasks[task_id] = (start, group)
+    if note:
+        note(f"joint map: {len(tasks)} joint fits to run ({len(subsets) - len(tasks)} stored or not needed)")
 
     def store(task_id: str, fit: JointFit | str) -> None:
         fits[task_id] = fit
+        if note:
+            done = sum(1 for t in tasks if t in fits)
+            note(f"joint map: {done} of {len(tasks)} joint fits done ({task_id}"
+                 + (f": {fit}" if isinstance(fit, str) else f", J = {fit.criterion:.4g} mm²") + ")")
         if isinstance(fit, str):
             return
-        tmp = folder / f"{task_id}.json.tmp"
-        tmp.write_text(json.dumps({"token": tokens[task_id], **fit.as_json()}, indent=1) + "\n", encoding="utf-8")
-        tmp.replace(folder / f"{task_id}.json")
+        write_text(folder / f"{task_id}.json", json.dumps({"token": tokens[task_id], **fit.as_json()}, indent=1) + "\n")
 
     runner.run(joint_fit_task, tasks, on_result=store)
     if isinstance(fits[ALL], str):

@@ -154,7 +154,9 @@ class ParameterMap:
                    d.get("source", "points"))
 
     def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.as_json(), indent=2) + "\n", encoding="utf-8")
+        from mastsway.outputs import write_text
+
+        write_text(path, json.dumps(self.as_json(), indent=2) + "\n")
 
 
 def load_map(path: str | Path) -> ParameterMap:
@@ -166,6 +168,8 @@ def load_map(path: str | Path) -> ParameterMap:
         raise MastswayInputError(f"--map {path}: file does not exist") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise MastswayInputError(f"--map {path}: not a JSON map file ({exc})") from None
+    except OSError as exc:
+        raise MastswayInputError(f"--map {path}: cannot read: {exc.strerror or type(exc).__name__}") from None
     if not isinstance(d, dict) or d.get("format") != MAP_FORMAT:
         raise MastswayInputError(f"--map {path}: format is not {MAP_FORMAT!r}")
     if d.get("version") != MAP_VERSION:

@@ -37,6 +37,25 @@ class CampaignRow:
     intervals: dict[str, tuple[float, float]]
     criterion: float
     rms: float = float("nan")
+    at_bound: tuple[str, ...] = ()       #: parameters fitted onto a bound of the space
+    undetermined: tuple[str, ...] = ()   #: parameters the fit cannot determine (interval too wide)
+
+    def flags(self, name: str) -> list[str]:
+        """Why the value of parameter ``name`` is not an ordinary estimate: "at bound",
+        "undetermined" (both, one or none)."""
+        return [text for text, names in (("at bound", self.at_bound), ("undetermined", self.undetermined))
+                if name in names]
+
+    def mark(self, name: str) -> str:
+        """The table mark of :meth:`flags`: ``FLAG_MARKS`` joined (``""`` for an ordinary value)."""
+        return "".join(FLAG_MARKS[f] for f in self.flags(name))
+
+
+#: marks of flagged values in every campaign table, explained by :data:`FLAG_LEGEND`
+FLAG_MARKS = {"at bound": "‡", "undetermined": "?"}
+FLAG_LEGEND = ("‡ on a bound of the parameter space (the fit wanted to go beyond it); "
+               "? undetermined by the data (confidence interval wider than the fit's factor): "
+               "these values are not estimates")
 
 
 @dataclass(frozen=True)
@@ -93,8 +112,8 @@ def fit_figure(tr: FitTraces):
     fig, axes = plt.subplots(len(markers), 1, figsize=(7, 1.9 * len(markers)), sharex=True, squeeze=False)
     for ax, m in zip(axes[:, 0], markers):
         if m in tr.measured:
-            ax.plot(tr.time_measured, tr.measured[m], ".", ms=2, color="0.4", label="measured")
-        ax.plot(tr.time_simulated, tr.simulated[m], "-", lw=1.2, color="C0", label="simulated")
+            ax.plot(tr.time_measured, tr.measured[m], ".", ms=2, color=MEASURED_COLOUR, label="measured")
+        ax.plot(tr.time_simulated, tr.simulated[m], "-", lw=1.2, color=SIMULATED_COLOUR, label="simulated")
         ax.set_ylabel(f"{m}\n[mm]", fontsize=8)
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7, loc="upper right")
@@ -103,8 +122,11 @@ def fit_figure(tr: FitTraces):
     return fig
 
 
-def surface_figure(pmap: ParameterMap, name: str, n: int = 25):
-    """log10 of one mapped parameter over (h m, m kg) with the fitted points (like Figure 7.1)."""
+def surface_figure(pmap: ParameterMap, name: str, n: int = 25,
+                   flagged: dict[tuple[float, float], list[str]] | None = None):
+    """log10 of one mapped parameter over (h m, m kg) with the fitted points (like Figure 7.1);
+    ``flagged``: (height mm, load kg) -> flags of this parameter there ("at bound",
+    "undetermined"), drawn as hollow black markers and named in the legend."""
     h = np.array([p.height for p in pmap.points])
     m = np.array([p.load for p in pmap.points])
     hh, mm = np.meshgrid(np.linspace(h.min(), h.max(), n), np.linspace(m.min(), m.max(), n))
@@ -112,12 +134,22 @@ def surface_figure(pmap: ParameterMap, name: str, n: int = 25):
     fig = plt.figure(figsize=(4.6, 3.6))
     ax = fig.add_subplot(projection="3d")
     ax.plot_surface(hh / 1000, mm, z, cmap="viridis", alpha=0.8, linewidth=0)
-    ax.scatter(h / 1000, m, np.log10([p.values[name] for p in pmap.points]), color="red", s=18, depthshade=False)
+    z_pts = np.log10([p.values[name] for p in pmap.points])
+    bad = np.array([bool((flagged or {}).get((p.height, p.load))) for p in pmap.points], bool)
+    ax.scatter(h[~bad] / 1000, m[~bad], z_pts[~bad], color="red", s=18, depthshade=False, label="fitted")
+    if bad.any():
+        ax.scatter(h[bad] / 1000, m[bad], z_pts[bad], facecolor="none", edgecolor="black", marker="D", s=30,
+                   depthshade=False, label="fitted: at bound / undetermined")
+    ax.legend(fontsize=6, loc="upper left")
     ax.set_xlabel("h [m]")
     ax.set_ylabel("m [kg]")
     ax.set_zlabel(f"log10 {name}")
     ax.set_title(f"{name}: {pmap.label} map", fontsize=9)
     return fig
+
+
+MEASURED_COLOUR, SIMULATED_COLOUR = "black", "tab:red"   #: in every plot of the report
+LEVEL_MARKERS = ("o", "s", "^", "v", "D", "P")
 
 
 def characteristics_figure(chars: Sequence[Characteristics], marker: str):
@@ -131,15 +163,19 @@ def characteristics_figure(chars: Sequence[Characteristics], marker: str):
             for j, level in enumerate(sorted({getattr(c, groupby) for c in rows})):
                 sel = sorted((c for c in rows if getattr(c, groupby) == level), key=lambda c: getattr(c, axis))
                 x = [getattr(c, axis) / (1000 if axis == "height" else 1) for c in sel]
-                ax.plot(x, [c.measured[k] for c in sel], "o", color=f"C{j}",
+                # measured black, simulated red (issue 9: one colour for both hid which is which);
+                # the level of the other variable is told by the marker shape
+                shape = LEVEL_MARKERS[j % len(LEVEL_MARKERS)]
+                ax.plot(x, [c.measured[k] for c in sel], shape, color=MEASURED_COLOUR, ls="none",
                         label=f"{groupby} {level:g} measured")
-                ax.plot(x, [c.simulated[k] for c in sel], "x--", color=f"C{j}", label="simulated")
+                ax.plot(x, [c.simulated[k] for c in sel], shape, color=SIMULATED_COLOUR, ls="--", mfc="none",
+                        label=f"{groupby} {level:g} simulated")
             ax.set_xlabel("h [m]" if axis == "height" else "m [kg]")
             ax.set_ylabel(lab)
             ax.grid(alpha=0.3)
         axes[r, 0].legend(fontsize=6)
-    fig.suptitle(f"{marker}: f, zeta, A against height and load (eqs. 8.1-8.4); o measured, x simulated",
-                 fontsize=9)
+    fig.suptitle(f"{marker}: f, zeta, A against height and load (eqs. 8.1-8.4); measured black, "
+                 f"simulated red (hollow, dashed)", fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -148,21 +184,32 @@ def _fmt(x: float) -> str:
     return "-" if x is None or not np.isfinite(x) else f"{x:.3g}"
 
 
+def _e(text) -> str:
+    """Text from a results file, escaped for HTML (element content and quoted attributes)."""
+    return html.escape(str(text), quote=True)
+
+
 def table_html(rows: Sequence[CampaignRow]) -> str:
-    """The campaign table: value [95 % interval] per parameter, J and RMS per configuration."""
+    """The campaign table: value [95 % interval] per parameter, J and RMS per configuration;
+    values on a bound of the space or undetermined are marked (:data:`FLAG_MARKS`), greyed
+    and explained."""
     names = sorted({n for r in rows for n in r.parameters}, key=lambda n: (n[0] != "k", n))
-    head = "".join(f"<th>{n}</th>" for n in names)
+    head = "".join(f"<th>{_e(n)}</th>" for n in names)
     body = []
     for r in rows:
         cells = []
         for n in names:
             lo, hi = r.intervals.get(n, (float("nan"), float("nan")))
             ci = f"<br><small>[{_fmt(lo)}, {_fmt(hi)}]</small>" if n in r.intervals else ""
-            cells.append(f"<td>{_fmt(r.parameters.get(n, float('nan')))}{ci}</td>")
+            flags = r.flags(n)
+            attr = f' class="flagged" title="{_e(", ".join(flags))}"' if flags else ""
+            cells.append(f"<td{attr}>{_fmt(r.parameters.get(n, float('nan')))}{_e(r.mark(n))}{ci}</td>")
         body.append(f"<tr><td>{r.height / 1000:g}</td><td>{r.load:g}</td>{''.join(cells)}"
                     f"<td>{_fmt(r.criterion)}</td><td>{_fmt(r.rms)}</td></tr>")
+    legend = (f'<p class="legend">{_e(FLAG_LEGEND)}</p>'
+              if any(r.at_bound or r.undetermined for r in rows) else "")
     return (f"<table><tr><th>h [m]</th><th>m [kg]</th>{head}<th>J [mm²]</th><th>RMS [mm]</th></tr>"
-            + "".join(body) + "</table>")
+            + "".join(body) + "</table>" + legend)
 
 
 def loo_html(loo: dict[str, LooSummary]) -> str:
@@ -170,11 +217,11 @@ def loo_html(loo: dict[str, LooSummary]) -> str:
     if not loo:
         return ""
     names = sorted({n for s in loo.values() for n in s.rms_log_error()})
-    rows = "".join(f"<tr><td>{form}</td>" + "".join(f"<td>{_fmt(s.rms_log_error().get(n, float('nan')))}</td>"
-                                                   for n in names) + "</tr>" for form, s in loo.items())
-    skipped = "".join(f"<li>{html.escape(form)}: {html.escape(x)}</li>" for form, s in loo.items() for x in s.skipped)
+    rows = "".join(f"<tr><td>{_e(form)}</td>" + "".join(f"<td>{_fmt(s.rms_log_error().get(n, float('nan')))}</td>"
+                                                       for n in names) + "</tr>" for form, s in loo.items())
+    skipped = "".join(f"<li>{_e(form)}: {_e(x)}</li>" for form, s in loo.items() for x in s.skipped)
     return ("<p>Leave-one-configuration-out RMS error of log10(parameter) (0.1 = a factor 1.26):</p>"
-            f"<table><tr><th>map</th>{''.join(f'<th>{n}</th>' for n in names)}</tr>{rows}</table>"
+            f"<table><tr><th>map</th>{''.join(f'<th>{_e(n)}</th>' for n in names)}</tr>{rows}</table>"
             + (f"<ul>{skipped}</ul>" if skipped else ""))
 
 
@@ -187,7 +234,7 @@ def loo_sway_html(loo_sway: dict[str, dict[tuple[float, float], float | str]]) -
     configs = sorted({hm for errs in loo_sway.values() for hm in errs})
 
     def cell(e) -> str:
-        return f'<td title="{html.escape(e)}">failed</td>' if isinstance(e, str) else f"<td>{_fmt(e)}</td>"
+        return f'<td title="{_e(e)}">failed</td>' if isinstance(e, str) else f"<td>{_fmt(e)}</td>"
 
     body = "".join(f"<tr><td>{h / 1000:g}</td><td>{m:g}</td>"
                    + "".join(cell(loo_sway[f].get((h, m), float("nan"))) for f in forms) + "</tr>"
@@ -197,13 +244,13 @@ def loo_sway_html(loo_sway: dict[str, dict[tuple[float, float], float | str]]) -
     foot = ('<tr><th colspan="2">mean</th>' + "".join(f"<th>{_fmt(x)}</th>" for x in means) + "</tr>")
     return ("<h2>Which map to trust: leave-one-configuration-out sway error</h2>"
             "<p>RMS sway error [mm] of each configuration simulated with the map built without it"
-            + (f"; lowest on average: <b>{html.escape(best)}</b>" if best else "") + ".</p>"
-            f"<table><tr><th>h [m]</th><th>m [kg]</th>{''.join(f'<th>{f}</th>' for f in forms)}</tr>"
+            + (f"; lowest on average: <b>{_e(best)}</b>" if best else "") + ".</p>"
+            f"<table><tr><th>h [m]</th><th>m [kg]</th>{''.join(f'<th>{_e(f)}</th>' for f in forms)}</tr>"
             f"{body}{foot}</table>")
 
 
 def _img(b64: str, alt: str) -> str:
-    return f'<figure><img class="plot" alt="{html.escape(alt)}" src="data:image/png;base64,{b64}"></figure>'
+    return f'<figure><img class="plot" alt="{_e(alt)}" src="data:image/png;base64,{b64}"></figure>'
 
 
 CHECK_SCRIPT = """<script>
@@ -217,18 +264,19 @@ window.addEventListener('load', function () {
 
 STYLE = """<style>body{font-family:sans-serif;margin:2em;max-width:75em}table{border-collapse:collapse;margin:1em 0}
 td,th{border:1px solid #bbb;padding:.25em .6em;text-align:right}figure{display:inline-block;margin:.3em}
-#render-check{color:#888;font-size:small}</style>"""
+#render-check{color:#888;font-size:small}.flagged{color:#888;font-style:italic}
+.legend{font-size:small;color:#555}</style>"""
 
 
 def render_html(data: ReportData) -> str:
     """The whole report as one HTML string."""
-    parts = [f"<h1>{html.escape(data.title)}</h1>", "<h2>Campaign table (cf. Table 7.2)</h2>", table_html(data.rows)]
+    parts = [f"<h1>{_e(data.title)}</h1>", "<h2>Campaign table (cf. Table 7.2)</h2>", table_html(data.rows)]
     parts.append(loo_sway_html(data.loo_sway))
     if data.joint:
-        parts.append(f'<p class="statement">{html.escape(data.joint)}</p>')
+        parts.append(f'<p class="statement">{_e(data.joint)}</p>')
     if data.statements:
         parts.append("<details><summary>Each leave-one-out sway error, in words</summary><ul>"
-                     + "".join(f'<li class="statement">{html.escape(s)}</li>' for s in data.statements)
+                     + "".join(f'<li class="statement">{_e(s)}</li>' for s in data.statements)
                      + "</ul></details>")
     if data.traces:
         parts.append("<h2>Fits: measured against simulated</h2>")
@@ -236,23 +284,27 @@ def render_html(data: ReportData) -> str:
     if data.maps:
         parts.append("<h2>Parameter maps (cf. Figure 7.1)</h2>" + loo_html(data.loo))
         for form, pmap in data.maps.items():
-            parts.append(f"<h3>{html.escape(form)}</h3>")
-            parts += [_img(png_base64(surface_figure(pmap, n)), f"map {form} {n}") for n in pmap.names]
+            parts.append(f"<h3>{_e(form)}</h3>")
+            parts += [_img(png_base64(surface_figure(pmap, n, flagged={(r.height, r.load): r.flags(n) for r in data.rows})),
+                           f"map {form} {n}") for n in pmap.names]
     if data.characteristics:
         parts.append("<h2>f, ζ, A against height and load (eqs. 8.1–8.4)</h2>")
         for marker in dict.fromkeys(c.marker for c in data.characteristics):
             parts.append(_img(png_base64(characteristics_figure(data.characteristics, marker)),
                               f"characteristics {marker}"))
+    n_images = sum(p.count('<img class="plot"') for p in parts)
+    # filled here; the inline script then replaces it by how many images the browser decoded
+    check = f"{n_images} images embedded; rendering checked by the browser's script when it runs"
     return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<title>{html.escape(data.title)}</title>{STYLE}</head><body>" + "\n".join(parts)
-            + '<p id="render-check">not checked</p>' + CHECK_SCRIPT + "</body></html>\n")
+            f"<title>{_e(data.title)}</title>{STYLE}</head><body>" + "\n".join(parts)
+            + f'<p id="render-check">{check}</p>' + CHECK_SCRIPT + "</body></html>\n")
 
 
 def write_report(data: ReportData, path: str | Path) -> Path:
-    """Write the report; returns its path."""
-    path = Path(path)
-    path.write_text(render_html(data), encoding="utf-8")
-    return path
+    """Write the report (atomically: :mod:`mastsway.outputs`); returns its path."""
+    from mastsway.outputs import write_text
+
+    return write_text(path, render_html(data), "--out")
 
 
 def loo_statements(loo_files: dict[str, dict]) -> list[str]:
@@ -293,12 +345,14 @@ def report_data(folder: Path) -> ReportData:
     from mastsway.campaign.maps import LooPrediction, LooSummary, load_map
     from mastsway.errors import MastswayInputError
 
-    fits = [json.loads(f.read_text(encoding="utf-8")) for f in sorted((folder / "fits").glob("*.json"))]
+    from mastsway.campaign.runner import read_fit, row_from_json
+
+    if not folder.is_dir():
+        raise MastswayInputError(f"report {folder}: no such folder (a `mastsway campaign run --out` folder)")
+    fits = [read_fit(f) for f in sorted((folder / "fits").glob("*.json"))]
     if not fits:
         raise MastswayInputError(f"report {folder}: no fits/*.json (run `mastsway campaign run` first)")
     fits.sort(key=lambda d: (d["height"], d["load"]))
-    from mastsway.campaign.runner import row_from_json
-
     rows = [row_from_json(d) for d in fits]
     traces, chars = [], []
     for d in fits:
@@ -320,15 +374,51 @@ def report_data(folder: Path) -> ReportData:
         maps[f.stem] = load_map(f)
         loo_file = f.with_suffix(".loo.json")
         if loo_file.is_file():
-            j = json.loads(loo_file.read_text(encoding="utf-8"))
+            j = _results_json(loo_file, ("predictions", "skipped"))
+            try:
+                loo[f.stem] = LooSummary(f.stem, tuple(LooPrediction(float(p["height"]), float(p["load"]),
+                                                                     dict(p["predicted"]), dict(p["actual"]))
+                                                       for p in j["predictions"]), tuple(map(str, j["skipped"])))
+            except (KeyError, TypeError, ValueError):
+                raise MastswayInputError(f"{loo_file}: not a leave-one-out file of mastsway campaign run "
+                                         f"(damaged? rerun the campaign)") from None
             loo_files[f.stem] = j
-            loo[f.stem] = LooSummary(f.stem, tuple(LooPrediction(p["height"], p["load"], p["predicted"], p["actual"])
-                                                   for p in j["predictions"]), tuple(j["skipped"]))
     joint_fit = folder / "maps" / "joint.fit.json"
-    joint = joint_statement(json.loads(joint_fit.read_text(encoding="utf-8"))) if joint_fit.is_file() else ""
+    try:
+        joint = joint_statement(_results_json(joint_fit, ("per_configuration",))) if joint_fit.is_file() else ""
+    except (KeyError, TypeError, ValueError):
+        raise MastswayInputError(f"{joint_fit}: not a joint-map summary of mastsway campaign run "
+                                 f"(damaged? rerun the campaign)") from None
     loo_sway = {form: {(p["height"], p["load"]): p.get("sway_failure") or p["sway_rms_mm"]
                        for p in d["predictions"] if p.get("sway_failure") or p.get("sway_rms_mm") is not None}
                 for form, d in loo_files.items()}
     loo_sway = {form: errs for form, errs in loo_sway.items() if errs}
-    return ReportData(f"mastsway campaign {folder.name}", rows, traces, maps, loo, chars, loo_statements(loo_files),
+    return ReportData(campaign_title(folder), rows, traces, maps, loo, chars, loo_statements(loo_files),
                       loo_sway, joint)
+
+
+def campaign_title(folder: Path) -> str:
+    """The report's title: the campaign's ``[campaign] name`` (stored by ``campaign run`` in
+    ``campaign.json``), else the results folder's name."""
+    info = folder / "campaign.json"
+    name = _results_json(info, ("name",)).get("name") if info.is_file() else None
+    return f"{name}: campaign report" if isinstance(name, str) and name.strip() else \
+        f"mastsway campaign {folder.name}"
+
+
+def _results_json(path: Path, keys: Sequence[str]) -> dict:
+    """A JSON object from a results folder that must hold ``keys``; one line naming the file if it
+    cannot be read (its contents are not echoed)."""
+    import json
+
+    from mastsway.errors import MastswayInputError
+
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MastswayInputError(f"{path}: cannot be read as JSON ({type(exc).__name__}; damaged or cut off? "
+                                 f"rerun `mastsway campaign run`)") from None
+    if not isinstance(data, dict) or any(k not in data for k in keys):
+        raise MastswayInputError(f"{path}: not a file of mastsway campaign run (expected the keys "
+                                 f"{', '.join(keys)})")
+    return data

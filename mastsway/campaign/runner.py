@@ -21,9 +21,10 @@ and optionally ``"traces"``, ``"characteristics"``;
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
-import os
 from contextlib import nullcontext
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Callable
 
@@ -32,10 +33,15 @@ import numpy as np
 from mastsway.campaign.distributed import TaskRunner
 from mastsway.campaign.maps import (FittedPoint, LooSummary, ParameterMap, build_map, check_support, fixed_values,
                                     leave_one_out, loo_summary)
-from mastsway.campaign.report import CampaignRow
-from mastsway.campaign.spec import Campaign
+from mastsway.campaign.report import FLAG_LEGEND, CampaignRow
+from mastsway.campaign.spec import Campaign, Configuration
 from mastsway.campaign.tasks import simulate_sway
+from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import PERSISTENT_FAILURES
+from mastsway.identification.campaign import THESIS_SPACES
+from mastsway.outputs import StagedOutputs, check_output_folder, write_text
+
+FIT_VERSION = 1   #: bump when a fit's result changes for the same inputs: stored fits are redone
 
 FitFunc = Callable[[str, str, str], dict[str, Any]]
 
@@ -43,42 +49,106 @@ FitFunc = Callable[[str, str, str], dict[str, Any]]
 def row_from_json(d: dict) -> CampaignRow:
     return CampaignRow(d["key"], float(d["height"]), float(d["load"]), {k: float(v) for k, v in d["parameters"].items()},
                        {k: (float(v[0]), float(v[1])) for k, v in d.get("intervals", {}).items()},
-                       float(d["criterion"]), float(d.get("rms", float("nan"))))
+                       float(d["criterion"]), float(d.get("rms", float("nan"))),
+                       tuple(d.get("at_bound", ())), tuple(d.get("undetermined", ())))
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+def read_fit(path: Path) -> dict:
+    """A stored fit ``fits/<key>.json``; one line naming the file when it is damaged, cut off or
+    not a fit (its contents are not echoed)."""
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+        row_from_json(d)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError,
+            IndexError) as exc:
+        raise MastswayInputError(f"{path}: not a readable campaign fit ({type(exc).__name__}; damaged or cut "
+                                 f"off? delete it and rerun `mastsway campaign run`)") from None
+    return d
 
 
-def finished_fits(campaign: Campaign, out: Path) -> dict[str, CampaignRow]:
-    """Fits already stored under ``out/fits`` for configurations of the campaign."""
-    keys = {c.key for c in campaign.configurations}
+def _file_digest(path: Path | None) -> str | None:
+    if path is None:
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def fit_fingerprint(campaign: Campaign, conf: Configuration, model_data: dict) -> str:
+    """Hash of everything a configuration's fit depends on: the recording's content, the
+    parameter space (file content, or the model's Table 7.1), the fit settings, the
+    configuration's marker map and release time, the base parameters and the model
+    (every value after the campaign's ``sets``).  A stored fit is reused only while it is
+    unchanged."""
+    space = campaign.fit.space
+    space_file = None if space.lower() in THESIS_SPACES else campaign.folder / space
+    inputs = {"version": FIT_VERSION, "height": conf.height, "load": conf.load,
+              "recording": _file_digest(conf.measurement), "markers": conf.markers,
+              "release_time": conf.release_time, "fit": asdict(campaign.fit),
+              "space": _file_digest(space_file) if space_file is not None and space_file.is_file() else space,
+              "base_parameters": campaign.base_parameters, "model": model_data}
+    return hashlib.sha256(json.dumps(inputs, sort_keys=True, default=str).encode()).hexdigest()[:32]
+
+
+def fingerprints(campaign: Campaign) -> dict[str, str]:
+    """:func:`fit_fingerprint` of every configuration, by key."""
+    from mastsway.model.loader import load_model
+
+    model = load_model(campaign.model, list(campaign.sets))
+    return {c.key: fit_fingerprint(campaign, c, model.data) for c in campaign.configurations}
+
+
+def finished_fits(campaign: Campaign, out: Path, prints: dict[str, str] | None = None,
+                  note: Callable[[str], None] | None = None) -> dict[str, CampaignRow]:
+    """Fits already stored under ``out/fits`` for configurations of the campaign, when their
+    inputs are unchanged (``prints``: :func:`fingerprints`); a stale or damaged fit is
+    left to be fitted again, and ``note`` says why."""
+    prints = fingerprints(campaign) if prints is None else prints
     rows = {}
-    for f in sorted((out / "fits").glob("*.json")):
-        if f.stem in keys:
-            rows[f.stem] = row_from_json(json.loads(f.read_text(encoding="utf-8")))
+    for conf in campaign.configurations:
+        f = out / "fits" / f"{conf.key}.json"
+        if not f.is_file():
+            continue
+        try:
+            d = read_fit(f)
+        except MastswayInputError as exc:
+            if note:
+                note(f"{exc}: fitting {conf.key} again")
+            continue
+        if d.get("fingerprint") != prints[conf.key]:
+            if note:
+                note(f"{conf.key}: its recording, space, fit settings or model changed since {f} was "
+                     f"fitted: fitting it again")
+            continue
+        rows[conf.key] = row_from_json(d)
     return rows
 
 
 def run_campaign(campaign: Campaign, out: str | Path, fit_func: FitFunc, scheduler: str | None = None,
-                 on_row: Callable[[CampaignRow], None] | None = None) -> list[CampaignRow]:
-    """Fit the configurations not yet stored in ``out``; write the table and maps; rows in campaign order.
+                 on_row: Callable[[CampaignRow], None] | None = None,
+                 note: Callable[[str], None] | None = None) -> list[CampaignRow]:
+    """Fit the configurations not yet stored in ``out`` (or whose inputs changed); write the
+    table and maps; rows in campaign order.  ``note`` receives one line per stage (progress
+    of the long ones included).
 
     The map forms are checked against the configurations before any fit runs,
     so a campaign that cannot support its maps fails at once (one line).
     """
     out = Path(out)
-    (out / "fits").mkdir(parents=True, exist_ok=True)
+    check_output_folder(out / "fits", "--out")
     fake = [FittedPoint(c.height, c.load, {}) for c in campaign.configurations]
     for form in campaign.maps.forms:
         check_support(fake, form, campaign.maps.degree)
-    done = finished_fits(campaign, out)
+    write_text(out / "campaign.json", json.dumps({"name": campaign.name, "file": str(campaign.path)}, indent=2)
+               + "\n")
+    prints = fingerprints(campaign)
+    done = finished_fits(campaign, out, prints, note)
     todo = {c.key: (str(campaign.path), c.key, str(out)) for c in campaign.configurations if c.key not in done}
+    say = note or (lambda _: None)
+    say(f"{len(done)} of {len(campaign.configurations)} configurations stored; fitting {len(todo)}"
+        + (f" ({', '.join(todo)})" if todo else ""))
 
     def store(key: str, row: dict) -> None:
-        _write_atomic(out / "fits" / f"{key}.json", json.dumps(row, indent=2) + "\n")
+        row = {**row, "fingerprint": prints[key]}
+        write_text(out / "fits" / f"{key}.json", json.dumps(row, indent=2) + "\n")
         done[key] = row_from_json(row)
         if on_row:
             on_row(done[key])
@@ -87,44 +157,50 @@ def run_campaign(campaign: Campaign, out: str | Path, fit_func: FitFunc, schedul
         runner.run(fit_func, todo, on_result=store)
         rows = [done[c.key] for c in campaign.configurations]
         write_tables(rows, out)
-        write_maps(campaign, rows, out, runner)
+        write_maps(campaign, rows, out, runner, say)
     return rows
 
 
 def write_tables(rows: list[CampaignRow], out: Path) -> None:
-    """``table.csv`` (value, ci_low, ci_high per parameter) and ``table.md`` (value [low, high])."""
+    """``table.csv`` (value, ci_low, ci_high, flag per parameter; flag: "at_bound",
+    "undetermined", both joined by ";", or empty) and ``table.md`` (value [low, high], a value
+    on a bound of the space or undetermined marked as explained under the table)."""
     names = sorted({n for r in rows for n in r.parameters}, key=lambda n: (n[0] != "k", n))
-    with open(out / "table.csv", "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["height_mm", "load_kg", *[f"{n}{s}" for n in names for s in ("", "_ci_low", "_ci_high")],
-                    "J_mm2", "rms_mm"])
+    with StagedOutputs("--out") as staged:
+        with staged.path(out / "table.csv").open("w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["height_mm", "load_kg",
+                        *[f"{n}{s}" for n in names for s in ("", "_ci_low", "_ci_high", "_flag")],
+                        "J_mm2", "rms_mm"])
+            for r in rows:
+                cells = []
+                for n in names:
+                    lo, hi = r.intervals.get(n, ("", ""))
+                    cells += [repr(r.parameters.get(n, "")), lo, hi, ";".join(f.replace(" ", "_") for f in r.flags(n))]
+                w.writerow([r.height, r.load, *cells, r.criterion, r.rms])
+        lines = ["| h [m] | m [kg] | " + " | ".join(names) + " | J [mm²] | RMS [mm] |",
+                 "|" + "---|" * (len(names) + 4)]
         for r in rows:
-            cells = []
-            for n in names:
-                lo, hi = r.intervals.get(n, ("", ""))
-                cells += [repr(r.parameters.get(n, "")), lo, hi]
-            w.writerow([r.height, r.load, *cells, r.criterion, r.rms])
-    lines = ["| h [m] | m [kg] | " + " | ".join(names) + " | J [mm²] | RMS [mm] |",
-             "|" + "---|" * (len(names) + 4)]
-    for r in rows:
-        cells = [f"{r.parameters[n]:.3g}" + (f" [{r.intervals[n][0]:.3g}, {r.intervals[n][1]:.3g}]"
-                                             if n in r.intervals else "") for n in names]
-        lines.append(f"| {r.height / 1000:g} | {r.load:g} | " + " | ".join(cells)
-                     + f" | {r.criterion:.4g} | {r.rms:.3g} |")
-    _write_atomic(out / "table.md", "\n".join(lines) + "\n")
+            cells = [f"{r.parameters[n]:.3g}{r.mark(n)}" + (f" [{r.intervals[n][0]:.3g}, {r.intervals[n][1]:.3g}]"
+                                                            if n in r.intervals else "") for n in names]
+            lines.append(f"| {r.height / 1000:g} | {r.load:g} | " + " | ".join(cells)
+                         + f" | {r.criterion:.4g} | {r.rms:.3g} |")
+        if any(r.at_bound or r.undetermined for r in rows):
+            lines += ["", FLAG_LEGEND + "."]
+        staged.text(out / "table.md", "\n".join(lines) + "\n")
 
 
 def points_of(rows: list[CampaignRow]) -> list[FittedPoint]:
     return [FittedPoint(r.height, r.load, r.parameters, r.intervals) for r in rows]
 
 
-def measured_traces(out: Path) -> dict[str, dict[str, np.ndarray]]:
-    """``{key: {"time": s, marker: mm}}``: the measured sway stored with each fit (if any)."""
+def measured_traces(out: Path, keys) -> dict[str, dict[str, np.ndarray]]:
+    """``{key: {"time": s, marker: mm}}``: the measured sway stored with each fit of ``keys`` (if any)."""
     traces = {}
-    for f in sorted((out / "fits").glob("*.json")):
-        tr = json.loads(f.read_text(encoding="utf-8")).get("traces", {}).get("measured")
+    for key in keys:
+        tr = read_fit(out / "fits" / f"{key}.json").get("traces", {}).get("measured")
         if tr:
-            traces[f.stem] = {k: np.asarray(v, float) for k, v in tr.items()}
+            traces[key] = {k: np.asarray(v, float) for k, v in tr.items()}
     return traces
 
 
@@ -169,7 +245,8 @@ def sway_entry(error: float | str | None) -> dict:
 
 
 def form_map(campaign: Campaign, rows: list[CampaignRow], out: Path, form: str,
-             runner: TaskRunner) -> tuple[ParameterMap, LooSummary, dict | None]:
+             runner: TaskRunner, note: Callable[[str], None] | None = None
+             ) -> tuple[ParameterMap, LooSummary, dict | None]:
     """The map of one form over all fitted configurations, its leave-one-out summary and, for the
     joint map, what its fit achieved (J summed over the configurations, mm^2)."""
     pts, names, degree = points_of(rows), campaign.maps.parameters, campaign.maps.degree
@@ -178,7 +255,7 @@ def form_map(campaign: Campaign, rows: list[CampaignRow], out: Path, form: str,
         return pmap, leave_one_out(pts, lambda r: build_map(r, form, names, degree), form), None
     from mastsway.campaign.joint import fit_joint_maps
 
-    full, without = fit_joint_maps(campaign, pts, out, runner)
+    full, without = fit_joint_maps(campaign, pts, out, runner, note)
     loo = loo_summary(pts, [w if isinstance(w, str) else w.map for w in without], form)
     summary = {"criterion_mm2": full.criterion, "start_criterion_mm2": full.start_criterion,
                "point_fits_criterion_mm2": float(sum(r.criterion for r in rows)),
@@ -189,23 +266,29 @@ def form_map(campaign: Campaign, rows: list[CampaignRow], out: Path, form: str,
 
 
 def write_maps(campaign: Campaign, rows: list[CampaignRow], out: Path,
-               runner: TaskRunner | None = None) -> dict[str, Path]:
+               runner: TaskRunner | None = None, note: Callable[[str], None] | None = None) -> dict[str, Path]:
     """One map file per form of the campaign, with its leave-one-out errors alongside (``*.loo.json``):
     log10 parameter errors and, where the fits stored their measured sway, the RMS sway error (mm).
     The joint map's fit is summarised in ``joint.fit.json``; its fits run on ``runner`` (default:
     in this process)."""
     (out / "maps").mkdir(exist_ok=True)
     keys = {(r.height, r.load): r.key for r in rows}
-    measured = measured_traces(out)
+    measured = measured_traces(out, [r.key for r in rows])
     paths = {}
     with TaskRunner("serial") if runner is None else nullcontext(runner) as runner:
         for form in campaign.maps.forms:
-            pmap, loo, summary = form_map(campaign, rows, out, form, runner)
+            if note:
+                note(f"{form} map: fitting" + (f" (the map and {len(rows)} leave-one-out maps, each a joint fit "
+                                               f"over the recordings; this is the long stage)"
+                                               if form == "joint" else ""))
+            pmap, loo, summary = form_map(campaign, rows, out, form, runner, note)
             pmap.save(out / "maps" / f"{form}.json")
             if summary is not None:
-                _write_atomic(out / "maps" / f"{form}.fit.json", json.dumps(summary, indent=2) + "\n")
+                write_text(out / "maps" / f"{form}.fit.json", json.dumps(summary, indent=2) + "\n")
+            if note:
+                note(f"{form} map: simulating the {len(loo.predictions)} leave-one-out predictions")
             sway = loo_sway_errors(campaign, loo, rows, measured)
-            _write_atomic(out / "maps" / f"{form}.loo.json", json.dumps(
+            write_text(out / "maps" / f"{form}.loo.json", json.dumps(
                 {"rms_log10_error": loo.rms_log_error(), "skipped": list(loo.skipped),
                  "sway_window_s": campaign.fit.window, "sway_markers": list(campaign.fit.markers),
                  "predictions": [{"height": p.height, "load": p.load, "predicted": p.predicted, "actual": p.actual,

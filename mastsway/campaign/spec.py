@@ -57,8 +57,14 @@ class Configuration:
 
     @property
     def key(self) -> str:
-        """Stable identifier, e.g. ``h11000_m1000`` (used for folders and task ids)."""
-        return f"h{self.height:g}_m{self.load:g}"
+        """Stable identifier, e.g. ``h11000_m1000`` (used for folders and task ids); unique in a
+        campaign, since :func:`load_campaign` refuses two configurations with the same key."""
+        return configuration_key(self.height, self.load)
+
+
+def configuration_key(height: float, load: float) -> str:
+    """``h<height mm>_m<load kg>`` with 6 significant digits (``h7000_m500``)."""
+    return f"h{height:g}_m{load:g}"
 
 
 @dataclass(frozen=True)
@@ -123,7 +129,9 @@ def parse_campaign(data: dict, path: Path) -> Campaign:
     head = _table(data, "campaign", path)
     _known_keys(head, {"name", "model", "sets", "base_parameters"}, f"{path.name}: [campaign]")
     model = head.get("model")
-    model_path = _existing(path.parent / model, path, "campaign.model") if model else None
+    if model is not None and not isinstance(model, str):
+        raise MastswayInputError(f"{path.name}: campaign.model = {model!r}: must be a file name")
+    model_path = _existing(model, path, "campaign.model") if model else None
     configs = _configurations(data.get("configuration"), path)
     return Campaign(path=path.resolve(), name=str(head.get("name", path.stem)), configurations=configs,
                     fit=_fit(_table(data, "fit", path), path), maps=_maps(_table(data, "maps", path), path),
@@ -144,10 +152,11 @@ def _known_keys(table: dict, known: set[str], where: str) -> None:
         raise MastswayInputError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(sorted(known))})")
 
 
-def _existing(target: Path, path: Path, field_name: str) -> Path:
+def _existing(value: str, path: Path, field_name: str) -> Path:
+    """The file ``value`` names (relative to the campaign file's folder, or absolute)."""
+    target = path.parent / value
     if not target.is_file():
-        raise MastswayInputError(f"{path.name}: {field_name} = {str(target.relative_to(path.parent))!r}: "
-                                 f"file {target} does not exist")
+        raise MastswayInputError(f"{path.name}: {field_name} = {value!r}: file {target} does not exist")
     return target.resolve()
 
 
@@ -171,20 +180,25 @@ def _number(entry: dict, name: str, where: str, minimum: float) -> float:
 def _configurations(entries, path: Path) -> tuple[Configuration, ...]:
     if not isinstance(entries, list) or not entries:
         raise MastswayInputError(f"{path.name}: no [[configuration]] entries (need height, load, measurement)")
-    seen: dict[tuple[float, float], int] = {}
+    seen: dict[str, int] = {}
     configs = []
     for i, entry in enumerate(entries):
         where = f"{path.name}: configuration[{i}]"
+        if not isinstance(entry, dict):
+            raise MastswayInputError(f"{where}: must be a table (height, load, measurement)")
         _known_keys(entry, {"height", "load", "measurement", "markers", "release_time"}, where)
         height, load = _number(entry, "height", where, 1.0), _number(entry, "load", where, 0.0)
-        if (height, load) in seen:
-            raise MastswayInputError(f"{where}: height = {height:g} mm, load = {load:g} kg duplicates "
-                                     f"configuration[{seen[height, load]}]")
-        seen[height, load] = i
+        key = configuration_key(height, load)
+        if key in seen:   # equal to 6 digits: the same configuration (and the same key)
+            first = entries[seen[key]]
+            raise MastswayInputError(f"{where}: height = {entry['height']!r} mm, load = {entry['load']!r} kg duplicates "
+                                     f"configuration[{seen[key]}] (height = {first['height']!r} mm, "
+                                     f"load = {first['load']!r} kg; key {key})")
+        seen[key] = i
         if not isinstance(entry.get("measurement"), str):
             raise MastswayInputError(f"{where}.measurement: missing (path of the recording, relative to "
                                      f"{path.name})")
-        measurement = _existing(path.parent / entry["measurement"], path, f"configuration[{i}].measurement")
+        measurement = _existing(entry["measurement"], path, f"configuration[{i}].measurement")
         markers = entry.get("markers", {})
         if not isinstance(markers, dict) or not all(isinstance(v, str) for v in markers.values()):
             raise MastswayInputError(f"{where}.markers = {markers!r}: must map model marker -> recording marker")
@@ -192,6 +206,10 @@ def _configurations(entries, path: Path) -> tuple[Configuration, ...]:
         if bad:
             raise MastswayInputError(f"{where}.markers: unknown model marker {bad[0]!r} "
                                      f"(known: {', '.join(MODEL_MARKERS)})")
+        twice = sorted({v for v in markers.values() if list(markers.values()).count(v) > 1})
+        if twice:
+            raise MastswayInputError(f"{where}.markers: recorded marker {twice[0]!r} is given for "
+                                     f"{' and '.join(k for k, v in markers.items() if v == twice[0])}")
         release = _number(entry, "release_time", where, 0.0) if "release_time" in entry else None
         configs.append(Configuration(height, load, measurement, dict(markers), release))
     return tuple(configs)

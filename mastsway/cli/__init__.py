@@ -21,6 +21,10 @@ class _Group(click.Group):
         except MastswayInputError as exc:
             click.echo(f"mastsway: error: {exc}", err=True)
             ctx.exit(2)
+        except OSError as exc:   # a file that vanished, a full disk: the file and the reason, one line
+            where = f"{exc.filename}: " if exc.filename else ""
+            click.echo(f"mastsway: error: {where}{exc.strerror or type(exc).__name__}", err=True)
+            ctx.exit(2)
 
 
 @click.group(cls=_Group)

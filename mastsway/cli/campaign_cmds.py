@@ -36,9 +36,15 @@ def run(file, out, scheduler):
 
     spec = load_campaign(file)
     out = Path(out) if out else spec.folder / f"{Path(file).stem}-results"
-    rows = run_campaign(spec, out, _fit_function(), scheduler,
-                        on_row=lambda r: click.echo(f"fitted {r.key}: J = {r.criterion:.4g} mm^2"))
+    rows = run_campaign(spec, out, _fit_function(), scheduler, on_row=_print_row,
+                        note=lambda line: click.echo(f"campaign: {line}", err=True))
     click.echo(f"{len(rows)} configurations -> {out / 'table.md'}, {out / 'table.csv'}, {out / 'maps'}")
+
+
+def _print_row(row) -> None:
+    """One finished fit: J, and the parameters that are not estimates (on a bound, undetermined)."""
+    flagged = [f"{n} {' and '.join(row.flags(n))}" for n in row.parameters if row.flags(n)]
+    click.echo(f"fitted {row.key}: J = {row.criterion:.4g} mm^2" + (f"; {', '.join(flagged)}" if flagged else ""))
 
 
 @click.command()
@@ -53,7 +59,9 @@ def run(file, out, scheduler):
 def predict(height, load, map_file, model_file, sets, out, plot, as_json):
     """Simulate an unmeasured configuration with parameters from a map (outputs as `simulate`)."""
     from mastsway.campaign.maps import load_map
-    from mastsway.cli.sim_cmds import characteristics_summary, check_writable
+    from mastsway.cli.options import check_model
+    from mastsway.cli.sim_cmds import characteristics_summary, check_writable, print_characteristics
+    from mastsway.outputs import StagedOutputs
     from mastsway.model.loader import load_model
     from mastsway.model.parameters import Parameters, resolve_parameters
     from mastsway.model.system import build_system
@@ -64,25 +72,30 @@ def predict(height, load, map_file, model_file, sets, out, plot, as_json):
     pmap = load_map(map_file)
     warning = pmap.outside(height, load)
     model = load_model(model_file, list(sets))
+    check_model(model)
     parameters = Parameters.from_dict(pmap.predict(height, load), resolve_parameters(model, None, height, load))
     result = Simulation(build_system(model, height, load), parameters).run()
     trace = result.sway()
-    trace.to_csv(out)
-    if plot:
-        from mastsway.plotting import plot_sway
+    with StagedOutputs() as staged:
+        trace.to_csv(staged.path(out, "--out"))
+        if plot:
+            from mastsway.plotting import plot_sway
 
-        plot_sway(trace, plot, f"Predicted sway, h = {height / 1000:g} m, load = {load:g} kg ({pmap.label} map)")
+            plot_sway(trace, staged.path(plot, "--plot"),
+                      f"Predicted sway, h = {height / 1000:g} m, load = {load:g} kg ({pmap.label} map)")
+    window = model.data["criterion"]["window_s"]
     summary = {"height": height, "load": load, "map": map_file, "form": pmap.label, "extrapolated": warning,
-               "parameters": parameters.as_dict(), "out": out, "plot": plot,
-               "markers": characteristics_summary(trace, result.full_pull_deflection())}
+               "parameters": parameters.as_dict(), "out": out, "plot": plot, "window_s": window,
+               "markers": characteristics_summary(trace.window(window), result.full_pull_deflection())}
     if warning:
         click.echo(f"mastsway: warning: extrapolating: {warning}", err=True)
     if as_json:
         click.echo(json.dumps(summary, indent=2))
         return
-    click.echo(f"predicted h = {height:g} mm, load = {load:g} kg with the {pmap.label} map -> {out}")
-    for name, value in parameters.as_dict().items():
-        click.echo(f"  {name:<8}{value:.4g}")
+    click.echo(f"predicted h = {height:g} mm, load = {load:g} kg with the {pmap.label} map -> {out}"
+               + (f", {plot}" if plot else "") + f"  (f, zeta over the first {window:g} s after release)")
+    click.echo("parameters: " + ", ".join(f"{name} = {value:.4g}" for name, value in parameters.as_dict().items()))
+    print_characteristics(summary["markers"])
 
 
 @click.command()

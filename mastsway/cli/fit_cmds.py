@@ -14,9 +14,10 @@ from pathlib import Path
 
 import click
 
-from mastsway.cli.options import with_mast_options
-from mastsway.jsonsafe import json_safe
+from mastsway.cli.options import check_model, with_mast_options
 from mastsway.errors import MastswayInputError
+from mastsway.jsonsafe import json_safe
+from mastsway.outputs import StagedOutputs
 
 _common = [
     click.option("--workers", type=int, default=2, show_default=True,
@@ -39,12 +40,10 @@ def common_options(func):
 
 
 def _out_dir(out: str) -> Path:
-    path = Path(out)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise MastswayInputError(f"--out {out}: cannot create the folder ({exc.strerror or exc})") from None
-    return path
+    """The output folder, created, after checking that it can be written (one line if not)."""
+    from mastsway.outputs import check_output_folder
+
+    return check_output_folder(out, "--out")
 
 
 def _setup(model_file, sets, height, load, params, duration):
@@ -58,6 +57,7 @@ def _setup(model_file, sets, height, load, params, duration):
     config = SimConfig(float(height), float(load), float(duration),
                        None if model_file is None else str(model_file), tuple(sets))
     model = config.model()
+    check_model(model)
     build_system(model, height, load)  # checks height and load
     return config, model, resolve_parameters(model, params, height, load)
 
@@ -75,8 +75,8 @@ def _sway_duration(model) -> float:
     return float(steps[-1].duration)
 
 
-def _write_json(path: Path, data: dict) -> None:
-    path.write_text(json.dumps(json_safe(data), indent=2) + "\n")
+def _json_text(data: dict) -> str:
+    return json.dumps(json_safe(data), indent=2) + "\n"
 
 
 
@@ -189,6 +189,10 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
         raise MastswayInputError(f"--ci-factor {ci_factor:g}: must be > 1")
     if not 0 < jac_step < 1:
         raise MastswayInputError(f"--jac-step {jac_step:g}: must be between 0 and 1")
+    if method == "global" and max_evals < 1:
+        raise MastswayInputError(f"--max-evals {max_evals}: the global search needs at least 1 simulation")
+    if not math.isfinite(max_shift):
+        raise MastswayInputError(f"--max-shift {max_shift:g}: must be a number of seconds")
     outdir = _out_dir(out)
     from mastsway.model.loader import load_model
 
@@ -226,20 +230,21 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
                  "fit_offset": criterion.fit_offset,
                  "stored_before": before, "config": config.describe(),
                  "total_wall_time_s": time.perf_counter() - start})
-    _write_json(outdir / "result.json", data)
-    _fit_plots(result, meas, criterion, outdir, height, load)
+    with StagedOutputs("--out") as staged:   # result.json and the plots appear together
+        staged.text(outdir / "result.json", _json_text(data))
+        _fit_plots(result, meas, criterion, staged, outdir, height, load)
     _print_fit(result, outdir)
 
 
-def _fit_plots(result, meas, criterion, outdir: Path, height, load) -> None:
+def _fit_plots(result, meas, criterion, staged, outdir: Path, height, load) -> None:
     from mastsway.identification.plots import plot_fit, plot_grid
 
     title = (f"Fit, h = {height / 1000:g} m, load = {load:g} kg: J = {result.criterion:.4g} mm², "
              f"RMS {result.rms:.3g} mm ({result.method})")
-    plot_fit(meas, result.trace, outdir / "fit.png", dict(criterion.weights), criterion.window,
+    plot_fit(meas, result.trace, staged.path(outdir / "fit.png"), dict(criterion.weights), criterion.window,
              result.shift, title, result.offsets)
     if result.grid is not None:
-        plot_grid(result.grid, outdir / "grid.png", result.parameters, result.criterion)
+        plot_grid(result.grid, staged.path(outdir / "grid.png"), result.parameters, result.criterion)
 
 
 def _print_fit(result, outdir: Path) -> None:
@@ -298,17 +303,18 @@ def sweep(height, load, model_file, sets, params, parameters, values, duration, 
     with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress, scheduler=scheduler) as ev:
         analysis = one_at_a_time(ev, base.as_dict(), chosen)
         counts = (ev.evaluations, ev.computed, ev.cached, ev.failed)
-    for s in analysis.sweeps:
-        plot_sweep(s, analysis.base_evaluation.trace, outdir / f"sweep_{s.parameter}.png",
-                   analysis.markers,
-                   f"{s.parameter} at h = {height / 1000:g} m, load = {load:g} kg")
     rows = analysis.rows()
-    _write_csv(outdir / "sweep.csv", rows)
-    _write_json(outdir / "sweep.json", {
-        "height": height, "load": load, "base": analysis.base, "values": chosen,
-        "base_characteristics": analysis.base_characteristics, "rows": rows,
-        "summary": analysis.summary(),
-        "evaluations": counts[0], "computed": counts[1], "cached": counts[2], "failed": counts[3]})
+    with StagedOutputs("--out") as staged:
+        for s in analysis.sweeps:
+            plot_sweep(s, analysis.base_evaluation.trace, staged.path(outdir / f"sweep_{s.parameter}.png"),
+                       analysis.markers,
+                       f"{s.parameter} at h = {height / 1000:g} m, load = {load:g} kg")
+        _write_csv(staged.path(outdir / "sweep.csv"), rows)
+        staged.text(outdir / "sweep.json", _json_text({
+            "height": height, "load": load, "base": analysis.base, "values": chosen,
+            "base_characteristics": analysis.base_characteristics, "rows": rows,
+            "summary": analysis.summary(),
+            "evaluations": counts[0], "computed": counts[1], "cached": counts[2], "failed": counts[3]}))
     _print_sweep(analysis, counts, outdir)
 
 
@@ -321,19 +327,39 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
+def format_range(low: float, high: float, fmt: str) -> str:
+    """``"low .. high"`` in ``fmt`` (``"-419.31 .. 170.36"``, never ``-419.31-170.36``); one
+    number when both are equal, ``-`` when nothing is known."""
+    if not (math.isfinite(low) and math.isfinite(high)):
+        return "-"
+    return format(low, fmt) if format(low, fmt) == format(high, fmt) else f"{low:{fmt}} .. {high:{fmt}}"
+
+
+def _pct(x: float) -> str:
+    return f"{x:.3g} %" if math.isfinite(x) else "-"
+
+
 def _print_sweep(analysis, counts, outdir: Path) -> None:
     click.echo(f"{counts[0]} simulations ({counts[1]} computed, {counts[2]} from the store, "
                f"{counts[3]} failed)")
-    click.echo(f"{'parameter':<9} {'marker':<13}{'f [Hz]':>17}{'zeta':>17}{'A [mm]':>19}"
+    click.echo(f"{'parameter':<9} {'marker':<13}{'f [Hz]':>18}{'zeta':>20}{'A [mm]':>22}"
                f"   largest change f / zeta / A")
+    notes = []
     for r in analysis.summary():
         click.echo(f"{r['parameter']:<9} {r['marker']:<13}"
-                   f"{r['frequency_min']:>8.3f}-{r['frequency_max']:<8.3f}"
-                   f"{r['damping_ratio_min']:>8.4f}-{r['damping_ratio_max']:<8.4f}"
-                   f"{r['deflection_min']:>9.2f}-{r['deflection_max']:<9.2f}"
-                   f"   {r['frequency_max_change_pct']:.3g} % / {r['damping_ratio_max_change_pct']:.3g} %"
-                   f" / {r['deflection_max_change_pct']:.3g} %"
+                   f"{format_range(r['frequency_min'], r['frequency_max'], '.3f'):>18}"
+                   f"{format_range(r['damping_ratio_min'], r['damping_ratio_max'], '.4f'):>20}"
+                   f"{format_range(r['deflection_min'], r['deflection_max'], '.2f'):>22}"
+                   f"   {_pct(r['frequency_max_change_pct'])} / {_pct(r['damping_ratio_max_change_pct'])}"
+                   f" / {_pct(r['deflection_max_change_pct'])}"
                    + (f"  ({r['failed']} failed)" if r["failed"] else ""))
+        if r["no_oscillation"]:
+            notes.append(f"{r['parameter']} ({r['marker']}): overdamped / no oscillation at "
+                         + ", ".join(f"{v:.3g}" for v in r["no_oscillation"]) + " (f and zeta left out)")
+        if r["marker"] == analysis.markers[0]:
+            notes += [f"{r['parameter']} = {v:.3g} failed: {reason}" for v, reason in r["failures"]]
+    for note in notes:
+        click.echo(note)
     click.echo(f"-> {outdir / 'sweep.csv'}, {outdir / 'sweep.json'}, {outdir}/sweep_*.png")
 
 
@@ -407,18 +433,18 @@ def sensitivity(height, load, model_file, sets, params, parameters, ranges, outp
     data.update({"height": height, "load": load, "base": base.as_dict(),
                  "fit_offset": None if objective is None else objective.criterion.fit_offset,
                  "simulations": counts[0], "computed": counts[1], "cached": counts[2]})
-    _write_json(outdir / "sensitivity.json", data)
-    plot_sensitivity(result, outdir / "sensitivity.png")
-    if result.failed:
-        click.echo(f"{result.failed} samples failed (first: {result.failures[0][1]}); "
-                   f"{result.dropped} {'trajectories' if method == 'morris' else 'sample blocks'} "
-                   f"left out of the analysis", err=True)
+    with StagedOutputs("--out") as staged:
+        staged.text(outdir / "sensitivity.json", _json_text(data))
+        plot_sensitivity(result, staged.path(outdir / "sensitivity.png"))
     key = "relative" if method == "morris" else "ST"
     click.echo(f"{'parameter':<10}{'index':>12}  ({'mu*/max mu*' if method == 'morris' else 'ST'})")
     for name in result.names:
         flag = "  no effect" if name in result.no_effect else ""
         click.echo(f"{name:<10}{result.indices[name][key]:>12.4g}{flag}")
-    click.echo(f"no effect on {output}: {', '.join(result.no_effect) or 'none'} -> "
+    if result.note:
+        click.echo(result.note)
+    verdict = (", ".join(result.no_effect) or "none") if result.conclusive else "no conclusion"
+    click.echo(f"no effect on {output}: {verdict} -> "
                f"{outdir / 'sensitivity.json'}, {outdir / 'sensitivity.png'}")
 
 

@@ -103,8 +103,10 @@ def characterize(file: str, marker_map: str | None, axis: str, release_time: flo
     from mastsway.measurements.preprocess import (extract_sway, is_sway_trace,
                                                   parse_marker_map, trace_from_recording)
 
-    if window < 0:
-        raise MastswayInputError(f"--window {window:g}: must be >= 0 s")
+    if not 0 <= window < float("inf"):
+        raise MastswayInputError(f"--window {window:g}: must be a number of seconds >= 0 (0: all)")
+    if not 0 <= max_gap < float("inf"):
+        raise MastswayInputError(f"--max-gap {max_gap:g}: must be a number of seconds >= 0")
     rec = read_recording(file)
     extraction = None
     if is_sway_trace(rec):
@@ -139,6 +141,9 @@ def characterize(file: str, marker_map: str | None, axis: str, release_time: flo
     click.echo(f"{'marker':<14}{'f [Hz]':>12}{'':9}{'zeta (fit)':>12}{'':9}"
                f"{'zeta (log dec)':>12}{'':9}{'deflection':>12}{'settling':>10}")
     for m, r in results.items():
+        if not r.oscillates:
+            click.echo(f"{m:<14}{'overdamped / no oscillation':^63}{r.deflection:>9.2f} mm")
+            continue
         click.echo(f"{m:<14}{_pm(r.frequency, r.frequency_std)}"
                    f"{_pm(r.damping_ratio, r.damping_ratio_std)}"
                    f"{_pm(r.damping_ratio_logdec, r.damping_ratio_logdec_std)}"
@@ -168,21 +173,43 @@ def synth(height: float, load: float, model_file: str | None, sets: tuple[str, .
     Three markers in a capture frame with an offset and a small rotation, noise,
     idle time before the pull, the pull, the release and a few gaps.
     """
+    import math
+
+    from mastsway.budget import check_memory
+    from mastsway.cli.options import check_model
+    from mastsway.cli.sim_cmds import check_writable
     from mastsway.errors import MastswayInputError
     from mastsway.measurements.synth import write_synthetic_recording
+    from mastsway.model.loader import load_model
+    from mastsway.outputs import StagedOutputs
     from mastsway.simulation import run_sway_test
+    from mastsway.simulation.script import parse_script
 
-    if noise < 0 or idle < 1.5 or n_gaps < 0:
-        raise MastswayInputError("--noise must be >= 0, --idle >= 1.5 s, --gaps >= 0")
+    if not 0 <= noise < math.inf:
+        raise MastswayInputError(f"--noise {noise:g}: must be a number of mm >= 0")
+    if not 1.5 <= idle < math.inf:
+        raise MastswayInputError(f"--idle {idle:g}: must be a number of seconds >= 1.5")
+    if n_gaps < 0:
+        raise MastswayInputError(f"--gaps {n_gaps}: must be >= 0")
+    for path, opt in ((out, "--out"), (truth, "--truth")):
+        check_writable(path, opt)
+    model = load_model(model_file, sets)
+    check_model(model)
+    dynamic = [s for s in parse_script(model.data["script"]["steps"], model.source, model) if s.kind == "dynamic"]
+    if dynamic:   # frames of idle time at the finest output rate; per frame 3 markers x 3 coordinates,
+        #           as float arrays while built and ~10 characters of text each
+        frames = idle / min(s.dtout for s in dynamic) + sum(s.duration / s.dtout for s in dynamic)
+        check_memory(frames * 9 * 100, f"--idle {idle:g} s")
     result = run_sway_test(height, load, model_file=model_file, overrides=sets, params=params)
     if result.release_time is None or result.pre_pull_time is None:
         raise MastswayInputError("the simulation has no pull and release to record")
-    info = write_synthetic_recording(result, out, idle=idle, noise=noise, n_gaps=n_gaps,
-                                     seed=seed,
-                                     description=f"mastsway synthetic sway test H={height:g} mm "
-                                                 f"M={load:g} kg")
-    if truth:
-        info.truth.to_csv(truth)
+    with StagedOutputs() as staged:
+        info = write_synthetic_recording(result, staged.path(out, "--out"), idle=idle, noise=noise,
+                                         n_gaps=n_gaps, seed=seed,
+                                         description=f"mastsway synthetic sway test H={height:g} mm "
+                                                     f"M={load:g} kg")
+        if truth:
+            info.truth.to_csv(staged.path(truth, "--truth"))
     click.echo(f"{out}: {info.n_frames} frames at {info.rate:g} Hz, pull at "
                f"{info.pull_time:.3f} s, release at {info.release_time:.3f} s "
                f"(frame {info.release_frame}), noise {noise:g} mm, {len(info.gaps)} gaps")

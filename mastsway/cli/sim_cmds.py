@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from mastsway.cli.options import with_mast_options
+from mastsway.cli.options import check_model, check_script, with_mast_options
 
 
 def _setup(height, load, model_file, sets, params):
@@ -16,15 +16,24 @@ def _setup(height, load, model_file, sets, params):
     from mastsway.model.system import build_system
 
     model = load_model(model_file, sets)
+    check_model(model)
     system = build_system(model, height, load)
     return system, resolve_parameters(model, params, height, load)
 
 
-def check_writable(path: str | None, option: str) -> None:
-    if path and not Path(path).resolve().parent.is_dir():
-        from mastsway.errors import MastswayInputError
+PLOT_FORMATS = (".png", ".svg", ".pdf")
 
-        raise MastswayInputError(f"{option} {path}: folder {Path(path).parent} does not exist")
+
+def check_writable(path: str | None, option: str) -> None:
+    """Refuse up front an output that cannot be written (missing or read-only folder) and a
+    plot whose suffix names no image format."""
+    from mastsway.errors import MastswayInputError
+    from mastsway.outputs import check_output_file
+
+    check_output_file(path, option)
+    if path and option == "--plot" and Path(path).suffix.lower() not in PLOT_FORMATS:
+        raise MastswayInputError(f"--plot {path}: unknown image format {Path(path).suffix or '(none)'!r} "
+                                 f"(use {', '.join(PLOT_FORMATS)})")
 
 
 @click.command()
@@ -43,6 +52,7 @@ def simulate(height, load, model_file, sets, params, out, plot, full, scenario, 
     The printed frequency and damping ratio describe the fit window
     ([criterion].window_s, 6 s after release), as `mastsway characterize` does.
     """
+    from mastsway.outputs import StagedOutputs
     from mastsway.simulation.script import load_scenario
     from mastsway.simulation.simulate import Simulation
 
@@ -51,15 +61,19 @@ def simulate(height, load, model_file, sets, params, out, plot, full, scenario, 
     start = time.perf_counter()
     system, parameters = _setup(height, load, model_file, sets, params)
     steps = load_scenario(scenario, system.model) if scenario else None
+    if steps is not None:
+        check_script(system.model, steps)
     result = Simulation(system, parameters, steps).run()
     trace = result.sway()
-    trace.to_csv(out)
-    if full:
-        result.to_csv(full)
-    if plot:
-        from mastsway.plotting import plot_sway
+    with StagedOutputs() as staged:   # all outputs appear together, only once all succeeded
+        trace.to_csv(staged.path(out, "--out"))
+        if full:
+            result.to_csv(staged.path(full, "--full"))
+        if plot:
+            from mastsway.plotting import plot_sway
 
-        plot_sway(trace, plot, f"Sway after release, h = {height / 1000:g} m, load = {load:g} kg")
+            plot_sway(trace, staged.path(plot, "--plot"),
+                      f"Sway after release, h = {height / 1000:g} m, load = {load:g} kg")
     summary = {"height": height, "load": load, "parameters": parameters.as_dict(),
                "out": out, "plot": plot, "wall_time_s": round(time.perf_counter() - start, 3),
                "window_s": system.model.data["criterion"]["window_s"],
@@ -70,8 +84,16 @@ def simulate(height, load, model_file, sets, params, out, plot, full, scenario, 
         return
     click.echo(f"sway test h = {height:g} mm, load = {load:g} kg -> {out}" + (f", {plot}" if plot else "")
                + f"  (f, zeta over the first {summary['window_s']:g} s after release)")
+    print_characteristics(summary["markers"])
+
+
+def print_characteristics(markers: dict) -> None:
+    """The table of :func:`characteristics_summary`: f (Hz), zeta (-), deflection (mm) per marker."""
     click.echo(f"{'marker':<14}{'frequency [Hz]':>16}{'damping ratio':>15}{'deflection [mm]':>17}")
-    for m, c in summary["markers"].items():
+    for m, c in markers.items():
+        if c.get("oscillates") is False:
+            click.echo(f"{m:<14}{'overdamped / no oscillation':>31}{c['deflection']:>17.2f}")
+            continue
         click.echo(f"{m:<14}{_fmt(c['frequency']):>16}{_fmt(c['damping_ratio']):>15}{c['deflection']:>17.2f}")
 
 
@@ -86,8 +108,9 @@ def characteristics_summary(trace, deflection: dict) -> dict:
     out = {}
     for m in trace.markers:
         c = characterize_marker(trace.time, trace.deflection[m], deflection.get(m), m)
-        out[m] = {"frequency": c.frequency, "damping_ratio": c.damping_ratio, "deflection": c.deflection,
-                  "settling_time": c.settling_time}
+        out[m] = {"frequency": c.frequency if c.oscillates else None,
+                  "damping_ratio": c.damping_ratio if c.oscillates else None,
+                  "deflection": c.deflection, "settling_time": c.settling_time, "oscillates": c.oscillates}
     return out
 
 

@@ -23,6 +23,10 @@ from mastsway.model.loader import PARAMETER_NAMES, MastModel
 from mastsway.trace import MODEL_MARKERS, SwayTrace
 
 CHARACTERISTICS = ("frequency", "damping_ratio", "deflection")
+#: a sensitivity analysis that had to leave out more than this fraction of its Morris
+#: trajectories / Saltelli blocks draws no conclusion: the failed simulations sit in a
+#: part of the space (often where the mast tips over) the survivors no longer sample
+MAX_DROPPED_FRACTION = 0.25
 OUTPUT_KINDS = ("rms", "deflection", "frequency", "damping", "criterion")
 
 
@@ -43,7 +47,7 @@ def characteristics(trace: SwayTrace, marker: str) -> dict[str, float]:
     x = trace.deflection[marker]
     c = characterize_marker(trace.time, x, float(x[0]), marker)
     return {"frequency": float(c.frequency), "damping_ratio": float(c.damping_ratio),
-            "deflection": float(x[0])}
+            "deflection": float(x[0]), "oscillates": bool(c.oscillates)}
 
 
 # -------------------------------------------------------------- OAT sweep --
@@ -77,7 +81,8 @@ class SweepAnalysis:
             for v, ev, ch in zip(s.values, s.evaluations, s.characteristics):
                 for m in self.markers:
                     row = {"parameter": s.parameter, "value": v, "marker": m,
-                           "ok": ev.ok, "message": ev.message}
+                           "ok": ev.ok, "message": ev.message,
+                           "oscillates": ch[m]["oscillates"] if ch else None}
                     for key in CHARACTERISTICS:
                         val = ch[m][key] if ch else math.nan
                         ref = self.base_characteristics[m][key]
@@ -88,19 +93,27 @@ class SweepAnalysis:
 
     def summary(self) -> list[dict]:
         """Per (parameter, marker): the range of each characteristic over the sweep
-        and the largest relative change (%) from the base run."""
+        and the largest relative change (%) from the base run (f and zeta over the
+        traces that oscillate); ``failed``: simulations that failed, with
+        ``failures`` [(value, reason)]; ``no_oscillation``: values whose trace does not
+        oscillate (overdamped), whose f and zeta are left out."""
         out = []
         for s in self.sweeps:
             for m in self.markers:
                 row = {"parameter": s.parameter, "marker": m,
-                       "failed": sum(not e.ok for e in s.evaluations)}
+                       "failed": sum(not e.ok for e in s.evaluations),
+                       "failures": [(v, e.message) for v, e in zip(s.values, s.evaluations) if not e.ok],
+                       "no_oscillation": [v for v, c in zip(s.values, s.characteristics)
+                                          if c and not c[m]["oscillates"]]}
                 for key in CHARACTERISTICS:
                     vals = np.array([c[m][key] for c in s.characteristics if c], float)
+                    vals = vals[np.isfinite(vals)]
                     ref = self.base_characteristics[m][key]
-                    row[f"{key}_min"] = float(np.nanmin(vals)) if vals.size else math.nan
-                    row[f"{key}_max"] = float(np.nanmax(vals)) if vals.size else math.nan
-                    row[f"{key}_max_change_pct"] = (float(np.nanmax(np.abs(vals - ref))) / abs(ref) * 100
-                                                    if vals.size and ref else math.nan)
+                    known = bool(vals.size) and math.isfinite(ref)
+                    row[f"{key}_min"] = float(np.min(vals)) if vals.size else math.nan
+                    row[f"{key}_max"] = float(np.max(vals)) if vals.size else math.nan
+                    row[f"{key}_max_change_pct"] = (float(np.max(np.abs(vals - ref))) / abs(ref) * 100
+                                                    if known and ref else math.nan)
                 out.append(row)
         return out
 
@@ -183,7 +196,10 @@ class SensitivityResult:
     parameters whose index is below ``threshold`` (Morris: relative mu_star;
     Sobol: ST); evaluations; X (n, k) log10 samples and Y (n,) outputs that were
     analysed; failed: samples whose simulation (or output) failed; dropped: the
-    Morris trajectories / Saltelli blocks left out because of them.
+    Morris trajectories / Saltelli blocks left out because of them, of ``groups``.
+    ``conclusive`` is False when more than :data:`MAX_DROPPED_FRACTION` of the groups
+    were dropped: then ``no_effect`` is empty (no parameter is declared without
+    effect on evidence the surviving runs cannot give) and ``note`` says why.
     """
 
     method: str
@@ -199,13 +215,32 @@ class SensitivityResult:
     failed: int = 0
     dropped: int = 0
     failures: list[tuple[dict, str]] = field(default_factory=list)
+    groups: int = 0
+    conclusive: bool = True
+
+    @property
+    def group_name(self) -> str:
+        return "trajectories" if self.method == "morris" else "sample blocks"
+
+    @property
+    def note(self) -> str:
+        """What failed and what that means for the conclusion ('' when nothing failed)."""
+        if not self.failed:
+            return ""
+        text = (f"{self.failed} of {self.evaluations} simulations failed (first: {self.failures[0][1]}); "
+                f"{self.dropped} of {self.groups} {self.group_name} dropped")
+        if not self.conclusive:
+            text += (f": no conclusion on which parameters have no effect (more than "
+                     f"{MAX_DROPPED_FRACTION:.0%} of the {self.group_name} lost; narrow the --range)")
+        return text
 
     def to_dict(self) -> dict:
         return {"method": self.method, "output": self.output, "names": self.names,
                 "bounds": {n: list(b) for n, b in self.bounds.items()},
                 "indices": self.indices, "no_effect": self.no_effect,
+                "conclusive": self.conclusive, "note": self.note,
                 "threshold": self.threshold, "evaluations": self.evaluations,
-                "failed": self.failed, "dropped_groups": self.dropped,
+                "failed": self.failed, "dropped_groups": self.dropped, "groups": self.groups,
                 "failures": [{"parameters": p, "reason": m} for p, m in self.failures]}
 
 
@@ -244,7 +279,9 @@ def sensitivity(evaluator: BatchEvaluator, base: dict[str, float],
     evs = evaluator.evaluate([{**base, **{n: float(10 ** x[i]) for i, n in enumerate(names)}}
                               for x in X], desc=f"{method}")
     Y = np.array([output(e.trace) if e.ok else math.nan for e in evs], float)
-    X, Y, failures, dropped = _drop_failed_groups(X, Y, evs, len(names) + (1 if method == "morris" else 2))
+    size = len(names) + (1 if method == "morris" else 2)
+    groups = len(evs) // size
+    X, Y, failures, dropped = _drop_failed_groups(X, Y, evs, size)
     if len(Y) == 0:
         e = failures[0]
         raise MastswayInputError(
@@ -265,9 +302,11 @@ def sensitivity(evaluator: BatchEvaluator, base: dict[str, float],
                        "ST": float(si["ST"][i]), "ST_conf": float(si["ST_conf"][i])}
                    for i, n in enumerate(names)}
         no_effect = [n for n in names if indices[n]["ST"] < threshold]
-    return SensitivityResult(method, output_name, names, dict(bounds), indices, no_effect,
-                             threshold, len(evs), X, Y, len(failures), dropped,
-                             [(e.parameters, e.message or f"no {output_name}") for e in failures[:20]])
+    conclusive = dropped <= MAX_DROPPED_FRACTION * groups
+    return SensitivityResult(method, output_name, names, dict(bounds), indices,
+                             no_effect if conclusive else [], threshold, len(evs), X, Y, len(failures),
+                             dropped, [(e.parameters, e.message or f"no {output_name}") for e in failures[:20]],
+                             groups, conclusive)
 
 
 def _drop_failed_groups(X: np.ndarray, Y: np.ndarray, evs: list[Evaluation], size: int):

@@ -179,8 +179,11 @@ def evaluate_one(config: SimConfig, parameters: Mapping[str, float], key: str | 
 
 
 def _init_worker(config: SimConfig) -> None:
-    """Pool initializer: make sure the worker has its SwayTest (inherited by fork
-    when the parent warmed it)."""
+    """Pool initializer: the worker ends when its parent dies (:mod:`mastsway.lifeline`), and
+    has its SwayTest (inherited by fork when the parent warmed it)."""
+    from mastsway.lifeline import exit_with_parent
+
+    exit_with_parent()
     sway_test(config)
 
 

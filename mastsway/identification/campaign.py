@@ -64,7 +64,7 @@ def campaign_criterion(campaign) -> "Criterion":  # noqa: F821
 def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> dict:
     """Fit configuration ``key`` of the campaign file: returns ``{"key", "height",
     "load", "parameters", "intervals", "criterion", "rms", "fit_offset", "offsets",
-    "undetermined", "evaluations", "release_time", "sim_sets", "traces": {"measured", "simulated"},
+    "undetermined", "at_bound", "evaluations", "release_time", "sim_sets", "traces": {"measured", "simulated"},
     "characteristics": {"measured", "simulated"}}`` (file units, J in mm^2 (eq.
     7.1), RMS in mm, offsets: the fitted reference offsets in mm per fit marker
     (``[fit] fit_offset``), release s from the recording's start, sim_sets: the
@@ -110,7 +110,8 @@ def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> d
                           if n in result.free},
             "criterion": result.criterion, "rms": result.rms,
             "fit_offset": result.fit_offset, "offsets": result.offsets,
-            "undetermined": result.undetermined, "evaluations": result.evaluations,
+            "undetermined": result.undetermined, "at_bound": list(result.at_bound),
+            "evaluations": result.evaluations,
             "release_time": measured.meta.get("release_time"), "sim_sets": list(config.sets),
             "traces": traces,
             "characteristics": {"measured": characteristics_json(traces["measured"], held),

@@ -31,6 +31,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import math
+
 import numpy as np
 from scipy import interpolate, optimize
 
@@ -85,8 +87,8 @@ class Criterion:
                      max_shift: float = 0.0, fit_offset: bool = False) -> "Criterion":
         """From a ``--markers`` string (or a dict), window s, max shift s, ``--fit-offset``."""
         weights = parse_markers(markers)
-        if not window > 0:
-            raise MastswayInputError(f"--window {window:g}: must be > 0 s")
+        if not (window > 0 and math.isfinite(window)):
+            raise MastswayInputError(f"--window {window:g}: must be a number of seconds > 0")
         if not 0 <= max_shift < window:
             raise MastswayInputError(f"--max-shift {max_shift:g}: must be >= 0 and below the window")
         return cls(tuple(weights.items()), float(window), float(max_shift), bool(fit_offset))

@@ -164,5 +164,11 @@ def plot_sensitivity(result, path, title: str = "") -> None:
     ax.legend(fontsize=8, loc="lower right")
     ax.set_title(title or f"Sensitivity of {result.output} ({result.evaluations} simulations)",
                  fontsize=10)
+    if result.failed:   # failures and dropped groups are shown where the result is
+        verdict = "" if result.conclusive else "\nNO CONCLUSION: too many lost to judge 'no effect'"
+        ax.text(0.5, -0.02, f"{result.failed} of {result.evaluations} simulations failed, "
+                f"{result.dropped} of {result.groups} {result.group_name} dropped{verdict}",
+                transform=ax.transAxes, ha="center", va="top", fontsize=8,
+                color="tab:red", bbox={"facecolor": "white", "edgecolor": "tab:red"})
     fig.savefig(path, dpi=110)
     plt.close(fig)

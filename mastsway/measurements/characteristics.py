@@ -362,6 +362,9 @@ class SwayCharacteristics:
     duration: float
     fit: DampedSineFit = field(repr=False)
     logdec: LogDecrement = field(repr=False)
+    #: False for a trace that does not swing through its equilibrium (overdamped, or too
+    #: slow for its window): then frequency and damping ratio are NaN, not invented
+    oscillates: bool = True
 
     def to_dict(self) -> dict:
         """JSON-ready summary (NaN becomes None)."""
@@ -374,6 +377,20 @@ class SwayCharacteristics:
         return json_safe(out)
 
 
+
+
+def oscillates(t: np.ndarray, x: np.ndarray, fit: DampedSineFit, noise: float) -> bool:
+    """Whether ``x`` (mm) at ``t`` (s) is an oscillation that f and zeta can describe: it
+    swings through the fitted equilibrium at least twice (crossings counted with a
+    hysteresis of 3 noise levels, so noise does not count) and the fitted period fits
+    in the trace at least once.  An overdamped release creeps to its equilibrium and
+    crosses it at most once."""
+    if not np.isfinite(fit.frequency) or fit.frequency * float(t[-1] - t[0]) < 1.0:
+        return False
+    y = np.asarray(x, float) - fit.offset
+    band = max(3.0 * noise, 1e-3 * float(np.max(np.abs(y))), 1e-12)
+    side = np.sign(y[np.abs(y) > band])
+    return int(np.count_nonzero(np.diff(side))) >= 2
 
 
 def characterize_marker(t: np.ndarray, x: np.ndarray, deflection: float | None = None,
@@ -400,17 +417,21 @@ def characterize_marker(t: np.ndarray, x: np.ndarray, deflection: float | None =
         ts = float(math.log(max(abs(fit.amplitude), band) / band) / fit.decay_rate) \
             if fit.decay_rate > 0 else float("inf")
         method = "extrapolated"
+    swings = oscillates(t, x, fit, noise)
+    nan = float("nan")
     return SwayCharacteristics(
-        marker=marker, frequency=fit.frequency, frequency_std=fit.frequency_std,
-        natural_frequency=fit.natural_frequency, frequency_spectral=f_spec,
-        damping_ratio=fit.damping_ratio, damping_ratio_std=fit.damping_ratio_std,
-        damping_ratio_logdec=logdec.damping_ratio,
-        damping_ratio_logdec_std=logdec.damping_ratio_std, deflection=held,
+        marker=marker, frequency=fit.frequency if swings else nan,
+        frequency_std=fit.frequency_std if swings else nan,
+        natural_frequency=fit.natural_frequency if swings else nan, frequency_spectral=f_spec,
+        damping_ratio=fit.damping_ratio if swings else nan,
+        damping_ratio_std=fit.damping_ratio_std if swings else nan,
+        damping_ratio_logdec=logdec.damping_ratio if swings else nan,
+        damping_ratio_logdec_std=logdec.damping_ratio_std if swings else nan, deflection=held,
         settling_time=ts, settling_method=method, settling_band=band, noise=noise,
         amplitude_dependence=list(zip(logdec.amplitudes.tolist(),
                                       logdec.damping_ratios.tolist())),
         damping_trend=logdec.trend, damping_trend_std=logdec.trend_std,
-        duration=float(t[-1] - t[0]), fit=fit, logdec=logdec)
+        duration=float(t[-1] - t[0]), fit=fit, logdec=logdec, oscillates=swings)
 
 
 def characterize(trace: SwayTrace, markers: list[str] | None = None

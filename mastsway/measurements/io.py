@@ -32,15 +32,14 @@ def detect_format(path: str | Path) -> str:
         return "c3d"
     if looks_like_csv(text):
         return "csv"
+    # the file is not a recording: say what was expected, never echo what it holds
     ext = path.suffix.lower()
-    first = text.lstrip("\ufeff").split("\n", 1)[0].strip()[:40].replace("\t", " ")
     if ext == ".c3d":
         raise MastswayInputError(f"{path}: not a C3D file (byte 2 is not 0x50)")
     if ext == ".tsv":
-        raise MastswayInputError(f"{path}: line 1: not a QTM TSV header (expected "
-                                 f"'NO_OF_FRAMES<TAB>n', found {first!r})")
-    raise MastswayInputError(f"{path}: line 1: not a QTM TSV, C3D or CSV recording "
-                             f"(found {first!r})")
+        raise MastswayInputError(f"{path}: line 1: not a QTM TSV header (expected 'NO_OF_FRAMES<TAB>n')")
+    raise MastswayInputError(f"{path}: line 1: not a recording (expected a QTM TSV export starting with "
+                             f"'NO_OF_FRAMES', a C3D file, or a CSV whose first column is 'time')")
 
 
 def read_recording(path: str | Path) -> Recording:

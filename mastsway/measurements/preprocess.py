@@ -23,6 +23,7 @@ deflection mm relative to the pre-pull equilibrium).
 """
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 
@@ -101,6 +102,12 @@ def parse_marker_map(text: str | None) -> dict[str, str]:
         if key not in MODEL_MARKERS:
             raise MastswayInputError(f"--marker-map: {key!r} is not a model marker "
                                      f"({', '.join(MODEL_MARKERS)})")
+        if key in mapping:
+            raise MastswayInputError(f"--marker-map: {key} is given twice ({mapping[key]!r} and {value!r})")
+        if value in mapping.values():
+            twin = next(k for k, v in mapping.items() if v == value)
+            raise MastswayInputError(f"--marker-map: recorded marker {value!r} is given for both {twin} "
+                                     f"and {key}")
         mapping[key] = value
     return mapping
 
@@ -199,16 +206,17 @@ def parse_axis(spec: str | float | None) -> str | float:
     """An axis spec: "x", "-y", ... , "auto", or an angle in degrees (number or "15deg")."""
     if spec is None:
         return "x"
-    if isinstance(spec, (int, float)):
-        return float(spec)
-    text = spec.strip().lower()
+    text = str(spec).strip().lower()
     if text == "auto" or text.lstrip("+-") in _AXES:
         return text.lstrip("+")
     try:
-        return float(text.removesuffix("deg").strip())
+        angle = float(text.removesuffix("deg").strip())
     except ValueError:
+        angle = math.nan
+    if not math.isfinite(angle):
         raise MastswayInputError(f"--axis: {spec!r} must be x, y, z (optionally with '-'), "
-                                 f"auto, or an angle in degrees") from None
+                                 f"auto, or a finite angle in degrees")
+    return angle
 
 
 def sway_axis(spec: str | float, displacements: np.ndarray | None = None) -> np.ndarray:

@@ -175,10 +175,7 @@ def _frame_times(table: np.ndarray, layout: "_Layout", frames: np.ndarray | None
 def _parse_header(lines: list[str], source: str) -> _Header:
     """Read the ``KEY<TAB>value`` lines at the top of the file."""
     if not _KEY_RE.match(lines[0]) or not lines[0].startswith(("NO_OF_FRAMES", "FILE_VERSION")):
-        shown = lines[0][:40].replace("\t", " ")
-        raise MastswayInputError(
-            f"{source}: line 1: not a QTM TSV header (expected 'NO_OF_FRAMES<TAB>n', "
-            f"found {shown!r})")
+        raise MastswayInputError(f"{source}: line 1: not a QTM TSV header (expected 'NO_OF_FRAMES<TAB>n')")
     fields: dict[str, list[str]] = {}
     key_line: dict[str, int] = {}
     events: list[Event] = []
