@@ -19,12 +19,30 @@ from __future__ import annotations
 
 import logging
 from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Mapping
 
 from mastsway.errors import MastswayInputError
 
 LOCAL_WORKERS = 2
 CONNECT_TIMEOUT_S = 10.0
+
+
+@dataclass(frozen=True)
+class TaskInputError:
+    """What a task returns instead of raising :class:`MastswayInputError` on a worker: the
+    worker then logs no "Compute Failed" traceback, and :meth:`TaskRunner.run` raises the
+    error here as the usual one line."""
+
+    message: str
+
+
+def guarded_call(func: Callable[..., Any], *args) -> Any:
+    """``func(*args)`` on a worker, a :class:`MastswayInputError` returned as :class:`TaskInputError`."""
+    try:
+        return func(*args)
+    except MastswayInputError as exc:
+        return TaskInputError(str(exc))
 
 
 @contextmanager
@@ -35,7 +53,7 @@ def dask_client(scheduler: str | None = None, n_workers: int = LOCAL_WORKERS,
 
     if scheduler in (None, "local"):
         with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                          silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+                          silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
             yield client
         return
     if not scheduler.startswith(("tcp://", "tls://", "inproc://")) and "://" in scheduler:
@@ -107,10 +125,15 @@ class TaskRunner:
         if self._client is None:
             self._client = self._stack.enter_context(dask_client(self.scheduler, self.n_workers,
                                                                  self.connect_timeout))
-        futures = {self._client.submit(func, *args, key=task_key(task_id, func, args), pure=True, retries=0):
-                   task_id for task_id, args in tasks.items()}
+        futures = {self._client.submit(guarded_call, func, *args, key=task_key(task_id, func, args), pure=True,
+                                       retries=0): task_id for task_id, args in tasks.items()}
         for future in as_completed(futures):
-            store(futures[future], future.result())
+            value = future.result()
+            if isinstance(value, TaskInputError):
+                for other in futures:
+                    other.cancel()
+                raise MastswayInputError(value.message)
+            store(futures[future], value)
         return results
 
 

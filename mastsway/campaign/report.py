@@ -359,8 +359,11 @@ def report_data(folder: Path) -> ReportData:
         tr = d.get("traces")
         if tr:
             meas, sim = tr["measured"], tr["simulated"]
+            row = row_from_json(d)
+            flagged = "; ".join(f"{n} {' and '.join(row.flags(n))}" for n in row.parameters if row.flags(n))
             traces.append(FitTraces(d["key"], f"h = {d['height'] / 1000:g} m, m = {d['load']:g} kg: "
-                                    f"J = {d['criterion']:.4g} mm², RMS = {d['rms']:.3g} mm",
+                                    f"J = {d['criterion']:.4g} mm², RMS = {d['rms']:.3g} mm"
+                                    + (f"\n(not estimates: {flagged})" if flagged else ""),
                                     np.asarray(meas["time"]), {m: np.asarray(v) for m, v in meas.items() if m != "time"},
                                     np.asarray(sim["time"]), {m: np.asarray(v) for m, v in sim.items() if m != "time"}))
         ch = d.get("characteristics")

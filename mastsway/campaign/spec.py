@@ -191,9 +191,9 @@ def _configurations(entries, path: Path) -> tuple[Configuration, ...]:
         key = configuration_key(height, load)
         if key in seen:   # equal to 6 digits: the same configuration (and the same key)
             first = entries[seen[key]]
-            raise MastswayInputError(f"{where}: height = {entry['height']!r} mm, load = {entry['load']!r} kg duplicates "
-                                     f"configuration[{seen[key]}] (height = {first['height']!r} mm, "
-                                     f"load = {first['load']!r} kg; key {key})")
+            raise MastswayInputError(f"{where}: height = {height:.15g} mm, load = {load:.15g} kg duplicates "
+                                     f"configuration[{seen[key]}] (height = {first['height']:.15g} mm, "
+                                     f"load = {first['load']:.15g} kg; both key {key})")
         seen[key] = i
         if not isinstance(entry.get("measurement"), str):
             raise MastswayInputError(f"{where}.measurement: missing (path of the recording, relative to "

@@ -138,8 +138,17 @@ def plot_sweep(sweep, base_trace: SwayTrace, path, markers: list[str], title: st
 
 
 def plot_sensitivity(result, path, title: str = "") -> None:
+    """:func:`sensitivity_figure` saved as PNG."""
+    fig = sensitivity_figure(result, title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def sensitivity_figure(result, title: str = ""):
     """Bar chart of the sensitivity indices (Morris mu* relative to the largest, or
-    Sobol ST and S1), the no-effect threshold dashed, no-effect bars grey."""
+    Sobol ST and S1), the no-effect threshold dashed, no-effect bars grey; failed
+    simulations and dropped groups written on the chart, with "NO CONCLUSION" when
+    too many were lost to judge (:attr:`SensitivityResult.conclusive`)."""
     names = result.names
     fig, ax = plt.subplots(figsize=(7, 0.5 * len(names) + 1.8), constrained_layout=True)
     y = np.arange(len(names))
@@ -162,13 +171,11 @@ def plot_sensitivity(result, path, title: str = "") -> None:
     ax.set_xlim(left=min(result.threshold / 10, max(vals.min(), 1e-9)))
     ax.set_xlabel(label)
     ax.legend(fontsize=8, loc="lower right")
-    ax.set_title(title or f"Sensitivity of {result.output} ({result.evaluations} simulations)",
-                 fontsize=10)
+    heading = title or f"Sensitivity of {result.output} ({result.evaluations} simulations)"
     if result.failed:   # failures and dropped groups are shown where the result is
-        verdict = "" if result.conclusive else "\nNO CONCLUSION: too many lost to judge 'no effect'"
-        ax.text(0.5, -0.02, f"{result.failed} of {result.evaluations} simulations failed, "
-                f"{result.dropped} of {result.groups} {result.group_name} dropped{verdict}",
-                transform=ax.transAxes, ha="center", va="top", fontsize=8,
-                color="tab:red", bbox={"facecolor": "white", "edgecolor": "tab:red"})
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+        heading += (f"\n{result.failed} of {result.evaluations} simulations failed, "
+                    f"{result.dropped} of {result.groups} {result.group_name} dropped")
+        if not result.conclusive:
+            heading += "\nNO CONCLUSION: too many lost to tell which parameters have no effect"
+    ax.set_title(heading, fontsize=10, color="black" if result.conclusive else "tab:red")
+    return fig
