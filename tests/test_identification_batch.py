@@ -7,7 +7,8 @@ import pytest
 from mastsway.identification import batch
 from mastsway.identification.batch import (BatchEvaluator, SimConfig, candidate_key,
                                            evaluate_batch)
-from mastsway.identification.store import EvaluationStore
+from mastsway.identification import store as store_module
+from mastsway.identification.store import EvaluationStore, stored_form
 from mastsway.model.parameters import Parameters, resolve_parameters
 from mastsway.model.system import build_system
 from mastsway.simulation.sway_test import SwayTest
@@ -37,7 +38,11 @@ def test_batch_reports_failures_and_matches_direct_runs(config, base, tmp_path):
     for cand, ev in zip(cands, evs):
         if ev.ok:
             tr = direct.run(Parameters.from_dict(cand, Parameters((1,) * 4, (1,) * 4)), duration=2.0)
-            assert np.array_equal(tr.deflection["inner_guide"], ev.trace.deflection["inner_guide"])
+            # the evaluation is the direct run at the store's resolution
+            assert np.max(np.abs(tr.deflection["inner_guide"] - ev.trace.deflection["inner_guide"])) \
+                <= store_module.QUANTUM / 2
+            assert np.array_equal(stored_form(tr).deflection["inner_guide"],
+                                  ev.trace.deflection["inner_guide"])
 
 
 def test_store_resumes_without_recomputing(config, base, tmp_path):
@@ -106,3 +111,83 @@ def test_calibrated_config_tightens_for_a_light_mast_and_still_loads():
     rtol = tight.model().data["solver"]["fit_rtol"]
     assert type(rtol) is float and rtol < light.model().data["solver"]["fit_rtol"]
     assert batch.evaluate_one(tight, values).ok
+
+
+def _trace(n=362, scale=80.0, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 60.0
+    return SwayTrace(t, {m: scale * np.exp(-0.1 * t) * np.cos(3 * t + rng.uniform(0, 6))
+                         + rng.normal(0, 1e-3, n) for m in ("mast_frame", "middle_guide", "inner_guide")})
+
+
+def test_stored_form_is_a_fixed_point_of_the_store_encoding():
+    """Format 2 round trip: what comes back is exactly the stored form, which is within
+    half a quantum of the simulation; it stays put when stored again."""
+    raw = _trace()
+    kept = stored_form(raw)
+    back = store_module.decode_trace(kept.markers, len(kept.time), store_module.encode_trace(kept))
+    assert np.array_equal(back.time, kept.time) and np.max(np.abs(back.time - raw.time)) < 1e-12
+    for m in raw.markers:
+        assert np.array_equal(back.deflection[m], kept.deflection[m])
+        assert 0 < np.max(np.abs(kept.deflection[m] - raw.deflection[m])) <= store_module.QUANTUM / 2
+        assert np.array_equal(stored_form(back).deflection[m], back.deflection[m])
+    # a diverging trace (beyond the fixed-point range) and uneven times are kept as float64
+    wild = SwayTrace(raw.time ** 1.5, {"mast_frame": raw.deflection["mast_frame"] * 1e9})
+    back = store_module.decode_trace(["mast_frame"], len(raw.time), store_module.encode_trace(wild))
+    assert np.array_equal(back.time, wild.time)
+    assert np.array_equal(back.deflection["mast_frame"], wild.deflection["mast_frame"])
+
+
+def test_store_is_compact_and_recognises_the_first_format(tmp_path):
+    """A row of a 6 s, 3-marker trace takes a fifth of its float64 size; a file written in
+    the first layout (user_version 0, raw float64) is read and extended in that layout."""
+    import sqlite3
+
+    evs = [batch.Evaluation(f"k{i}", "cfg", {"kappa1": float(i)}, True, "", stored_form(_trace(seed=i)))
+           for i in range(40)]
+    with EvaluationStore(tmp_path / "new.sqlite") as st:
+        assert st.format == store_module.FORMAT
+        for ev in evs:
+            st.put(ev)
+        blobs = [len(r[0]) for r in st.db.execute("SELECT data FROM evaluations")]
+    assert np.mean(blobs) < 0.3 * 4 * 362 * 8
+    old = tmp_path / "old.sqlite"
+    con = sqlite3.connect(old)
+    con.executescript(store_module.SCHEMA)
+    tr = evs[0].trace
+    con.execute("INSERT INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                ("old", "cfg", "{}", 1, "", 0.0, 0.0, '["mast_frame", "middle_guide", "inner_guide"]',
+                 len(tr.time), np.vstack([tr.time, *tr.deflection.values()]).astype("<f8").tobytes()))
+    con.commit()
+    con.close()
+    with EvaluationStore(old) as st:
+        assert st.format == store_module.FORMAT_RAW
+        st.put(evs[1])
+        got = st.get_many(["old", "k1"])
+    for key, ev in (("old", evs[0]), ("k1", evs[1])):
+        assert np.array_equal(got[key].trace.deflection["inner_guide"], ev.trace.deflection["inner_guide"])
+    with sqlite3.connect(old) as con:
+        assert con.execute("PRAGMA user_version").fetchone()[0] == 0
+        assert len(con.execute("SELECT data FROM evaluations WHERE key='k1'").fetchone()[0]) == 4 * 362 * 8
+        con.execute(f"PRAGMA user_version={store_module.FORMAT + 1}")
+    with pytest.raises(batch.MastswayInputError, match="newer mastsway"):
+        EvaluationStore(old)
+
+
+def test_stream_hands_out_in_order_across_blocks(config, base, tmp_path):
+    """The streamed grid path: results in input order across blocks, a repeat in a later
+    block simulated once, stored ones read back, counters as for evaluate()."""
+    values = [1.5e9, 1.6e9, 1.7e9, 1.8e9, 1.6e9, 1.9e9, 2.0e9]
+    cands = [{**base, "kappa3": k} for k in values]
+    with EvaluationStore(tmp_path / "e.sqlite") as store:
+        with BatchEvaluator(config, store, workers=1) as ev:
+            ev.evaluate(cands[:1])
+        with BatchEvaluator(config, store, workers=2) as ev:
+            out = list(ev.stream(iter(cands), block=2))
+            assert [e.parameters["kappa3"] for e in out] == values
+            assert (ev.computed, ev.cached, ev.evaluations) == (5, 1, 6)
+            assert out[0].cached and np.array_equal(out[1].trace.time, out[4].trace.time)
+            assert np.array_equal(out[1].trace.deflection["mast_frame"], out[4].trace.deflection["mast_frame"])
+            again = ev.evaluate(cands[2:4])       # the pool outlives the stream
+            assert [e.key for e in again] == [out[2].key, out[3].key] and ev.computed == 5
+        assert store.count() == 6

@@ -23,7 +23,7 @@ import time
 from collections import OrderedDict, deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Iterable, Iterator, Mapping, Sequence
@@ -32,14 +32,16 @@ import numpy as np
 
 from mastsway.errors import MastswayInputError
 from mastsway.model.loader import PARAMETER_NAMES, MastModel, load_model
+from mastsway.identification.store import encode_trace, stored_form
 from mastsway.model.parameters import Parameters
 from mastsway.trace import SwayTrace
 
-STORE_FORMAT = 1          #: bump when the layout of stored rows changes
+STORE_FORMAT = 2          #: bump when what a stored row means changes (2: traces at store.QUANTUM)
 SIMULATOR_PACKAGES = ("model", "physics", "solvers", "simulation")  #: their source is in the key
 PERSISTENT_FAILURES = (MastswayInputError, ArithmeticError, np.linalg.LinAlgError)
 _TESTS: dict = {}         #: process-local SwayTest per configuration fingerprint
 PROGRESS_MIN = 16         #: smaller batches (a Jacobian, a CMA-ES generation) get no bar
+TASK_SIZE = 16            #: candidates per pool task (~80 ms of work: the round trip is amortised)
 
 
 @dataclass(frozen=True)
@@ -93,7 +95,9 @@ class Evaluation:
     units), whether the simulation succeeded (else ``message`` says why), the
     simulated trace (s after release, mm), the seconds it took, and whether it
     came from the store.  ``transient`` failures (a worker process died, an
-    error that is not numerical) are not stored, so a rerun tries them again."""
+    error that is not numerical) are not stored, so a rerun tries them again.
+    ``encoded``: the trace in the store's format (:func:`store.encode_trace`), made
+    where the candidate was simulated so that the process writing the store does not."""
 
     key: str
     config: str
@@ -104,6 +108,7 @@ class Evaluation:
     seconds: float = 0.0
     cached: bool = False
     transient: bool = False
+    encoded: bytes | None = field(default=None, repr=False)
 
 
 def to_parameters(values: Mapping[str, float] | Parameters) -> Parameters:
@@ -165,6 +170,7 @@ def evaluate_one(config: SimConfig, parameters: Mapping[str, float], key: str | 
         if bad:
             raise FloatingPointError(f"non-finite deflection of {bad[0]}")
         trace.meta = {}
+        trace = stored_form(trace)        # what the store keeps: a resumed run sees the same numbers
     except MastswayInputError as exc:   # no equilibrium, integration failed
         return Evaluation(key, config.fingerprint, params, False, str(exc), None,
                           time.perf_counter() - start)
@@ -175,7 +181,13 @@ def evaluate_one(config: SimConfig, parameters: Mapping[str, float], key: str | 
                           None, time.perf_counter() - start,
                           transient=not isinstance(exc, PERSISTENT_FAILURES))
     return Evaluation(key, config.fingerprint, params, True, "", trace,
-                      time.perf_counter() - start)
+                      time.perf_counter() - start, encoded=encode_trace(trace))
+
+
+def evaluate_chunk(config: SimConfig, items: Sequence[tuple[str, dict]]) -> list[Evaluation]:
+    """Evaluations of (store key, 8 parameters in file units) pairs, in this process:
+    one task of a worker pool or a Dask worker."""
+    return [evaluate_one(config, parameters, key) for key, parameters in items]
 
 
 def _init_worker(config: SimConfig) -> None:
@@ -242,6 +254,77 @@ class BatchEvaluator:
         ``bar``: a tqdm bar to advance per candidate (else one is made when
         ``progress`` is on)."""
         params = [self._full(c) for c in candidates]
+        keys, found, todo = self._look_up(params, bar)
+        for ev in self._compute(todo, desc, len(found), bar):
+            found[ev.key] = ev
+        return self._hand_out(keys, found)
+
+    def stream(self, candidates: Iterable[Mapping[str, float] | Parameters], bar=None,
+               block: int = 512) -> Iterator[Evaluation]:
+        """Evaluations of ``candidates`` (an iterable of any length) in their order, one
+        at a time.  The store is asked ``block`` candidates at a time, and the next
+        block's simulations are queued before this block's results are handed out, so
+        the workers never wait while the caller computes J or reads the store."""
+        blocks = _blocks((self._full(c) for c in candidates), block)
+        if self.scheduler is not None or self.workers <= 1:
+            for params in blocks:
+                yield from self.evaluate(params, bar=bar)
+            return
+        queue: deque = deque()
+        engine = None
+        results: dict[str, Evaluation] = {}     # arrived, not yet handed out
+        in_flight: set[str] = set()              # queued or being simulated
+        ahead: deque = deque()                   # keys of the blocks prepared
+
+        def prepare(params) -> None:
+            keys, found, todo = self._look_up(params, bar, skip=in_flight)
+            results.update(found)
+            queue.extend(todo)
+            in_flight.update(k for k, _ in todo)
+            ahead.append(keys)
+
+        try:
+            for params in blocks:
+                prepare(params)
+                if len(ahead) > 1:
+                    engine = yield from self._drain(ahead, results, in_flight, queue, engine, bar)
+            while ahead:
+                engine = yield from self._drain(ahead, results, in_flight, queue, engine, bar)
+        except BaseException:
+            if engine is not None:
+                engine.close()        # shuts the pool down: what was in flight is not waited for
+            raise
+        for ev in engine or ():      # nothing is left in flight: this ends the engine, pool kept
+            self._finish(ev, bar)
+
+    def _drain(self, ahead: deque, results: dict, in_flight: set, queue: deque, engine, bar):
+        """Hand out the evaluations of the first block of ``ahead`` (a generator delegate
+        of :meth:`stream`), pulling results from the pool ``engine`` (restarted when it
+        ran dry) as needed; returns the engine."""
+        keys = ahead.popleft()
+        for k in keys:
+            while k not in results:
+                if engine is None:
+                    if not queue:
+                        raise RuntimeError(f"BatchEvaluator.stream: candidate {k} was never queued")
+                    engine = self._parallel(queue)
+                try:
+                    ev = next(engine)
+                except StopIteration:
+                    engine = None
+                    continue
+                in_flight.discard(ev.key)
+                results[ev.key] = self._finish(ev, bar)
+        out = self._hand_out(keys, results)
+        later = set().union(*ahead) if ahead else set()
+        for k in set(keys) - later:
+            results.pop(k, None)
+        yield from out
+        return engine
+
+    def _look_up(self, params: list[dict], bar, skip=()):
+        """(keys, {key: Evaluation} found in the memo or store, [(key, params)] to simulate)
+        for full parameter dicts; ``skip``: keys already on their way (not simulated again)."""
         keys = [candidate_key(self.config.fingerprint, p) for p in params]
         found = {k: self._memo[k] for k in keys if k in self._memo}
         first_time = [k for k in dict.fromkeys(keys) if k not in self.requested]
@@ -250,11 +333,12 @@ class BatchEvaluator:
             fetched = self.store.get_many(k for k in dict.fromkeys(keys) if k not in found)
             self.cached_keys.update(k for k in fetched if k in first_time)
             found.update(fetched)
-        todo = [(k, p) for k, p in dict(zip(keys, params)).items() if k not in found]
+        todo = [(k, p) for k, p in dict(zip(keys, params)).items() if k not in found and k not in skip]
         if bar is not None:
             bar.update(len(params) - len(todo))
-        for ev in self._compute(todo, desc, len(found), bar):
-            found[ev.key] = ev
+        return keys, found, todo
+
+    def _hand_out(self, keys: list[str], found: Mapping[str, Evaluation]) -> list[Evaluation]:
         for k in dict.fromkeys(keys):
             self._remember(found[k])
             if not found[k].ok:
@@ -302,17 +386,22 @@ class BatchEvaluator:
         if self.scheduler is not None:
             source = self._on_dask(todo)
         else:
-            source = self._serial(todo) if self.workers <= 1 else self._parallel(todo)
+            source = self._serial(todo) if self.workers <= 1 else self._parallel(deque(todo))
         try:
             for ev in source:
-                if self.store is not None and not ev.transient:
-                    self.store.put(ev)
-                self.computed += 1
-                bar.update(1)
-                yield ev
+                yield self._finish(ev, bar)
         finally:
             if outer is None:
                 bar.close()
+
+    def _finish(self, ev: Evaluation, bar=None) -> Evaluation:
+        """Store a computed evaluation (unless transient) and count it."""
+        if self.store is not None and not ev.transient:
+            self.store.put(ev)
+        self.computed += 1
+        if bar is not None:
+            bar.update(1)
+        return ev
 
     def _on_dask(self, todo):
         if self._dask is None:
@@ -332,38 +421,42 @@ class BatchEvaluator:
                                                  initializer=_init_worker, initargs=(self.config,))
         return self._executor
 
-    def _parallel(self, todo):
-        """Results as they complete; at most 4 per worker in flight.  If a worker
-        dies, the candidates that were in flight are retried one at a time in a
-        new pool, so only the one that kills its worker is reported failed."""
-        if self._executor is None:
-            warm_up(self.config, todo[0][1])
-        queue, retry, pending = deque(todo), deque(), {}
+    def _parallel(self, queue: deque):
+        """Results as they complete, for the (key, parameters) items of ``queue`` (which
+        may grow while this runs).  Candidates go to the workers in tasks of up to
+        :data:`TASK_SIZE` (one pickle round trip each), at most 2 tasks per worker in
+        flight.  If a worker dies, the candidates that were in flight are retried one
+        at a time in a new pool, so only the one that kills its worker is reported failed."""
+        if self._executor is None and queue:
+            warm_up(self.config, queue[0][1])
+        retry, pending = deque(), {}
         try:
             while queue or retry or pending:
                 pool = self._pool()
                 while retry and not pending:
                     item = retry.popleft()
-                    pending[pool.submit(evaluate_one, self.config, item[1], item[0])] = (item, True)
-                while queue and not retry and len(pending) < 4 * self.workers:
-                    item = queue.popleft()
-                    pending[pool.submit(evaluate_one, self.config, item[1], item[0])] = (item, False)
+                    pending[pool.submit(evaluate_chunk, self.config, [item])] = ([item], True)
+                while queue and not retry and len(pending) < 2 * self.workers:
+                    size = max(1, min(TASK_SIZE, len(queue) // (2 * self.workers)))
+                    items = [queue.popleft() for _ in range(size)]
+                    pending[pool.submit(evaluate_chunk, self.config, items)] = (items, False)
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 broken = False
                 for fut in done:
-                    (key, p), retried = pending.pop(fut)
+                    items, retried = pending.pop(fut)
                     try:
-                        yield fut.result()
+                        yield from fut.result()
                     except BrokenProcessPool as exc:
                         broken = True
                         if retried:
+                            key, p = items[0]
                             yield Evaluation(key, self.config.fingerprint, p, False,
                                              f"worker process died ({exc})", transient=True)
                         else:
-                            retry.append((key, p))
+                            retry.extend(items)
                 if broken:
-                    for fut, (item, retried) in pending.items():
-                        retry.append(item)
+                    for items, _ in pending.values():
+                        retry.extend(items)
                     pending.clear()
                     self._executor.shutdown(wait=False, cancel_futures=True)
                     self._executor = None
@@ -372,6 +465,18 @@ class BatchEvaluator:
                 self._executor.shutdown(wait=False, cancel_futures=True)
                 self._executor = None
             raise
+
+
+def _blocks(items: Iterable, size: int) -> Iterator[list]:
+    """Consecutive lists of ``size`` items (the last one shorter)."""
+    block: list = []
+    for item in items:
+        block.append(item)
+        if len(block) >= size:
+            yield block
+            block = []
+    if block:
+        yield block
 
 
 def evaluate_batch(config: SimConfig, candidates: Sequence[Mapping[str, float] | Parameters],

@@ -14,14 +14,9 @@ from contextlib import ExitStack
 from typing import Iterator, Sequence
 
 from mastsway.campaign.distributed import dask_client, task_key
-from mastsway.identification.batch import Evaluation, SimConfig, evaluate_one
+from mastsway.identification.batch import Evaluation, SimConfig, evaluate_chunk
 
 CHUNK = 32   #: candidates per Dask task (~0.2 s of work: task overhead stays small)
-
-
-def evaluate_chunk(config: SimConfig, items: Sequence[tuple[str, dict]]) -> list[Evaluation]:
-    """Evaluations of (store key, 8 parameters in file units) pairs, in this worker."""
-    return [evaluate_one(config, parameters, key) for key, parameters in items]
 
 
 class DaskEvaluations:

@@ -78,20 +78,18 @@ def grid_search(evaluator: BatchEvaluator, space: ResolvedSpace, objective: Obje
 def evaluate_grid(evaluator: BatchEvaluator, names: list[str], candidates: Iterable[dict],
                   objective: Objective, total: int | None = None, chunk: int = 512,
                   progress: bool = False, source: str = "grid") -> GridResult:
-    """J of eq. 7.1 for each candidate (8-parameter dicts), in batches of ``chunk``
-    (each stored as it completes); ``names``: the free parameters recorded per
-    candidate; ``total``: the count, for the progress bar."""
+    """J of eq. 7.1 for each candidate (8-parameter dicts), streamed through the
+    evaluator (store look-ups by blocks of ``chunk``, each result stored as it
+    completes, J computed while the workers go on); ``names``: the free parameters
+    recorded per candidate; ``total``: the count, for the progress bar."""
     from tqdm import tqdm
 
     values, Js, shifts, failures = [], [], [], []
     best: tuple[float, int, dict, CriterionValue] | None = None
     bar = tqdm(total=total, desc="grid", unit="cand", file=sys.stderr, smoothing=0.05,
                disable=not progress or (total or 0) < 2, dynamic_ncols=True)
-    batch: list[dict] = []
-
-    def flush():
-        nonlocal best
-        for ev in evaluator.evaluate(batch, bar=bar):
+    try:
+        for ev in evaluator.stream(candidates, bar=bar, block=chunk):
             values.append([ev.parameters[k] for k in names])
             if not ev.ok:
                 failures.append((ev.parameters, ev.message))
@@ -103,15 +101,6 @@ def evaluate_grid(evaluator: BatchEvaluator, names: list[str], candidates: Itera
             shifts.append(cv.shift)
             if best is None or cv.J < best[0]:
                 best = (cv.J, len(Js) - 1, ev.parameters, cv)
-        batch.clear()
-
-    try:
-        for cand in candidates:
-            batch.append(cand)
-            if len(batch) >= chunk:
-                flush()
-        if batch:
-            flush()
     finally:
         bar.close()
     if best is None:

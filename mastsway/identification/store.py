@@ -5,14 +5,25 @@ parameters (:func:`mastsway.identification.batch.candidate_key`), written and
 committed the moment the candidate comes back from a worker.  A run that is
 killed keeps every row committed so far; started again it finds them here and
 computes only the rest.  Rows hold the simulated trace (time s, deflection mm
-per marker, float64), so that any criterion -- other markers, weights, shift --
-can be recomputed without simulating again, and failures with their reason.
+per marker), so that any criterion -- other markers, weights, shift -- can be
+recomputed without simulating again, and failures with their reason.
+
+Store format (``PRAGMA user_version``): 2 (this one) keeps a trace as fixed-point
+deflections in steps of :data:`QUANTUM` mm (float32's resolution at the ~80 mm
+a mast sways; :func:`stored_form` rounds every evaluation to it, computed or
+read back alike, so a resumed run gives the very numbers of an uninterrupted
+one), second differences, bytes shuffled, zlib-compressed, and the time as
+its first and last value when it is evenly spaced: ~2.3 kB a candidate instead
+of 11.6 kB, a 6820-candidate grid in <20 MB.  Format 1 (user_version 0, raw
+float64 rows) is recognised: such a file is read and extended in its own format.
 """
 from __future__ import annotations
 
 import json
 import sqlite3
+import struct
 import time
+import zlib
 from pathlib import Path
 from typing import Iterable
 
@@ -36,6 +47,14 @@ CREATE TABLE IF NOT EXISTS evaluations (
 );
 CREATE TABLE IF NOT EXISTS configs (fingerprint TEXT PRIMARY KEY, description TEXT NOT NULL);
 """
+FORMAT = 2                #: the layout new stores are written in (PRAGMA user_version)
+FORMAT_RAW = 1            #: the first layout: float64 rows [time; markers], no version mark
+STEPS_PER_MM = 100_000    #: stored deflections are whole multiples of 1/STEPS_PER_MM mm
+QUANTUM = 1.0 / STEPS_PER_MM   #: mm, their resolution (max rounding error QUANTUM/2)
+_LIMIT = QUANTUM * 2.0 ** 28   #: mm (2.7 m): larger deflections are kept as float64 (int32 second differences)
+_HEADER = struct.Struct("<BBdd")   # deflection coding, time coding, first and last time
+_FIXED, _FLOAT = 0, 1      # deflection coding
+_EVEN, _LISTED = 0, 1      # time coding
 
 
 class EvaluationStore:
@@ -48,9 +67,25 @@ class EvaluationStore:
             self.db = sqlite3.connect(str(self.path), isolation_level=None, timeout=30.0)
             self.db.execute("PRAGMA journal_mode=WAL")
             self.db.execute("PRAGMA synchronous=NORMAL")
+            self.format = self._format()
             self.db.executescript(SCHEMA)
         except (OSError, sqlite3.DatabaseError) as exc:
             raise MastswayInputError(f"--store {self.path}: cannot open the evaluation store ({exc})") from None
+
+    def _format(self) -> int:
+        """The file's store format; a new file gets :data:`FORMAT`."""
+        version = self.db.execute("PRAGMA user_version").fetchone()[0]
+        if version:
+            if version > FORMAT:
+                raise MastswayInputError(f"--store {self.path}: written by a newer mastsway "
+                                         f"(store format {version}; this one reads up to {FORMAT})")
+            return version
+        has_rows = self.db.execute("SELECT name FROM sqlite_master WHERE type='table' "
+                                   "AND name='evaluations'").fetchone()
+        if has_rows:
+            return FORMAT_RAW
+        self.db.execute(f"PRAGMA user_version={FORMAT}")
+        return FORMAT
 
     def __enter__(self) -> "EvaluationStore":
         return self
@@ -74,8 +109,8 @@ class EvaluationStore:
         if trace is not None:
             markers = list(trace.deflection)
             n = len(trace.time)
-            blob = np.vstack([trace.time] + [trace.deflection[m] for m in markers]).astype(
-                "<f8").tobytes()
+            blob = evaluation.encoded if evaluation.encoded is not None and self.format == FORMAT \
+                else encode_trace(trace, self.format)
         cur = self.db.execute(
             "INSERT OR IGNORE INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             (evaluation.key, evaluation.config, json.dumps(evaluation.parameters),
@@ -95,7 +130,8 @@ class EvaluationStore:
                 "SELECT key, config, parameters, ok, message, seconds, markers, n, data "
                 f"FROM evaluations WHERE key IN ({','.join('?' * len(chunk))})", chunk)
             for key, config, params, ok, message, seconds, markers, n, data in rows:
-                trace = _trace(json.loads(markers), n, data) if data is not None else None
+                trace = decode_trace(json.loads(markers), n, data, self.format) \
+                    if data is not None else None
                 out[key] = Evaluation(key, config, json.loads(params), bool(ok), message,
                                       trace, seconds, cached=True)
         return out
@@ -111,7 +147,61 @@ class EvaluationStore:
         return [r[0] for r in self.db.execute("SELECT key FROM evaluations ORDER BY rowid")]
 
 
-def _trace(markers: list[str], n: int, data: bytes) -> SwayTrace:
-    arr = np.frombuffer(data, dtype="<f8").reshape(len(markers) + 1, n)
-    return SwayTrace(arr[0].copy(), {m: arr[i + 1].copy() for i, m in enumerate(markers)},
-                     source="simulation")
+def stored_form(trace: SwayTrace) -> SwayTrace:
+    """``trace`` as the store keeps it: deflections rounded to :data:`QUANTUM` mm, an
+    evenly spaced time axis exactly ``linspace(first, last, n)`` (a change of ~1e-15 s)."""
+    t = np.asarray(trace.time, float)
+    if len(t) > 1:
+        even = np.linspace(t[0], t[-1], len(t))
+        if np.max(np.abs(t - even)) <= 1e-12 * max(1.0, abs(t[-1])):
+            t = even
+    rounded = {}
+    for m, x in trace.deflection.items():
+        x = np.asarray(x, float)
+        rounded[m] = np.round(x * STEPS_PER_MM) / STEPS_PER_MM if np.all(np.abs(x) < _LIMIT) else x.copy()
+    return SwayTrace(t, rounded, source=trace.source, meta=dict(trace.meta))
+
+
+def encode_trace(trace: SwayTrace, fmt: int = FORMAT) -> bytes:
+    """The bytes of a trace in store format ``fmt``; lossless for a :func:`stored_form` trace."""
+    t = np.asarray(trace.time, float)
+    x = np.vstack([np.asarray(v, float) for v in trace.deflection.values()])
+    if fmt == FORMAT_RAW:
+        return np.vstack([t, x]).astype("<f8").tobytes()
+    even = len(t) > 1 and np.array_equal(t, np.linspace(t[0], t[-1], len(t)))
+    fixed = bool(np.all(np.abs(x) < _LIMIT))
+    parts = [_HEADER.pack(_FIXED if fixed else _FLOAT, _EVEN if even else _LISTED,
+                          float(t[0]) if len(t) else 0.0, float(t[-1]) if len(t) else 0.0)]
+    if not even:
+        parts.append(t.astype("<f8").tobytes())
+    if fixed:
+        q = np.round(x * STEPS_PER_MM).astype(np.int64)
+        d2 = np.diff(q, n=2, axis=1, prepend=np.zeros((len(q), 2), np.int64)).astype("<i4")
+        parts.append(np.frombuffer(d2.tobytes(), np.uint8).reshape(-1, 4).T.tobytes())  # byte planes
+    else:
+        parts.append(x.astype("<f8").tobytes())
+    return zlib.compress(b"".join(parts), 6)
+
+
+def decode_trace(markers: list[str], n: int, data: bytes, fmt: int = FORMAT) -> SwayTrace:
+    """The trace of :func:`encode_trace` (s after release, mm per marker)."""
+    k = len(markers)
+    if fmt == FORMAT_RAW:
+        arr = np.frombuffer(data, dtype="<f8").reshape(k + 1, n)
+        return SwayTrace(arr[0].copy(), {m: arr[i + 1].copy() for i, m in enumerate(markers)},
+                         source="simulation")
+    raw = zlib.decompress(data)
+    coding, time_coding, first, last = _HEADER.unpack_from(raw)
+    pos = _HEADER.size
+    if time_coding == _EVEN:
+        t = np.linspace(first, last, n)
+    else:
+        t = np.frombuffer(raw, "<f8", n, pos).copy()
+        pos += 8 * n
+    if coding == _FIXED:
+        planes = np.frombuffer(raw, np.uint8, 4 * k * n, pos).reshape(4, k * n)
+        d2 = planes.T.copy().view("<i4").reshape(k, n).astype(np.int64)
+        x = np.cumsum(np.cumsum(d2, axis=1), axis=1) / STEPS_PER_MM
+    else:
+        x = np.frombuffer(raw, "<f8", k * n, pos).reshape(k, n).copy()
+    return SwayTrace(t, {m: x[i] for i, m in enumerate(markers)}, source="simulation")

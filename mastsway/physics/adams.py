@@ -4,6 +4,11 @@ Definitions as in the Adams function reference (thesis appendix A and
 eq. 4.1).  ``STEP``, ``STEP5`` and ``BISTOP`` are numpy ufuncs (compiled with
 numba): they take scalars or arrays and broadcast.  The ``*_scalar`` versions
 are the same functions for use inside other compiled kernels.
+
+The ufuncs are built on first use (module ``__getattr__``): building a numba
+ufunc, even from numba's cache, costs 0.2-0.5 s at import, and the simulator's
+kernels only need the scalar versions, which compile lazily like every
+``njit`` function.
 """
 from __future__ import annotations
 
@@ -78,19 +83,35 @@ def bistop_scalar(x, xdot, x1, x2, k, e, cmax, d):
     return 0.0
 
 
-@nb.vectorize(_SIGS, cache=True)
-def STEP(x, x0, h0, x1, h1):  # noqa: N802 - Adams name
+def _step(x, x0, h0, x1, h1):
     """Adams STEP(x, x0, h0, x1, h1), see :func:`step_scalar`."""
     return step_scalar(x, x0, h0, x1, h1)
 
 
-@nb.vectorize(_SIGS, cache=True)
-def STEP5(x, x0, h0, x1, h1):  # noqa: N802 - Adams name
+def _step5(x, x0, h0, x1, h1):
     """Adams STEP5(x, x0, h0, x1, h1), see :func:`step5_scalar`."""
     return step5_scalar(x, x0, h0, x1, h1)
 
 
-@nb.vectorize(["f8(f8, f8, f8, f8, f8, f8, f8, f8)"], cache=True)
-def BISTOP(x, xdot, x1, x2, k, e, cmax, d):  # noqa: N802 - Adams name
+def _bistop(x, xdot, x1, x2, k, e, cmax, d):
     """Adams BISTOP(x, x', x1, x2, k, e, cmax, d), see :func:`bistop_scalar`."""
     return bistop_scalar(x, xdot, x1, x2, k, e, cmax, d)
+
+
+_UFUNCS = {"STEP": (_step, _SIGS), "STEP5": (_step5, _SIGS),
+           "BISTOP": (_bistop, ["f8(f8, f8, f8, f8, f8, f8, f8, f8)"])}
+
+
+def __getattr__(name: str):
+    """``STEP``, ``STEP5``, ``BISTOP``: the numpy ufuncs, compiled (or loaded from
+    numba's cache) on first access and kept in the module."""
+    if name not in _UFUNCS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    func, sigs = _UFUNCS[name]
+    ufunc = nb.vectorize(sigs, cache=True)(func)
+    globals()[name] = ufunc
+    return ufunc
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_UFUNCS))
