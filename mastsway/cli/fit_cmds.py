@@ -128,36 +128,70 @@ def _check_name(name: str, option: str) -> None:
 
 
 def default_fit_offset(fit_offset: bool | None, sway_csv: bool) -> bool:
-    """``--fit-offset``: as given, else on for a recording (its zero is the pre-pull
-    equilibrium averaged over about 1 s of noisy samples, uncertain by a few
-    hundredths of a mm) and off for a sway-trace CSV (a given zero)."""
-    return (not sway_csv) if fit_offset is None else bool(fit_offset)
+    """``--fit-offset`` default (see :func:`mastsway.identification.problem.default_fit_offset`)."""
+    from mastsway.identification.problem import default_fit_offset as default
+
+    return default(fit_offset, sway_csv)
+
+
+_problem = [
+    click.option("--marker-map", default=None, metavar="MODEL=NAME,...",
+                 help="Recorded marker for each model marker, e.g. mast_frame=MF1,inner_guide=IG."),
+    click.option("--axis", default="x", show_default=True, help="Sway direction in the capture frame."),
+    click.option("--release-time", type=float, default=None,
+                 help="Release, s from the recording's start (default: detected)."),
+    click.option("--sway-csv", is_flag=True,
+                 help="MEASUREMENT is a sway trace CSV (time s since release, one column per marker, mm)."),
+    click.option("--space", default="table-7.1", show_default=True,
+                 help="Parameter space file (TOML) or 'table-7.1'."),
+    click.option("--markers", default=None, metavar="NAME[=W],...",
+                 help="Markers in J with weights (default: the model's [criterion], the mast frame)."),
+    click.option("--window", type=float, default=None, help="Seconds after release in J (default 6)."),
+    click.option("--max-shift", type=float, default=0.0, show_default=True,
+                 help="Fit a time shift within +-S seconds too."),
+    click.option("--fit-offset/--no-fit-offset", default=None,
+                 help="Profile a constant reference offset per marker out of J (a nuisance "
+                      "parameter: the pre-pull equilibrium of a recording is uncertain). "
+                      "Default: on for a recording, off for --sway-csv."),
+]
+
+
+def problem_options(func):
+    """The options of a fit problem besides the mast's: the measurement (--marker-map,
+    --axis, --release-time, --sway-csv), the space and the criterion (--markers,
+    --window, --max-shift, --fit-offset); shared by ``fit`` and ``tune``."""
+    for option in reversed(_problem):
+        func = option(func)
+    return func
+
+
+def fit_setup(height, load, model_file, sets, params, space, markers, window, max_shift,
+              fit_offset, sway_csv):
+    """The :class:`~mastsway.identification.problem.FitSetup` of the command's options."""
+    from mastsway.identification.problem import FitSetup, model_criterion
+    from mastsway.model.loader import load_model
+
+    criterion = model_criterion(load_model(model_file, sets), markers, window, max_shift,
+                                default_fit_offset(fit_offset, sway_csv))
+    return FitSetup.create(height, load, criterion=criterion, model_file=model_file, sets=sets,
+                           params=params, space=space)
+
+
+def fit_problem(measurement, height, load, model_file, sets, params, marker_map, axis,
+                release_time, sway_csv, space, markers, window, max_shift, fit_offset):
+    """The :class:`~mastsway.identification.problem.FitProblem` of ``mastsway fit``'s options."""
+    setup = fit_setup(height, load, model_file, sets, params, space, markers, window, max_shift,
+                      fit_offset, sway_csv)
+    return setup.load_recording(measurement, marker_map, axis, release_time, sway_csv)
 
 
 # ------------------------------------------------------------------- fit --
 @click.command()
 @click.argument("measurement", type=click.Path(dir_okay=False))
 @with_mast_options
-@click.option("--marker-map", default=None, metavar="MODEL=NAME,...",
-              help="Recorded marker for each model marker, e.g. mast_frame=MF1,inner_guide=IG.")
-@click.option("--axis", default="x", show_default=True, help="Sway direction in the capture frame.")
-@click.option("--release-time", type=float, default=None,
-              help="Release, s from the recording's start (default: detected).")
-@click.option("--sway-csv", is_flag=True,
-              help="MEASUREMENT is a sway trace CSV (time s since release, one column per marker, mm).")
-@click.option("--space", default="table-7.1", show_default=True,
-              help="Parameter space file (TOML) or 'table-7.1'.")
+@problem_options
 @click.option("--method", type=click.Choice(["grid", "refine", "grid+refine", "global"]),
               default="grid+refine", show_default=True)
-@click.option("--markers", default=None, metavar="NAME[=W],...",
-              help="Markers in J with weights (default: the model's [criterion], the mast frame).")
-@click.option("--window", type=float, default=None, help="Seconds after release in J (default 6).")
-@click.option("--max-shift", type=float, default=0.0, show_default=True,
-              help="Fit a time shift within +-S seconds too.")
-@click.option("--fit-offset/--no-fit-offset", default=None,
-              help="Profile a constant reference offset per marker out of J (a nuisance "
-                   "parameter: the pre-pull equilibrium of a recording is uncertain). "
-                   "Default: on for a recording, off for --sway-csv.")
 @click.option("--max-candidates", type=int, default=1_000_000, show_default=True,
               help="Refuse larger grids unless --yes.")
 @click.option("--yes", is_flag=True, help="Run a grid larger than --max-candidates.")
@@ -176,11 +210,7 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
         sway_csv, space, method, markers, window, max_shift, fit_offset, max_candidates, yes, max_evals,
         ci_factor, confidence, seed, jac_step, workers, scheduler, store, no_progress, out):
     """Fit stiffness and damping to a measured sway test (thesis chapter 7, eq. 7.1)."""
-    from mastsway.identification.batch import BatchEvaluator, calibrated
-    from mastsway.identification.criterion import Criterion
-    from mastsway.identification.measurement import load_measurement
-    from mastsway.identification.search import fit as run_fit
-    from mastsway.identification.spaces import check_size, load_space
+    from mastsway.identification.spaces import check_size
 
     start = time.perf_counter()
     if not 0 < confidence < 1:
@@ -190,19 +220,9 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
     if not 0 < jac_step < 1:
         raise MastswayInputError(f"--jac-step {jac_step:g}: must be between 0 and 1")
     outdir = _out_dir(out)
-    from mastsway.model.loader import load_model
-
-    model0 = load_model(model_file, sets)
-    crit_defaults = model0.data.get("criterion", {})
-    criterion = Criterion.from_options(markers or crit_defaults.get("marker"),
-                                       window if window is not None else crit_defaults.get("window_s", 6.0),
-                                       max_shift, default_fit_offset(fit_offset, sway_csv))
-    config, model, base = _setup(model_file, sets, height, load, params, criterion.sim_duration)
-    meas = load_measurement(measurement, marker_map, axis, release_time, sway_csv)
-    objective = criterion.bind(meas)
-    resolved = load_space(space, model, height, load).resolve(base)
-    if not resolved.free:
-        raise MastswayInputError(f"--space {space}: no parameter takes more than one value")
+    problem = fit_problem(measurement, height, load, model_file, sets, params, marker_map, axis,
+                          release_time, sway_csv, space, markers, window, max_shift, fit_offset)
+    resolved, criterion = problem.setup.space, problem.setup.criterion
     if method in ("grid", "grid+refine"):
         n = resolved.count()
         check_size(n, max_candidates, yes, f"--space {space}")
@@ -213,12 +233,13 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
         click.echo(f"space {resolved.source}: free {', '.join(resolved.free)} in "
                    + ", ".join(f"{k} {lo:.3g}..{hi:.3g}" for k, (lo, hi) in resolved.bounds().items())
                    + f"; method {method} ({budget}least squares)", err=True)
-    config = calibrated(config, resolved.centre())
-    with _store(store, outdir) as st, BatchEvaluator(config, st, workers, not no_progress, scheduler=scheduler) as ev:
+    problem = problem.calibrate()
+    config, meas = problem.setup.config, problem.measurement
+    with _store(store, outdir) as st, problem.evaluator(st, workers, not no_progress, scheduler) as ev:
         before = st.count(config.fingerprint)
-        result = run_fit(ev, objective, resolved, method, jac_step=jac_step, max_evals=max_evals,
-                         ci_factor=ci_factor, confidence=confidence, seed=seed,
-                         progress=not no_progress)
+        result = problem.fit(ev, method, jac_step=jac_step, max_evals=max_evals,
+                             ci_factor=ci_factor, confidence=confidence, seed=seed,
+                             progress=not no_progress)
     data = result.to_dict()
     data.update({"measurement": str(measurement), "height": height, "load": load,
                  "window": criterion.window, "markers": dict(criterion.weights),

@@ -74,31 +74,25 @@ def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> d
     fitted parameters."""
     from mastsway.campaign.spec import load_campaign
     from mastsway.campaign.tasks import simulate_sway
-    from mastsway.identification.batch import BatchEvaluator, SimConfig, calibrated
     from mastsway.identification.measurement import load_measurement
-    from mastsway.identification.search import fit
-    from mastsway.identification.spaces import load_space
+    from mastsway.identification.problem import FitSetup
     from mastsway.identification.store import EvaluationStore
-    from mastsway.model.parameters import resolve_parameters
 
     campaign = load_campaign(campaign_path)
     conf = next((c for c in campaign.configurations if c.key == key), None)
     if conf is None:
         raise MastswayInputError(f"campaign {campaign_path}: no configuration {key!r}")
-    criterion = campaign_criterion(campaign)
     measured = load_measurement(conf.measurement, conf.markers or None, release_time=conf.release_time)
-    objective = criterion.bind(measured)
     model_file = None if campaign.model is None else str(campaign.model)
-    config = SimConfig(conf.height, conf.load, criterion.sim_duration, model_file, tuple(campaign.sets))
-    model = config.model()
-    base = resolve_parameters(model, campaign.base_parameters, conf.height, conf.load)
     spec = campaign.fit.space
     space = "table-7.1" if spec.lower() in THESIS_SPACES else campaign.folder / spec
-    resolved = load_space(space, model, conf.height, conf.load).resolve(base)
-    config = calibrated(config, resolved.centre())
-    with EvaluationStore(store_path(campaign.path, key, out)) as store, \
-            BatchEvaluator(config, store, workers=1) as evaluator:
-        result = fit(evaluator, objective, resolved, campaign.fit.method)
+    setup = FitSetup.create(conf.height, conf.load, criterion=campaign_criterion(campaign),
+                            model_file=model_file, sets=tuple(campaign.sets),
+                            params=campaign.base_parameters, space=space)
+    problem = setup.bind(measured).calibrate()
+    config = problem.setup.config
+    with EvaluationStore(store_path(campaign.path, key, out)) as store:
+        result = problem.run(campaign.fit.method, store=store, workers=1)
     sim = simulate_sway(conf.height, conf.load, result.parameters, float(measured.time[-1]),
                         tuple(campaign.sets), model_file, campaign.base_parameters)
     traces = {"measured": trace_json(measured.time, measured.deflection),

@@ -1,0 +1,178 @@
+"""One fit, set up once: the object ``mastsway fit``, the campaign and Python users run.
+
+Like pvlib's ``ModelChain``, the pieces a fit needs are assembled in one place
+instead of in every caller:
+
+* :class:`FitSetup` -- everything except the measurement: the mast model and
+  the configuration (fork height mm, load kg) as a picklable
+  :class:`~mastsway.identification.batch.SimConfig`, the base parameter set
+  (the start of a refinement), the parameter space (section 7.2) and the
+  criterion (eq. 7.1).  :meth:`FitSetup.calibrate` fixes the integrator
+  tolerance once at the middle of the space (:func:`~.batch.calibrated`), so
+  that every evaluation of every search uses the same, written-down tolerance;
+* :class:`FitProblem` -- a set-up bound to one measured sway trace; its
+  :meth:`~FitProblem.run` runs a grid, refine, grid+refine or global search and
+  returns the :class:`~mastsway.identification.search.FitResult`.
+
+``mastsway tune`` builds the same objects, so a refinement started in the
+browser and ``mastsway fit --method refine`` from the same start evaluate the
+same candidates with the same tolerance and end at the same parameters.
+
+Example::
+
+    setup = FitSetup.create(11000.0, 1000.0, criterion=model_criterion(None))
+    problem = setup.load_recording("m11.tsv")
+    result = problem.run("grid+refine", store=EvaluationStore("fit11/evaluations.sqlite"))
+
+Units: heights mm, loads kg, parameters in file units (kappa N mm/rad,
+c N mm s/rad), J in mm^2.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Mapping
+
+from mastsway.errors import MastswayInputError
+from mastsway.identification.batch import BatchEvaluator, SimConfig, calibrated
+from mastsway.identification.criterion import DEFAULT_WINDOW, Criterion, Objective
+from mastsway.identification.search import FitResult, fit
+from mastsway.identification.spaces import ParameterSpace, ResolvedSpace, load_space
+from mastsway.model.loader import MastModel, load_model
+from mastsway.model.parameters import Parameters, resolve_parameters
+from mastsway.trace import SwayTrace
+
+
+def default_fit_offset(fit_offset: bool | None, sway_csv: bool) -> bool:
+    """``--fit-offset``: as given, else on for a recording (its zero is the pre-pull
+    equilibrium averaged over about 1 s of noisy samples, uncertain by a few
+    hundredths of a mm) and off for a sway-trace CSV (a given zero)."""
+    return (not sway_csv) if fit_offset is None else bool(fit_offset)
+
+
+def model_criterion(model: MastModel | None, markers: str | dict | None = None,
+                    window: float | None = None, max_shift: float = 0.0,
+                    fit_offset: bool = False) -> Criterion:
+    """The criterion of eq. 7.1 with the model file's ``[criterion]`` defaults
+    (``marker``, ``window_s``) for what is not given (window s, max shift s)."""
+    defaults = (model.data.get("criterion", {}) if model is not None else {})
+    return Criterion.from_options(markers or defaults.get("marker"),
+                                  window if window is not None else defaults.get("window_s",
+                                                                                 DEFAULT_WINDOW),
+                                  max_shift, fit_offset)
+
+
+@dataclass(frozen=True)
+class FitSetup:
+    """A fit without its measurement (see the module docstring).
+
+    config: the simulation configuration (height mm, load kg, seconds simulated
+    after release = the criterion's window plus shift); model: the mast model
+    (``--set`` applied); base: the start parameters (file units);
+    parameter_space: the space as written; criterion: eq. 7.1's settings;
+    calibrated: whether ``config`` carries the calibrated ``fit_rtol``.
+    """
+
+    config: SimConfig
+    model: MastModel
+    base: Parameters
+    parameter_space: ParameterSpace
+    criterion: Criterion
+    calibrated: bool = False
+
+    @classmethod
+    def create(cls, height: float, load: float, *, criterion: Criterion,
+               model_file: str | Path | None = None, sets: tuple[str, ...] | list[str] = (),
+               params: str | None = None, space: str | Path = "table-7.1") -> "FitSetup":
+        """Check and assemble the set-up for (``height`` mm, ``load`` kg): the model
+        file (None: the built-in mast) with ``sets`` (``NAME=VALUE``), the named
+        base parameter set ``params``, the space (``"table-7.1"`` or a file).
+        Every problem is a :class:`MastswayInputError` before any simulation."""
+        from mastsway.model.system import build_system
+
+        config = SimConfig(float(height), float(load), float(criterion.sim_duration),
+                           None if model_file is None else str(model_file), tuple(sets))
+        model = config.model()
+        build_system(model, height, load)  # checks height and load
+        base = resolve_parameters(model, params, height, load)
+        parameter_space = load_space(space, model, height, load)
+        setup = cls(config, model, base, parameter_space, criterion)
+        if not setup.space.free:
+            raise MastswayInputError(f"--space {space}: no parameter takes more than one value")
+        return setup
+
+    @property
+    def height(self) -> float:
+        """Fork height, mm."""
+        return self.config.height
+
+    @property
+    def load(self) -> float:
+        """Load mass, kg."""
+        return self.config.load
+
+    @property
+    def space(self) -> ResolvedSpace:
+        """The space completed with the base parameters (its start point)."""
+        return self.parameter_space.resolve(self.base)
+
+    def start_at(self, values: Mapping[str, float]) -> ResolvedSpace:
+        """The space with its start point moved to ``values`` (file units; names not
+        given keep the base; the space's fixed values win, as with ``--set``)."""
+        return self.parameter_space.resolve(Parameters.from_dict(dict(values), self.base))
+
+    def calibrate(self) -> "FitSetup":
+        """This set-up with the integrator tolerance calibrated at the middle of the
+        space (several simulations, once; a calibrated set-up returns itself)."""
+        if self.calibrated:
+            return self
+        return replace(self, config=calibrated(self.config, self.space.centre()), calibrated=True)
+
+    def bind(self, measurement: SwayTrace) -> "FitProblem":
+        """The problem of fitting ``measurement`` (checked against the criterion)."""
+        return FitProblem(self, measurement, self.criterion.bind(measurement))
+
+    def load_recording(self, path: str | Path, marker_map: str | dict | None = None, axis: str = "x",
+             release_time: float | None = None, sway_csv: bool = False) -> "FitProblem":
+        """Read a recording (or a sway CSV) through the measurement pipeline and bind it
+        (see :func:`mastsway.identification.measurement.load_measurement`)."""
+        from mastsway.identification.measurement import load_measurement
+
+        return self.bind(load_measurement(path, marker_map, axis, release_time, sway_csv))
+
+
+@dataclass(frozen=True)
+class FitProblem:
+    """A :class:`FitSetup` bound to one measured sway trace (its :class:`Objective`)."""
+
+    setup: FitSetup
+    measurement: SwayTrace
+    objective: Objective
+
+    def calibrate(self) -> "FitProblem":
+        """This problem with a calibrated set-up (see :meth:`FitSetup.calibrate`)."""
+        return self if self.setup.calibrated else replace(self, setup=self.setup.calibrate())
+
+    def evaluator(self, store=None, workers: int = 2, progress: bool = False,
+                  scheduler: str | None = None) -> BatchEvaluator:
+        """A :class:`BatchEvaluator` on the calibrated configuration (close it, or use
+        it as a context manager); ``store``: an EvaluationStore or None."""
+        return BatchEvaluator(self.calibrate().setup.config, store, workers, progress,
+                              scheduler=scheduler)
+
+    def fit(self, evaluator, method: str = "grid+refine", space: ResolvedSpace | None = None,
+            **options) -> FitResult:
+        """:func:`mastsway.identification.search.fit` with this problem's objective on
+        ``space`` (default: the set-up's, started at the base parameters); ``options``
+        go to it (jac_step, max_nfev, max_evals, ci_factor, confidence, seed, progress)."""
+        return fit(evaluator, self.objective, space or self.setup.space, method, **options)
+
+    def run(self, method: str = "grid+refine", *, store=None, workers: int = 2,
+            progress: bool = False, scheduler: str | None = None,
+            space: ResolvedSpace | None = None, **options) -> FitResult:
+        """Calibrate, open an evaluator, fit, close: the whole fit in one call."""
+        with self.evaluator(store, workers, progress, scheduler) as evaluator:
+            return self.fit(evaluator, method, space, progress=progress, **options)
+
+
+__all__ = ["FitSetup", "FitProblem", "model_criterion", "default_fit_offset"]

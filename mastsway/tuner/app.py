@@ -1,0 +1,122 @@
+"""The tuner's web application (Starlette): the page and its JSON API.
+
+Routes (JSON bodies; values in file units, see :mod:`mastsway.tuner.session`):
+
+==========================  ====================================================
+``GET /``                   the page (``static/index.html``), ``/static/*`` its files
+``GET /api/state``          set-up, sliders, measured sway, recording error if any
+``POST /api/recording``     ``{"path", "marker_map", "axis", "release_time", "sway_csv"}``
+``POST /api/simulate``      ``{"parameters": {...}}`` -> simulated sway, J, RMS, f/zeta/A
+``POST /api/sensitivity``   ``{"parameters": {...}}`` -> dJ/d ln p, normalised
+``POST /api/save``          ``{"parameters": {...}, "name": "file"}`` -> the TOML written
+``POST /api/refine``        ``{"parameters": {...}}`` -> starts "fit from here"
+``GET /api/refine``         its progress (poll); ``POST /api/refine/cancel``
+==========================  ====================================================
+
+Bad input (a value outside the bounds, a recording that does not load) is
+answered 400 with ``{"error": "one line"}``, which the page shows and the
+terminal prints as ``mastsway: error: ...``; nothing a request sends can stop
+the server.
+"""
+from __future__ import annotations
+
+import traceback
+from importlib import resources
+
+from starlette.applications import Starlette
+from starlette.concurrency import run_in_threadpool
+from starlette.requests import Request
+from starlette.responses import FileResponse, JSONResponse
+from starlette.routing import Mount, Route
+from starlette.staticfiles import StaticFiles
+
+from mastsway.errors import MastswayInputError
+from mastsway.jsonsafe import json_safe
+from mastsway.tuner.session import RecordingRequest, TuneSession
+
+STATIC = resources.files("mastsway.tuner") / "static"
+
+
+def create_app(session: TuneSession) -> Starlette:
+    """The ASGI application serving ``session`` (shared by every tab)."""
+
+    def respond(call, *args) -> JSONResponse:
+        try:
+            return JSONResponse(json_safe(call(*args)))
+        except MastswayInputError as exc:
+            session.log(f"mastsway: error: {exc}")
+            return JSONResponse({"error": str(exc)}, status_code=400)
+        except Exception as exc:  # noqa: BLE001 - a request must never take the server down
+            traceback.print_exc()
+            return JSONResponse({"error": f"internal error: {type(exc).__name__}: {exc}"},
+                                status_code=500)
+
+    async def body(request: Request) -> dict:
+        try:
+            data = await request.json()
+        except ValueError:
+            raise MastswayInputError("the request is not JSON") from None
+        if not isinstance(data, dict):
+            raise MastswayInputError("the request must be a JSON object")
+        return data
+
+    def parameters_of(data: dict) -> dict:
+        params = data.get("parameters", {})
+        if not isinstance(params, dict):
+            raise MastswayInputError("parameters must be an object {name: value}")
+        return params
+
+    def endpoint(method):
+        async def handler(request: Request) -> JSONResponse:
+            try:
+                data = await body(request)
+            except MastswayInputError as exc:
+                return JSONResponse({"error": str(exc)}, status_code=400)
+            return await run_in_threadpool(respond, method, data)
+        return handler
+
+    async def index(_: Request):
+        return FileResponse(str(STATIC / "index.html"), headers={"Cache-Control": "no-store"})
+
+    async def state(_: Request):
+        return await run_in_threadpool(respond, session.describe)
+
+    async def refine_status(_: Request):
+        return await run_in_threadpool(respond, session.refine_status)
+
+    async def refine_cancel(_: Request):
+        return await run_in_threadpool(respond, session.cancel_refine)
+
+    def load_recording(data: dict) -> dict:
+        path = data.get("path")
+        if not isinstance(path, str) or not path.strip():
+            raise MastswayInputError("recording: give the path of a recording file")
+        release = data.get("release_time")
+        try:
+            release = None if release in (None, "") else float(release)
+        except (TypeError, ValueError):
+            raise MastswayInputError(f"release time {release!r}: not a number") from None
+        error = session.load(RecordingRequest(path.strip(), data.get("marker_map") or None,
+                                              str(data.get("axis") or "x"), release,
+                                              bool(data.get("sway_csv"))))
+        if error:
+            raise MastswayInputError(error)
+        return session.describe()
+
+    routes = [
+        Route("/", index),
+        Route("/api/state", state),
+        Route("/api/recording", endpoint(load_recording), methods=["POST"]),
+        Route("/api/simulate", endpoint(lambda d: session.simulate(parameters_of(d))),
+              methods=["POST"]),
+        Route("/api/sensitivity", endpoint(lambda d: session.sensitivity(parameters_of(d))),
+              methods=["POST"]),
+        Route("/api/save", endpoint(lambda d: session.save(parameters_of(d), str(d.get("name", "")))),
+              methods=["POST"]),
+        Route("/api/refine", endpoint(lambda d: session.start_refine(parameters_of(d))),
+              methods=["POST"]),
+        Route("/api/refine", refine_status, methods=["GET"]),
+        Route("/api/refine/cancel", refine_cancel, methods=["POST"]),
+        Mount("/static", StaticFiles(directory=str(STATIC)), name="static"),
+    ]
+    return Starlette(routes=routes)
