@@ -186,7 +186,7 @@ function drawSensitivity(s) {
     box.insertAdjacentHTML("beforeend", `
       <div class="pname">${name}</div>
       <div class="bar" title="∂J/∂ln ${name} = ${fmt(g)} mm²"><div class="${g < 0 ? "down" : ""}" style="width:${(100 * rel).toFixed(1)}%"></div></div>
-      <div class="num">${(100 * rel).toFixed(0)} % ${g < 0 ? "↑p lowers J" : g > 0 ? "↑p raises J" : ""}</div>`);
+      <div class="num">${(100 * rel).toFixed(0)} % · ${g < 0 ? "raise p: J falls" : g > 0 ? "raise p: J rises" : "no effect"}</div>`);
   }
 }
 
@@ -269,9 +269,14 @@ function drawPlot(canvas, tm, ym, ts, ys, title) {
   ctx.textAlign = "left"; ctx.textBaseline = "alphabetic"; ctx.fillStyle = "#1c2430";
   ctx.font = "600 12px Inter, Segoe UI, Arial, sans-serif"; ctx.fillText(title, L, T - 7);
   ctx.save(); ctx.beginPath(); ctx.rect(L, T, W - L - R, H - T - B); ctx.clip();
-  line(ctx, tm, ym, X, Y, "#8a94a3", 1.2);
+  dots(ctx, tm, ym, X, Y, "#8a94a3");
   if (ys) line(ctx, ts, ys, X, Y, "#1f6feb", 1.8, tmax);
   ctx.restore();
+}
+
+function dots(ctx, t, y, X, Y, color) {
+  ctx.fillStyle = color;
+  for (let i = 0; i < t.length; i++) { ctx.beginPath(); ctx.arc(X(t[i]), Y(y[i]), 1.5, 0, 2 * Math.PI); ctx.fill(); }
 }
 
 function line(ctx, t, y, X, Y, color, width, tmax = Infinity) {
@@ -327,7 +332,10 @@ function drawHistory(h) {
   const ctx = c.getContext("2d");
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   ctx.clearRect(0, 0, W, H);
-  if (h.length < 2) return;
+  if (h.length < 2) {
+    ctx.fillStyle = "#9aa3b1"; ctx.font = "11px Inter, Arial, sans-serif"; ctx.textAlign = "center";
+    ctx.fillText("J per step appears here while a fit runs", W / 2, H / 2 + 4); return;
+  }
   const lg = h.map((v) => Math.log10(Math.max(v, 1e-12)));
   let best = Infinity; const run = lg.map((v) => (best = Math.min(best, v)));
   const lo = Math.min(...lg), hi = Math.max(...lg) || lo + 1;

@@ -1,0 +1,225 @@
+"""`mastsway tune` without a browser: the app's simulate endpoint against SwayTest,
+bad input as one-line messages (page and terminal), a refine cancelled half-way,
+parameter-set files, and the fit set-up object that `fit` and `tune` share."""
+import json
+import math
+import sqlite3
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from starlette.testclient import TestClient
+
+from mastsway.cli import main
+from mastsway.identification.criterion import Criterion
+from mastsway.identification.problem import FitSetup
+from mastsway.identification.search import fit
+from mastsway.identification.store import EvaluationStore
+from mastsway.model.loader import PARAMETER_NAMES
+from mastsway.model.parameter_set import (format_parameter_set, read_parameter_set,
+                                          write_parameter_set)
+from mastsway.model.parameters import Parameters
+from mastsway.model.system import build_system
+from mastsway.simulation.sway_test import SwayTest
+from mastsway.tuner.app import create_app
+from mastsway.tuner.session import RecordingRequest, TuneSession
+from tests.tuner_helpers import H, M, MARKERS, WINDOW, write_measurement
+from mastsway.errors import MastswayInputError
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("tune")
+    write_measurement(folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def setup(folder):
+    criterion = Criterion.from_options(MARKERS, WINDOW, fit_offset=False)
+    return FitSetup.create(H, M, criterion=criterion, params="table-7.2",
+                           space=folder / "space.toml").calibrate()
+
+
+@pytest.fixture()
+def app(setup, folder, tmp_path):
+    log: list[str] = []
+    session = TuneSession(setup, tmp_path / "out", log.append)
+    assert session.load(RecordingRequest(str(folder / "meas.csv"), sway_csv=True)) is None
+    with TestClient(create_app(session)) as client:
+        yield client, session, log
+    session.close()
+
+
+def test_simulate_endpoint_returns_the_sway_test_traces_to_the_last_digit(app, setup):
+    client, session, _ = app
+    given = {"kappa1": 4.4e9, "kappa2": 1.6e9, "kappa3": 1.3e9, "c3": 3.3e8}
+    reply = client.post("/api/simulate", json={"parameters": given})
+    assert reply.status_code == 200
+    data = reply.json()
+    values = {**session.start_values(), **given}
+    test = SwayTest(build_system(setup.config.model(), H, M))   # the calibrated fit tolerance
+    trace = test.run(Parameters.from_dict(values, setup.base), duration=setup.config.duration)
+    assert np.array_equal(np.array(data["time"]), trace.time)
+    for marker, x in trace.deflection.items():
+        assert np.array_equal(np.array(data["markers"][marker]), x), marker
+    objective = session.problem.objective
+    assert data["J"] == objective.value(trace).J
+    assert data["parameters"] == values
+    f_meas = data["characteristics"]["mast_frame"]["f"]
+    assert 0.2 < f_meas < 1.0      # the 11 m mast sways at about 0.5 Hz
+
+
+@pytest.mark.parametrize("given, words", [
+    ({"kappa1": 9e12}, ["kappa1", "9e+12", "outside the bounds", "3.5e+09 .. 5e+09"]),
+    ({"kappa9": 1.0}, ["kappa9", "unknown"]),
+    ({"c3": "soft"}, ["c3", "not a number"]),
+    ({"c1": 5.0}, ["c1", "fixed at 1"]),
+])
+def test_bad_values_are_one_line_on_the_page_and_the_terminal(app, given, words):
+    client, _, log = app
+    reply = client.post("/api/simulate", json={"parameters": given})
+    assert reply.status_code == 400
+    message = reply.json()["error"]
+    assert "\n" not in message and all(w in message for w in words), message
+    assert log[-1] == f"mastsway: error: {message}"
+    assert client.post("/api/simulate", json={"parameters": {}}).status_code == 200  # still up
+
+
+def test_a_recording_that_does_not_load_leaves_the_page_alive(app, folder):
+    client, session, log = app
+    reply = client.post("/api/recording", json={"path": str(folder / "nothing.tsv")})
+    assert reply.status_code == 400 and "nothing.tsv" in reply.json()["error"]
+    assert log[-1].startswith("mastsway: error: ") and "nothing.tsv" in log[-1]
+    state = client.get("/api/state").json()
+    assert state["measured"] is None and "nothing.tsv" in state["error"]
+    simulated = client.post("/api/simulate", json={"parameters": {}})
+    assert simulated.status_code == 400 and "nothing.tsv" in simulated.json()["error"]
+    good = client.post("/api/recording", json={"path": str(folder / "meas.csv"), "sway_csv": True})
+    assert good.status_code == 200 and good.json()["error"] is None
+    assert client.post("/api/simulate", json={"parameters": {}}).status_code == 200
+
+
+def test_a_marker_map_naming_no_marker_is_reported(app, tmp_path):
+    from mastsway.identification.synthetic import synthesize_recording
+
+    client, _, log = app
+    path = tmp_path / "m11.tsv"
+    synthesize_recording(path, H, M, {"c3": 1.2e9}, sets=("solver.rtol=1e-3",), params="table-7.2")
+    reply = client.post("/api/recording", json={"path": str(path), "marker_map": "mast_frame=MF9"})
+    assert reply.status_code == 400
+    assert "MF9" in reply.json()["error"] and "m11.tsv" in reply.json()["error"]
+    assert "MF9" in log[-1]
+    assert client.get("/api/state").json()["error"] == reply.json()["error"]
+
+
+def test_malformed_requests_get_a_message_not_a_traceback(app):
+    client, _, _ = app
+    reply = client.post("/api/simulate", content=b"{not json", headers={"content-type": "application/json"})
+    assert reply.status_code == 400 and "JSON" in reply.json()["error"]
+    assert client.post("/api/save", json={"parameters": {}, "name": "../escape"}).status_code == 400
+
+
+def test_a_refine_cancelled_half_way_leaves_the_app_responsive_and_the_store_intact(app, setup):
+    client, session, _ = app
+    far = {"kappa1": 3.6e9, "kappa2": 2.3e9, "kappa3": 3e8, "c3": 2e7}
+    assert client.post("/api/refine", json={"parameters": far}).json()["state"] == "running"
+    deadline = time.time() + 60
+    while session.job.simulations < 12 and session.job.running and time.time() < deadline:
+        time.sleep(0.002)
+    busy = client.post("/api/simulate", json={"parameters": {}})      # answered during the refine
+    assert busy.status_code == 200
+    second = client.post("/api/refine", json={"parameters": far})     # one refine at a time
+    assert second.status_code == 400 and "already running" in second.json()["error"]
+    client.post("/api/refine/cancel", json={})
+    session.job.join(timeout=60)
+    status = client.get("/api/refine").json()
+    assert status["state"] == "cancelled", status
+    with sqlite3.connect(session.store_path) as con:
+        assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        stored = con.execute("SELECT ok, n, length(data), markers FROM evaluations").fetchall()
+    rows = len(stored)
+    assert 12 <= rows <= status["simulations"]      # repeats (the Jacobian's centre) are not stored twice
+    n = int(round(setup.config.duration * 60)) + 1
+    assert all(ok == 1 and k == n and size == 8 * n * (1 + len(json.loads(m)))
+               for ok, k, size, m in stored)          # every row a whole trace
+    # the same refine again finishes from the stored rows at the uninterrupted result
+    client.post("/api/refine", json={"parameters": far})
+    session.job.join(timeout=120)
+    done = client.get("/api/refine").json()
+    assert done["state"] == "done" and done["result"]["cached"] >= rows
+    problem = session.problem
+    with EvaluationStore(session.store_path.parent / "fresh.sqlite") as store, \
+            problem.evaluator(store, workers=1) as ev:
+        fresh = fit(ev, problem.objective, setup.start_at(far), "refine")
+    assert done["result"]["parameters"] == fresh.parameters
+
+
+def test_save_writes_a_parameter_set_that_reads_back_exactly(app):
+    client, session, log = app
+    given = {"kappa1": 4.123456789e9, "c3": 7.77e8}
+    reply = client.post("/api/save", json={"parameters": given, "name": "mine"})
+    assert reply.status_code == 200
+    path = reply.json()["path"]
+    assert path.endswith("mine.toml") and log[-1] == f"saved {path}"
+    saved = read_parameter_set(path)
+    assert saved.values == {**session.start_values(), **given}
+    assert saved.meta["height"] == H and saved.meta["load"] == M
+    assert saved.meta["criterion"] == client.post("/api/simulate", json={"parameters": given}).json()["J"]
+
+
+def test_parameter_set_files_round_trip_and_refuse_bad_content(tmp_path):
+    values = {n: float(1.0 + i) * 1.23456789012345e9 / 7 for i, n in enumerate(PARAMETER_NAMES)}
+    path = write_parameter_set(tmp_path / "p.toml", values, {"height": H, "source": 'a "quoted" name'})
+    back = read_parameter_set(path)
+    assert back.values == values and back.meta["source"] == 'a "quoted" name'
+    assert back.parameters().as_dict() == values
+    text = format_parameter_set(values)
+    bad = {"missing": text.replace("c4 =", "# c4 ="), "unknown": text + "kappa9 = 1.0\n",
+           "negative": text.replace("c2 = ", "c2 = -")}
+    for why, body in bad.items():
+        (tmp_path / f"{why}.toml").write_text(body)
+        with pytest.raises(MastswayInputError) as err:
+            read_parameter_set(tmp_path / f"{why}.toml")
+        assert f"{why}.toml" in str(err.value)
+        assert {"missing": "c4 is missing", "unknown": "kappa9", "negative": "c2"}[why] in str(err.value)
+
+
+@pytest.mark.xfail(strict=True, reason="needs --params FILE in core (resolve_parameters)")
+def test_simulate_params_file_reproduces_the_saved_values(tmp_path):
+    values = {"kappa1": 4.3e9, "kappa2": 1.7e9, "kappa3": 2.2e9, "kappa4": 5e8,
+              "c1": 1.0, "c2": 1.0, "c3": 9.1e8, "c4": 1.0}
+    path = write_parameter_set(tmp_path / "tuned.toml", values, {"height": H, "load": M})
+    runner = CliRunner()
+    common = ["simulate", "--height", str(H), "--load", str(M)]
+    by_file = runner.invoke(main, [*common, "--params", str(path), "--out", str(tmp_path / "a.csv")])
+    sets = [a for n, v in values.items() for a in ("--set", f"{n}={v!r}")]
+    by_set = runner.invoke(main, [*common, *sets, "--out", str(tmp_path / "b.csv")])
+    assert by_set.exit_code == 0, by_set.output
+    assert by_file.exit_code == 0, by_file.output
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+def test_tune_refuses_a_bad_configuration_with_one_line(folder):
+    result = CliRunner().invoke(main, ["tune", str(folder / "meas.csv"), "--sway-csv",
+                                       "--height", str(H), "--load", "-5"])
+    assert result.exit_code == 2
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mastsway: error:") and "load" in lines[0]
+
+
+def test_fit_setup_runs_the_same_refine_as_the_fit_command(folder, setup, tmp_path):
+    """The CLI's `fit --method refine` and FitProblem.run agree exactly (one set-up object)."""
+    out = tmp_path / "fit"
+    args = ["fit", str(folder / "meas.csv"), "--sway-csv", "--height", str(H), "--load", str(M),
+            "--params", "table-7.2", "--space", str(folder / "space.toml"), "--window", str(WINDOW),
+            "--markers", MARKERS, "--method", "refine", "--workers", "1", "--no-progress",
+            "--out", str(out)]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    cli = json.loads((out / "result.json").read_text())
+    problem = setup.load_recording(folder / "meas.csv", sway_csv=True)
+    mine = problem.run("refine", workers=1)
+    assert cli["parameters"] == mine.parameters and math.isclose(cli["criterion"], mine.criterion)
+    assert cli["config"]["sets"] == list(problem.setup.config.sets)
