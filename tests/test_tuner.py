@@ -67,8 +67,22 @@ def test_simulate_endpoint_returns_the_sway_test_traces_to_the_last_digit(app, s
     objective = session.problem.objective
     assert data["J"] == objective.value(trace).J
     assert data["parameters"] == values
-    f_meas = data["characteristics"]["mast_frame"]["f"]
-    assert 0.2 < f_meas < 1.0      # the 11 m mast sways at about 0.5 Hz
+
+
+def test_analysis_gives_f_zeta_A_and_a_gradient_that_vanishes_at_the_fit(app, setup):
+    client, session, _ = app
+    far = {"kappa1": 3.6e9, "kappa2": 2.3e9, "kappa3": 3e8, "c3": 2e7}
+    reply = client.post("/api/analysis", json={"parameters": far}).json()
+    chars = reply["characteristics"]
+    assert set(chars) == {"mast_frame", "middle_guide", "inner_guide"}
+    assert all(0.2 < c["f"] < 1.0 and 0 < c["zeta"] < 0.5 for c in chars.values())  # ~0.5 Hz sway
+    assert chars["inner_guide"]["A"] > chars["mast_frame"]["A"] > 0     # deflection grows upwards
+    far_gradient = reply["sensitivity"]["gradient"]
+    assert max(reply["sensitivity"]["relative"].values()) == 1.0
+    best = session.problem.run("refine", workers=1, space=setup.start_at(far)).parameters
+    at_fit = client.post("/api/analysis", json={"parameters": {n: best[n] for n in far}}).json()
+    assert max(abs(g) for g in at_fit["sensitivity"]["gradient"].values()) \
+        < 1e-2 * max(abs(g) for g in far_gradient.values())
 
 
 @pytest.mark.parametrize("given, words", [

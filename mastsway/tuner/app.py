@@ -6,8 +6,8 @@ Routes (JSON bodies; values in file units, see :mod:`mastsway.tuner.session`):
 ``GET /``                   the page (``static/index.html``), ``/static/*`` its files
 ``GET /api/state``          set-up, sliders, measured sway, recording error if any
 ``POST /api/recording``     ``{"path", "marker_map", "axis", "release_time", "sway_csv"}``
-``POST /api/simulate``      ``{"parameters": {...}}`` -> simulated sway, J, RMS, f/zeta/A
-``POST /api/sensitivity``   ``{"parameters": {...}}`` -> dJ/d ln p, normalised
+``POST /api/simulate``      ``{"parameters": {...}}`` -> simulated sway, J, RMS, offsets
+``POST /api/analysis``      ``{"parameters": {...}}`` -> f/zeta/A, dJ/d ln p (normalised)
 ``POST /api/save``          ``{"parameters": {...}, "name": "file"}`` -> the TOML written
 ``POST /api/refine``        ``{"parameters": {...}}`` -> starts "fit from here"
 ``GET /api/refine``         its progress (poll); ``POST /api/refine/cancel``
@@ -109,7 +109,7 @@ def create_app(session: TuneSession) -> Starlette:
         Route("/api/recording", endpoint(load_recording), methods=["POST"]),
         Route("/api/simulate", endpoint(lambda d: session.simulate(parameters_of(d))),
               methods=["POST"]),
-        Route("/api/sensitivity", endpoint(lambda d: session.sensitivity(parameters_of(d))),
+        Route("/api/analysis", endpoint(lambda d: session.analysis(parameters_of(d))),
               methods=["POST"]),
         Route("/api/save", endpoint(lambda d: session.save(parameters_of(d), str(d.get("name", "")))),
               methods=["POST"]),

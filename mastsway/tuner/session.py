@@ -42,6 +42,10 @@ class RecordingRequest:
     sway_csv: bool = False
 
 
+class Superseded(Exception):
+    """An analysis stopped because a newer point was asked for."""
+
+
 class TuneSession:
     """Shared state of ``mastsway tune``.
 
@@ -63,6 +67,7 @@ class TuneSession:
         self._sim = BatchEvaluator(self.setup.config, None, workers=1)
         self.job: RefineJob | None = None
         self._measured_characteristics: dict = {}
+        self._serial = 0        # simulations asked for so far: an analysis of an older point stops
         self.rtol = float(self.setup.config.model().data["solver"]["fit_rtol"])
 
     # --------------------------------------------------------- recording --
@@ -177,30 +182,56 @@ class TuneSession:
             out[name] = value
         return out
 
-    def _evaluate(self, candidates: list[dict]) -> list:
-        with self._lock:
-            return self._sim.evaluate(candidates)
+    def _evaluate(self, candidates: list[dict], ticket: int | None = None) -> list:
+        """Simulate one candidate at a time under the lock (so a slider's request gets in
+        between the points of an analysis); with a ``ticket``, stop with
+        :class:`Superseded` once a newer simulation was asked for."""
+        out = []
+        for candidate in candidates:
+            if ticket is not None and ticket != self._serial:
+                raise Superseded()
+            with self._lock:
+                out += self._sim.evaluate([candidate])
+        return out
 
     def simulate(self, given: Mapping[str, object]) -> dict:
         """The simulated sway at ``given`` (the sway test's fast path, exactly
-        :class:`~mastsway.simulation.sway_test.SwayTest`), J, RMS, shift, offsets and
-        f, zeta, A per marker; ``seconds``: time spent here."""
+        :class:`~mastsway.simulation.sway_test.SwayTest`: time s, mm per marker), J
+        (mm^2), RMS (mm), shift (s) and reference offsets (mm); ``seconds``: time spent
+        here.  What the page needs to draw the curves, nothing slower."""
         start = time.perf_counter()
         problem = self._require()
         values = self.values(given)
+        self._serial += 1
         ev = self._evaluate([values])[0]
         if not ev.ok:
             raise MastswayInputError(f"the simulation at these values fails: {ev.message}")
         cv = problem.objective.value(ev.trace)
-        trace = {"time": np.asarray(ev.trace.time), **ev.trace.deflection}
-        return {"parameters": values, "time": trace["time"].tolist(),
+        return {"parameters": values, "time": np.asarray(ev.trace.time).tolist(),
                 "markers": {m: np.asarray(v).tolist() for m, v in ev.trace.deflection.items()},
                 "J": cv.J, "rms": cv.rms, "shift": cv.shift, "offsets": cv.offsets,
-                "characteristics": _characteristics(trace), "seconds": time.perf_counter() - start}
+                "seconds": time.perf_counter() - start}
 
-    def sensitivity(self, given: Mapping[str, object], step: float = JAC_STEP) -> dict:
-        """dJ/d(ln p) per free parameter by central differences (step ``step`` in ln p,
-        clipped into the bounds), and each one's share |g| / max |g| (the strip)."""
+    def analysis(self, given: Mapping[str, object]) -> dict:
+        """What follows the curves: f, zeta, A per marker of the simulated sway (section
+        8.2) and the sensitivity strip (:meth:`sensitivity`); ``{"superseded": true}``
+        when the slider moved on meanwhile (the page asks again for the new point)."""
+        ticket = self._serial
+        values = self.values(given)
+        try:
+            ev = self._evaluate([values], ticket)[0]
+            if not ev.ok:
+                raise MastswayInputError(f"the simulation at these values fails: {ev.message}")
+            chars = _characteristics({"time": np.asarray(ev.trace.time), **ev.trace.deflection})
+            return {"parameters": values, "characteristics": chars,
+                    "sensitivity": self.sensitivity(values, ticket=ticket)}
+        except Superseded:
+            return {"parameters": values, "superseded": True}
+
+    def sensitivity(self, given: Mapping[str, object], step: float = JAC_STEP,
+                    ticket: int | None = None) -> dict:
+        """dJ/d(ln p) per free parameter (mm^2) by central differences (step ``step`` in
+        ln p, clipped into the bounds), and each one's share |g| / max |g| (the strip)."""
         problem = self._require()
         values = self.values(given)
         bounds = self.setup.space.bounds()
@@ -210,7 +241,7 @@ class TuneSession:
             down = max(values[name] * math.exp(-step), lo)
             steps[name] = math.log(up / down)
             points += [{**values, name: up}, {**values, name: down}]
-        evs = self._evaluate(points)
+        evs = self._evaluate(points, ticket)
         J = [problem.objective.value(e.trace).J if e.ok else math.nan for e in evs]
         grad = {n: (J[1 + 2 * i] - J[2 + 2 * i]) / steps[n] if steps[n] > 0 else 0.0
                 for i, n in enumerate(bounds)}

@@ -1,11 +1,11 @@
-// mastsway tune: sliders -> /api/simulate -> curves on <canvas>; refine, save, sensitivity.
+// mastsway tune: sliders -> /api/simulate -> curves on <canvas>; refine, save, analysis (f, zeta, A; sensitivity).
 // Values are in file units (kappa N mm/rad, c N mm s/rad); J mm^2; sway mm; time s.
 "use strict";
 
 const STEPS = 1000;                 // slider resolution
 const tuner = window.tuner = {       // state (read by the browser tests)
-  info: null, values: {}, start: {}, lastSim: null, latencies: [], pending: null,
-  inFlight: false, released: null, simCount: 0, sensitivity: null, refineOwner: false,
+  info: null, values: {}, start: {}, lastSim: null, lastKey: null, latencies: [], pending: null,
+  current: null, inFlight: false, released: null, simCount: 0, sensitivity: null, simCharacteristics: null, refineOwner: false,
 };
 
 // ------------------------------------------------------------------ helpers --
@@ -119,39 +119,58 @@ function setAll(values) {
 
 // --------------------------------------------------------------- simulate --
 // One request in flight; while it runs only the latest values wait (no queue).
+// A release (slider "change", Enter in a box) stamps the request that will show its
+// values; the latency is from that stamp to the frame after the curves are drawn.
 function requestSimulation(values = null, typedName = null) {
-  tuner.pending = {values: values || {...tuner.values}, typedName, released: tuner.released};
+  const job = {values: values || {...tuner.values}, typedName, released: tuner.released};
   tuner.released = null;
-  if (!tuner.inFlight) nextSimulation();
+  job.key = JSON.stringify(freeOnly(job.values));
+  const current = tuner.current;
+  if (current && current.key === job.key && !tuner.pending && !typedName) {
+    if (current.released === null) current.released = job.released;   // already on its way
+    return;
+  }
+  if (!current && !tuner.pending && tuner.lastKey === job.key && !typedName) {
+    if (job.released !== null) recordLatency(job.released, tuner.lastSim);   // already drawn
+    return;
+  }
+  if (tuner.pending && job.released === null) job.released = tuner.pending.released;
+  tuner.pending = job;
+  if (!current) nextSimulation();
+}
+
+function recordLatency(released, sim) {
+  requestAnimationFrame(() => {          // the curves are on screen after this frame
+    const ms = performance.now() - released;
+    tuner.latencies.push(ms);
+    console.log(`tune-latency-ms ${ms.toFixed(1)} (server ${(sim.seconds * 1000).toFixed(1)} ms)`);
+  });
 }
 
 async function nextSimulation() {
   const job = tuner.pending;
   if (!job) return;
   tuner.pending = null;
+  tuner.current = job;
   tuner.inFlight = true;
   $("status").textContent = "simulating…";
   try {
     const sim = await api("/api/simulate", {parameters: freeOnly(job.values)});
     if (job.typedName) { setValue(paramOf(job.typedName), job.values[job.typedName]); fieldError(job.typedName, null); }
     tuner.lastSim = sim;
+    tuner.lastKey = job.key;
     tuner.simCount += 1;
     render(sim);
     banner(null);
-    if (job.released !== null) {
-      requestAnimationFrame(() => {        // curves are on screen after this frame
-        const ms = performance.now() - job.released;
-        tuner.latencies.push(ms);
-        console.log(`tune-latency-ms ${ms.toFixed(1)} (server ${(sim.seconds * 1000).toFixed(1)} ms)`);
-      });
-    }
+    if (job.released !== null) recordLatency(job.released, sim);
     $("status").textContent = `${(sim.seconds * 1000).toFixed(0)} ms`;
-    scheduleSensitivity();
+    scheduleAnalysis();
   } catch (e) {
     if (job.typedName) fieldError(job.typedName, e.message);
     banner(e.message);
     $("status").textContent = "";
   } finally {
+    tuner.current = null;
     tuner.inFlight = false;
     if (tuner.pending) nextSimulation();
   }
@@ -163,19 +182,23 @@ function freeOnly(values) {
   return out;
 }
 
-// ------------------------------------------------------------- sensitivity --
-let sensTimer = null, sensSeq = 0;
-function scheduleSensitivity() {
-  clearTimeout(sensTimer);
-  sensTimer = setTimeout(async () => {
-    const seq = ++sensSeq;
+// ---------------------------------------------------------------- analysis --
+// f, zeta, A of the simulated sway and the sensitivity strip follow the curves; a
+// request for a point the slider has left is answered "superseded" and dropped.
+let analysisTimer = null, analysisSeq = 0;
+function scheduleAnalysis() {
+  clearTimeout(analysisTimer);
+  analysisTimer = setTimeout(async () => {
+    const seq = ++analysisSeq;
     try {
-      const s = await api("/api/sensitivity", {parameters: freeOnly(tuner.values)});
-      if (seq !== sensSeq) return;
-      tuner.sensitivity = s;
-      drawSensitivity(s);
+      const r = await api("/api/analysis", {parameters: freeOnly(tuner.values)});
+      if (seq !== analysisSeq || r.superseded) return;
+      tuner.sensitivity = r.sensitivity;
+      tuner.simCharacteristics = r.characteristics;
+      drawCharacteristics(r.characteristics);
+      drawSensitivity(r.sensitivity);
     } catch (e) { /* the simulation shows the error */ }
-  }, 120);
+  }, 60);
 }
 
 function drawSensitivity(s) {
@@ -194,17 +217,20 @@ function drawSensitivity(s) {
 function render(sim) {
   $("J").textContent = fmt(sim.J, 5);
   $("rms").textContent = fmt(sim.rms, 4);
+  drawPlots(sim);
+}
+
+function drawCharacteristics(simulated) {
   const meas = tuner.info.measured;
   const tbody = $("chars").querySelector("tbody");
   tbody.innerHTML = "";
   for (const m of Object.keys(meas.markers)) {
-    const a = meas.characteristics[m] || {}, b = sim.characteristics[m] || {};
+    const a = meas.characteristics[m] || {}, b = (simulated || {})[m] || {};
     const w = tuner.info.criterion.markers[m];
     tbody.insertAdjacentHTML("beforeend", `<tr><td>${m.replace("_", " ")}${w ? ` <small>w=${w}</small>` : ""}</td>
       <td>${fmt(a.f, 4)} / ${fmt(b.f, 4)}</td><td>${fmt(a.zeta, 3)} / ${fmt(b.zeta, 3)}</td>
       <td>${fmt(a.A, 4)} / ${fmt(b.A, 4)}</td></tr>`);
   }
-  drawPlots(sim);
 }
 
 function ensurePlots(markers) {
@@ -391,6 +417,7 @@ function start(info) {
   }
   $("fit").disabled = false; $("save").disabled = false;
   banner(null);
+  drawCharacteristics(null);
   requestSimulation();
 }
 
