@@ -61,6 +61,26 @@ def test_resumable_and_finished_fits_kept(tmp_path):
     assert len(loo["predictions"]) == 6 and loo["rms_log10_error"]["kappa1"] < 0.01
 
 
+def test_a_stored_fit_is_redone_when_its_inputs_change(tmp_path):
+    """A finished fit is kept only while what it was fitted from is unchanged: a replaced
+    recording refits that configuration alone, a changed [fit] window every one."""
+    c = campaign_file(tmp_path, [(h, m) for h in (7000, 11000) for m in (500, 1000)])
+    CALLS.clear()
+    run_campaign(c, tmp_path / "out", fake_fit, "serial")
+    assert len(CALLS) == 4
+    CALLS.clear()
+    run_campaign(c, tmp_path / "out", fake_fit, "serial")
+    assert CALLS == []
+    (tmp_path / "11000_500.tsv").write_text("a new recording")
+    run_campaign(c, tmp_path / "out", fake_fit, "serial")
+    assert CALLS == ["h11000_m500"]
+    CALLS.clear()
+    text = (tmp_path / "c.toml").read_text()
+    (tmp_path / "c.toml").write_text("[fit]\nwindow = 4.0\n" + text)
+    run_campaign(load_campaign(tmp_path / "c.toml"), tmp_path / "out", fake_fit, "serial")
+    assert sorted(CALLS) == ["h11000_m1000", "h11000_m500", "h7000_m1000", "h7000_m500"]
+
+
 @pytest.mark.parametrize("form", ["interpolation", "joint"])
 def test_campaign_that_cannot_support_its_maps_fails_before_fitting(tmp_path, form):
     c = campaign_file(tmp_path, [(7000, 1000), (9500, 1000), (11000, 1000)], forms=[form])
@@ -96,6 +116,20 @@ def test_predict_and_report_commands(tmp_path):
     assert "load 1200 kg is outside the measured 500-1000 kg" in res.stderr
     summary = json.loads(res.stdout)
     assert summary["extrapolated"] and (tmp_path / "p.csv").stat().st_size > 1000
+    # its parameters are the map's where the map has them, the model's defaults elsewhere
+    # (as `simulate` states them) ...
+    predicted = load_map(tmp_path / "out" / "maps" / "polynomial.json").predict(9000.0, 1200.0)
+    assert set(predicted) >= {"kappa1", "kappa3", "c3"}       # and c1, fixed in every fit
+    sim_args = ["simulate", "--height", "9000", "--load", "1200", "--set", "solver.rtol=1e-4"]
+    defaults = json.loads(runner.invoke(main, [*sim_args, "--out", str(tmp_path / "d.csv"), "--json"]).stdout)
+    for name, value in summary["parameters"].items():
+        assert value == pytest.approx(predicted.get(name, defaults["parameters"][name]), rel=1e-12), name
+    assert any(predicted[n] != pytest.approx(defaults["parameters"][n], rel=0.01) for n in predicted)
+    # ... and its sway is `simulate`'s with those parameters
+    sets = [a for n in predicted for a in ("--set", f"{n}={predicted[n]!r}")]
+    res = runner.invoke(main, [*sim_args, *sets, "--out", str(tmp_path / "s.csv")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "p.csv").read_text() == (tmp_path / "s.csv").read_text()
     res = runner.invoke(main, ["report", str(tmp_path / "out")])
     assert res.exit_code == 0, res.output
     assert (tmp_path / "out" / "report.html").read_text().count('class="plot"') == 6

@@ -11,14 +11,11 @@ import pytest
 from mastsway.export.driven import relative_marker_x
 from mastsway.model.loader import load_model
 from mastsway.model.parameters import resolve_parameters
-from mastsway.model.system import MM, MastSystem, build_system
-from mastsway.physics import kernel as K
+from mastsway.model.system import MM, build_system
 from mastsway.physics.profiles import Profile
 from mastsway.simulation.script import parse_script
 from mastsway.simulation.simulate import Simulation
 
-needs_motion = pytest.mark.xfail(not hasattr(MastSystem, "with_motions"), strict=False,
-                                 reason="base motion needs the core's system.with_motions (motion API)")
 TIGHT = ["solver.atol_angle=1e-12", "solver.atol_slide=1e-9", "solver.atol_rate=1e-11"]
 RTOL = 1e-9
 DT = 0.01
@@ -52,9 +49,9 @@ def reference(height, load, sets, steps, table_load=1000.0, base_x=None):
     t = result.time[keep] - 7.0
     last = np.r_[np.diff(t) > 1e-9, True]             # block boundaries repeat a time: keep the last
     # markers relative to the reach carriage, from the run's coordinates (positions need no rates)
-    states = np.column_stack([result.joint_angles, result.fork_slide * MM, np.zeros((result.time.size, 5))])
-    sw = np.ones(K.SW_CHAIN0 + len(system.chains))
-    sw[:4] = 0.0
+    states = np.column_stack([result.joint_angles, result.fork_slide * MM, np.zeros((result.time.size, system.ndof))])
+    sw = system.initial_switches()
+    sw[:system.n_rot] = 0.0                                 # locks released
     rel = relative_marker_x(system, result.time, states, sw, result.parameters.si())
     ref = {m: x[keep][last] - x[keep][last][0] for m, x in rel.items()}
     return t[last], ref, result.joint_angles[keep][last]
@@ -112,7 +109,6 @@ def compare(res, t, ref, angles):
     print(f"FMU vs mastsway: worst error {max(worst):.2e} of peak")
 
 
-@needs_motion
 def test_fmu_base_acceleration_agrees_with_mastsway_within_1e_6_of_peak(tmp_path, fmu_file):
     """A reach: +-400 mm/s^2 for 0.6 s each (144 mm), held on the communication grid in the FMU; in
     mastsway the base_x motion is the exact double integral (a piecewise quadratic Profile)."""

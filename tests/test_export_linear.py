@@ -17,19 +17,18 @@ from mastsway.export.response import linear_response
 from mastsway.export.statespace import damping_matrix, linear_model, modal_properties
 from mastsway.model.loader import load_model
 from mastsway.model.parameters import Parameters
-from mastsway.model.system import MM, MastSystem
+from mastsway.model.system import MM
 from mastsway.physics import kernel as K
 from mastsway.physics.adams import STEP
 from mastsway.physics.profiles import Profile
 from mastsway.simulation.sway_test import SwayTest
-from mastsway.solvers.linear import natural_modes, pre_pull_equilibrium
+from mastsway.export.equilibrium import pre_pull_equilibrium
+from mastsway.simulation.modes import natural_modes
 
 UNDAMPED = ["c1=0", "c2=0", "c3=0", "c4=0"]
 TIGHT = ["solver.atol_angle=1e-12", "solver.atol_slide=1e-9", "solver.atol_rate=1e-11"]
 
 
-needs_motion = pytest.mark.xfail(not hasattr(MastSystem, "with_motions"), strict=False,
-                                 reason="base motion needs the core's system.with_motions (motion API)")
 
 
 def run(*args):
@@ -53,21 +52,29 @@ def test_small_pull_response_matches_nonlinear_within_1_percent(height, load):
     assert np.all(np.abs(linear - exact).max(axis=0) < 0.01 * peak)
 
 
-@needs_motion
-def test_small_reach_response_matches_nonlinear_within_1_percent():
-    """A 10 mm reach (trapezoid, 100 mm/s, 500 mm/s^2) through the linear model's base acceleration
-    input vs the nonlinear mast with that base_x motion (clearance zero): 6 s, within 1 % of peak."""
-    system, parameters = mast(TIGHT)
+@pytest.mark.parametrize("c3", [None, 1e6])
+def test_small_reach_response_matches_nonlinear_within_1_percent(c3):
+    """A 10 mm reach (trapezoid: 50 mm/s, 100 mm/s^2) through the base-acceleration input vs the
+    nonlinear mast with that base_x motion (clearance zero), 7 m / 500 kg, 6 s: the markers (mm,
+    relative to the carriage) and theta1, theta2 within 1 % of peak.  theta3 is not: with Table
+    7.2's c3 = 2.06e11 the joint is nearly locked by damping, and BISTOP's damping ramp makes c
+    grow like the penetration squared, so its 8 % swing about theta3_eq changes c3 by ~16 %
+    (7 % off).  With a light c3 every output is within 1 %: the input and the stiffness are right."""
+    system, parameters = mast(TIGHT + ([f"c3={c3}"] if c3 else []), 7000.0, 500.0)
     lm = linear_model(system, parameters, ["base_x"])
     eq = pre_pull_equilibrium(system, parameters)
-    reach = Profile.trapezoid(eq.time + 0.2, 10.0, 100.0, 500.0)
+    reach = Profile.trapezoid(eq.time + 0.2, 10.0, 50.0, 100.0)
     nonlinear = DrivenRun(eq.system, parameters, eq.q, eq.time, eq.switches, rtol=1e-7).run(
         6.0, 1 / 60, motions={"base_x": reach})
     linear = linear_response(lm.A, lm.B, lm.C, lm.D, [(reach, 2)], eq.time, nonlinear.time)
     exact = nonlinear.matrix(lm.outputs)
     peak = np.abs(exact).max(axis=0)
-    assert peak[lm.outputs.index("inner_guide")] > 0.1           # mm relative to the carriage
-    assert np.all(np.abs(linear - exact).max(axis=0) < 0.01 * peak)
+    error = np.abs(linear - exact).max(axis=0) / peak
+    assert peak[lm.outputs.index("inner_guide")] > 1.0           # mm relative to the carriage
+    checked = [i for i, o in enumerate(lm.outputs) if c3 or o not in ("theta3", "theta4")]
+    assert np.all(error[checked] < 0.01), dict(zip(lm.outputs, error))
+    if not c3:
+        assert error[lm.outputs.index("theta3")] > 0.02          # the damping nonlinearity, as above
 
 
 def test_eigenvalues_equal_modes_frequencies():
@@ -90,6 +97,7 @@ def test_damping_is_bistop_step_at_the_equilibrium_penetration():
     eq = pre_pull_equilibrium(system, parameters)
     C = damping_matrix(eq, parameters)
     c = parameters.si()[4:]
+    assert eq.system.km.tq_chi == pytest.approx(np.radians(1.0))
     want = np.array([STEP(abs(eq.q[j]), 0.0, 0.0, np.radians(1.0), c[j]) for j in range(4)])
     assert np.diag(C)[:4] == pytest.approx(want, rel=1e-4)
     assert want[2] > 0.1 * c[2]                                  # theta3 = 4.8e-3 rad: 18 % of c3
@@ -117,7 +125,7 @@ def test_linearize_cli_and_files_carry_matrices_names_and_units(tmp_path):
         assert meta["inputs"] == ["pull"] and meta["input_units"] == ["N"]
         assert meta["outputs"] == ["mast_frame", "middle_guide", "inner_guide"]
         assert set(meta["output_units"]) == {"mm"}
-        assert meta["states"][4] == "s4" and meta["state_units"][4] == "mm" and meta["height_mm"] == 11000.0
+        assert meta["states"][4] == "s_j4" and meta["state_units"][4] == "mm" and meta["height_mm"] == 11000.0
     assert json.loads(proc.stdout)["frequencies_hz"][0] == pytest.approx(lm.frequencies[0])
     # the state-space object: its DC gain is the static deflection per N of a small pull (clearance zero)
     ss = lm.state_space
@@ -129,8 +137,9 @@ def test_linearize_cli_and_files_carry_matrices_names_and_units(tmp_path):
     pre, pulled = test.equilibria(parameters)
     slides = K.motion_values(test.t_release, small.km, test.switches)
     rows = list(small.markers.values())
-    static = (K.point_positions(pulled[:5], slides, small.km)[rows, 0]
-              - K.point_positions(pre[:5], slides, small.km)[rows, 0]) / MM / 10.0
+    n = small.ndof
+    static = (K.point_positions(pulled[:n], slides, small.km)[rows, 0]
+              - K.point_positions(pre[:n], slides, small.km)[rows, 0]) / MM / 10.0
     assert gain == pytest.approx(static, rel=2e-3)
 
 

@@ -6,13 +6,10 @@ from conftest import mast
 from mastsway.errors import MastswayInputError
 from mastsway.export.commands import Command, study
 from mastsway.export.response import linear_response
-from mastsway.export.shaping import design, profile_sum, vibration_ratio
+from mastsway.export.shaping import design, vibration_ratio
 from mastsway.export.statespace import linear_model
-from mastsway.model.system import MastSystem
 from mastsway.physics.profiles import Profile
 
-needs_motion = pytest.mark.xfail(not hasattr(MastSystem, "with_motions"), strict=False,
-                                 reason="reach and lift commands need the core's system.with_motions (motion API)")
 REACH = dict(t0=0.5, distance=500.0, v_max=300.0, a_max=500.0)      # mm, mm/s, mm/s^2
 
 
@@ -27,8 +24,6 @@ def test_shaped_command_is_the_exact_sum_of_shifted_commands():
     assert shaped.evaluate([shaped.t_end])[0][0] == pytest.approx(REACH["distance"])
     assert shaped.t_end - cmd.t_end == pytest.approx(zvd.duration)
     assert zvd.amplitudes.sum() == pytest.approx(1.0)
-    both = profile_sum([cmd, cmd.shifted(0.3).scaled(-2.0)])
-    assert both.evaluate([10.0])[0][0] == pytest.approx(-REACH["distance"])
 
 
 def _modal_amplitudes(lm, x):
@@ -98,7 +93,6 @@ def test_shape_cli_bad_input_is_one_line_exit_2(tmp_path, args, words):
     assert words in lines[0] and lines[0].startswith("mastsway: error:")
 
 
-@needs_motion
 def test_zv_cuts_the_nonlinear_residual_by_90_percent_at_the_design_point():
     """The full nonlinear mast (clearance as in the model): ZV and ZVD designed on the linear model's
     first mode leave <= 10 % of the unshaped reach command's residual sway, at a time cost of

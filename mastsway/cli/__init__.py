@@ -11,6 +11,7 @@ import sys
 
 import click
 
+from mastsway import kernel_cache
 from mastsway.errors import MastswayInputError
 
 
@@ -21,18 +22,23 @@ class _Group(click.Group):
         except MastswayInputError as exc:
             click.echo(f"mastsway: error: {exc}", err=True)
             ctx.exit(2)
+        except OSError as exc:   # a file that vanished, a full disk: the file and the reason, one line
+            where = f"{exc.filename}: " if exc.filename else ""
+            click.echo(f"mastsway: error: {where}{exc.strerror or type(exc).__name__}", err=True)
+            ctx.exit(2)
 
 
 @click.group(cls=_Group)
 @click.version_option(package_name="mastsway")
 def main() -> None:
     """Simulate forklift mast sway and identify mast stiffness and damping."""
+    kernel_cache.announce_compilation()
 
 
 def _register() -> None:
     import importlib
 
-    for name in ("sim_cmds", "measure_cmds", "fit_cmds", "campaign_cmds", "export_cmds"):
+    for name in ("sim_cmds", "measure_cmds", "fit_cmds", "campaign_cmds", "tune_cmds", "export_cmds"):
         try:
             module = importlib.import_module(f"mastsway.cli.{name}")
         except ModuleNotFoundError as exc:  # a command group not written yet

@@ -31,6 +31,7 @@ def _print_modes(label: str, model) -> None:
 @click.option("--load", type=float, default=None, help="Load mass M, kg (one model).")
 @click.option("--model", "model_file", type=click.Path(dir_okay=False), default=None,
               help="Mast model TOML (default: the built-in thesis mast).")
+@click.option("--mast", "mast", default=None, metavar="NAME", help="A built-in mast by name (`mastsway masts`).")
 @click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help="Override a model value.")
 @click.option("--params", default=None, metavar="SET", help="Parameter set: 'table-7.2' or 'table-6.1'.")
 @click.option("--map", "map_file", type=click.Path(dir_okay=False), default=None,
@@ -43,10 +44,11 @@ def _print_modes(label: str, model) -> None:
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
               help="Matrix file: .npz, .mat or .json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def linearize(height, load, model_file, sets, params, map_file, heights, loads, inputs, outputs, out, as_json):
+def linearize(height, load, model_file, mast, sets, params, map_file, heights, loads, inputs, outputs, out,
+              as_json):
     """State-space model(s) about the pre-pull equilibrium (clearance zero).
 
-    x' = A x + B u, y = C x + D u; states theta1..4 (rad), s4 (mm) and their
+    x' = A x + B u, y = C x + D u; states theta1..R (rad), free slides s_<joint> (mm) and their
     rates, deviations from the equilibrium; damping from the BISTOP terms at
     the equilibrium penetration.  With --map: one model per grid point, for
     interpolation (an LPV family), with each point's frequencies and damping.
@@ -57,6 +59,10 @@ def linearize(height, load, model_file, sets, params, map_file, heights, loads, 
     from mastsway.model.loader import load_model
 
     check_suffix(out)
+    if mast is not None:
+        if model_file:
+            raise MastswayInputError("--model and --mast: give one of them")
+        model_file = f"mast:{mast}"
     ins = parse_signals(inputs, INPUTS, "--inputs")
     outs = parse_signals(outputs, OUTPUT_GROUPS, "--outputs")
     model = load_model(model_file, list(sets))

@@ -21,7 +21,6 @@ from mastsway.export.shaping import Shaper, design, vibration_ratio
 from mastsway.export.statespace import linear_model
 from mastsway.model.parameters import Parameters
 from mastsway.model.system import MastSystem
-from mastsway.physics import kernel as K
 from mastsway.physics.profiles import Profile
 from mastsway.simulation.simulate import Simulation
 from mastsway.simulation.sway_test import SwayTest
@@ -77,12 +76,12 @@ def run_command(system: MastSystem, parameters: Parameters, command: Command, pr
     test = SwayTest(system)
     pre, _ = test.equilibria(parameters)
     sw = test.switches
-    sw[K.SW_PULL] = 0.0
+    sw[system.km.sw_pull] = 0.0
     t0 = test.t_unlock
     start = t0 + LEAD
     duration = LEAD + profile.t_end + window
     motion = {AXES[command.axis]: profile.shifted(start)}
-    run = DrivenRun(system, parameters, pre[:K.NDOF], t0, sw, rtol)
+    run = DrivenRun(system, parameters, pre[:system.ndof], t0, sw, rtol)
     out = run.run(duration, DTOUT, motions=motion)
     moved = system.with_motions(**motion)
     t_final = float(out.time[-1])

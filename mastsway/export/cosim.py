@@ -18,10 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from mastsway.export.driven import JOINTS, Pull, relative_marker_x, with_inputs
+from mastsway.export.driven import Pull, relative_marker_x, with_inputs
 from mastsway.model.parameters import Parameters
 from mastsway.model.system import MastSystem
-from mastsway.physics import kernel as K
 from mastsway.physics.profiles import NCOEF, Profile
 from mastsway.simulation.simulate import Simulation
 from mastsway.simulation.sway_test import SwayTest
@@ -64,7 +63,7 @@ class MastCoSimulation:
         pre, _ = test.equilibria(parameters)
         self.t0 = test.t_unlock
         self.sw = test.switches
-        self.sw[K.SW_PULL] = 1.0              # the pull input sets the magnitude, 0 N included
+        self.sw[system.km.sw_pull] = 1.0      # the pull input sets the magnitude, 0 N included
         self.y = pre.copy()
         self.h = 0.0
         self.carriage = CarriageMotion(self.t0)
@@ -89,6 +88,6 @@ class MastCoSimulation:
         system = getattr(self, "_system", self.system)
         x = relative_marker_x(system, np.array([self.t0 + self.time]), self.y[None], self.sw, self.parameters.si())
         out = {m: float(x[m][0] - self._ref[m][0]) for m in self.system.markers}
-        out.update({f"theta{j + 1}": float(self.y[j]) for j in JOINTS})
+        out.update({f"theta{j + 1}": float(self.y[j]) for j in range(self.system.n_rot)})
         out["base_x"] = float(self.carriage.x)
         return out

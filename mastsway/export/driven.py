@@ -23,10 +23,8 @@ import numpy as np
 from mastsway.model.parameters import Parameters
 from mastsway.model.system import MM, MastSystem
 from mastsway.physics import kernel as K
+from mastsway.physics.profiles import Profile
 from mastsway.simulation.simulate import Simulation
-from mastsway.solvers.linear import COORDINATES
-
-JOINTS = [k for k, c in enumerate(COORDINATES) if c.startswith("theta")]
 
 
 @dataclass(frozen=True)
@@ -41,7 +39,7 @@ class Pull:
 @dataclass
 class DrivenOutputs:
     """time (n,) s script time; markers: name -> (n,) mm x relative to the reach carriage,
-    minus the start; angles (n, joints) joint angles minus the start, rad; states (n, 10) SI."""
+    minus the start; angles (n, n_rot) joint angles minus the start, rad; states (n, 2 ndof) SI."""
 
     time: np.ndarray
     markers: dict
@@ -50,11 +48,8 @@ class DrivenOutputs:
 
     def matrix(self, outputs: list[str]) -> np.ndarray:
         """(n, len(outputs)) in the linear model's output order (marker names, theta1..)."""
-        cols = []
-        for name in outputs:
-            cols.append(self.markers[name] if name in self.markers else self.angles[:, JOINTS.index(
-                COORDINATES.index(name))])
-        return np.column_stack(cols)
+        return np.column_stack([self.markers[name] if name in self.markers
+                                else self.angles[:, int(name.removeprefix("theta")) - 1] for name in outputs])
 
 
 def with_inputs(system: MastSystem, pull: Pull | None = None, motions: dict | None = None) -> MastSystem:
@@ -86,15 +81,48 @@ class DrivenRun:
 
     def run(self, duration: float, dtout: float, pull: Pull | None = None, motions: dict | None = None,
             y0: np.ndarray | None = None) -> DrivenOutputs:
-        """Outputs every dtout s for duration s (pull on only when ``pull`` is given)."""
-        system = with_inputs(self.system, pull, motions)
+        """Outputs every dtout s for duration s (pull on only when ``pull`` is given).
+
+        With ``motions`` the run is integrated from output time to output time and
+        from break to break of the profiles, each stretch with the polynomial piece
+        it lies in extended beyond its end (:func:`local_piece`): a trapezoid's
+        acceleration jumps, and the integrator's last stage (at the end of its step)
+        must not see the next piece's acceleration, or the step size collapses.
+        """
+        full = with_inputs(self.system, pull, motions)
         sw = self.sw.copy()
-        sw[K.SW_PULL] = 1.0 if pull is not None else 0.0
+        sw[full.km.sw_pull] = 1.0 if pull is not None else 0.0
         start = np.concatenate([self.q0, np.zeros(self.q0.size)]) if y0 is None else y0
-        sim = Simulation(system, self.parameters, [], rtol=self.rtol)
-        t, Y, _ = sim.dynamic(self.t0, start, sw, duration, dtout)
+        if not motions:
+            t, Y, _ = Simulation(full, self.parameters, [], rtol=self.rtol).dynamic(self.t0, start, sw, duration, dtout)
+        else:
+            t, Y = self._stretches(duration, dtout, pull, motions, start, sw)
         par = self.parameters.si()
-        x = relative_marker_x(system, t, Y, sw, par)
+        x = relative_marker_x(full, t, Y, sw, par)
         rest = np.concatenate([self.q0, np.zeros(self.q0.size)])[None]
         x0 = relative_marker_x(self.system, np.array([self.t0]), rest, sw, par)
-        return DrivenOutputs(t, {m: x[m] - x0[m][0] for m in x}, Y[:, JOINTS] - self.q0[JOINTS], Y)
+        n_rot = self.system.n_rot
+        return DrivenOutputs(t, {m: x[m] - x0[m][0] for m in x}, Y[:, :n_rot] - self.q0[:n_rot], Y)
+
+    def _stretches(self, duration, dtout, pull, motions, start, sw):
+        n = max(1, int(round(duration / dtout)))
+        grid = self.t0 + np.linspace(0.0, duration, n + 1)
+        breaks = np.concatenate([p.breaks for p in motions.values()])
+        cuts = np.union1d(grid, breaks[(breaks > grid[0]) & (breaks < grid[-1])])
+        on_grid = np.isin(cuts, grid)
+        Y = [start]
+        y, h = start, 0.0
+        for a, b, record in zip(cuts[:-1], cuts[1:], on_grid[1:]):
+            local = with_inputs(self.system, pull, {k: local_piece(p, a, b) for k, p in motions.items()})
+            _, Yab, (_, _, _, h) = Simulation(local, self.parameters, [], rtol=self.rtol).dynamic(
+                a, y, sw, b - a, b - a, h)
+            y = Yab[-1].copy()
+            if record:
+                Y.append(y)
+        return grid, np.array(Y)
+
+
+def local_piece(profile: Profile, a: float, b: float) -> Profile:
+    """The polynomial ``profile`` follows on [a, b] (no break inside), valid from a to beyond b."""
+    coefs = profile.taylor_at(a, 0.5 * (a + b))
+    return Profile(np.array([a, b + max(b - a, 1e-3)]), coefs[:, None])

@@ -26,7 +26,7 @@ from importlib import resources as pkg_resources
 from pathlib import Path
 
 from mastsway.errors import MastswayInputError
-from mastsway.model.loader import PARAMETER_NAMES, load_model
+from mastsway.model.loader import load_model
 from mastsway.model.parameters import Parameters, resolve_parameters
 from mastsway.model.system import build_system
 
@@ -36,8 +36,11 @@ SLAVE = "MastswayMast.py"
 
 
 def _model_text(model_file: str | None) -> str:
-    if model_file is None:
-        return pkg_resources.files("mastsway").joinpath("data/thesis_mast.toml").read_text()
+    """The model file's text (a built-in mast's for None or ``mast:NAME``)."""
+    if model_file is None or str(model_file).startswith("mast:"):
+        from mastsway.model.library import builtin_mast_text
+
+        return builtin_mast_text(None if model_file is None else str(model_file)[5:])[0]
     try:
         return Path(model_file).read_text()
     except OSError as exc:
@@ -50,9 +53,9 @@ def fmu_config(model_file: str | None, sets, height: float, load: float, params:
     model = load_model(model_file, list(sets))
     system = build_system(model, height, load)
     parameters = resolve_parameters(model, params, height, load)
-    units = {n: ("N mm/rad" if n.startswith("kappa") else "N mm s/rad") for n in PARAMETER_NAMES}
+    units = {n: ("N mm/rad" if n.startswith("kappa") else "N mm s/rad") for n in parameters.names}
     markers = list(system.markers)
-    joints = [f"theta{j + 1}" for j in range(len(parameters.kappa))]
+    joints = [c for c in system.coordinate_names if c.startswith("theta")]
     units.update({"load": "kg", "rtol": "integrator relative tolerance", "base_x": "reach carriage x [mm]"})
     units.update({m: f"{m} x deflection relative to the reach carriage [mm]" for m in markers})
     units.update({j: "joint angle [rad]" for j in joints})

@@ -4,7 +4,7 @@ Each grid point is linearised (:func:`~mastsway.export.statespace.linear_model`)
 with the parameters the campaign map predicts there (as ``mastsway predict``
 does).  Two forms per point:
 
-* physical: states theta1..theta4, s4 and their rates (deviations from that
+* physical: states theta1..thetaR, the free slides s_<joint> and their rates (deviations from that
   point's own equilibrium), the same names everywhere -- exact at the point;
 * modal (``A_modal`` ...): the real modal form of :mod:`mastsway.export.modal`,
   modes matched from point to point by their modal assurance criterion (MAC)

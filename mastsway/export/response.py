@@ -9,8 +9,6 @@ interpolation, no integration error: what the linear model says, to rounding.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import scipy.linalg
 
@@ -33,11 +31,6 @@ def derivatives(profile: Profile, t: float) -> np.ndarray:
         out[k] = np.polyval(poly, t - b[i])
         poly = np.polyder(poly)
     return out
-
-
-def taylor_coefficients(profile: Profile, t: float) -> np.ndarray:
-    """Coefficients c_k of sum c_k (t' - t)^k valid on the piece starting at t (k = 0..5)."""
-    return derivatives(profile, t) / np.array([math.factorial(k) for k in range(NCOEF)])
 
 
 def linear_response(A, B, C, D, inputs: list[tuple[Profile, int]], t0: float, t_eval, x0=None) -> np.ndarray:

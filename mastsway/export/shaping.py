@@ -2,7 +2,7 @@
 
 A shaper is a train of impulses A_i at times t_i (sum A_i = 1); the shaped
 command is the convolution ``sum_i A_i command(t - t_i)``
-(``command.shifted(t_i).scaled(A_i)``, summed exactly by :func:`profile_sum`).
+(``command.shifted(t_i).scaled(A_i)``, summed exactly by ``Profile.__add__``).
 For a mode of natural frequency omega_n and damping ratio zeta, with
 omega_d = omega_n sqrt(1 - zeta^2) and K = exp(-zeta pi / sqrt(1 - zeta^2))
 (Singer & Seering 1990)::
@@ -18,14 +18,15 @@ frequency better at the price of another half period of command time.
 """
 from __future__ import annotations
 
+import functools
 import math
+import operator
 from dataclasses import dataclass
 
 import numpy as np
 
 from mastsway.errors import MastswayInputError
-from mastsway.export.response import taylor_coefficients
-from mastsway.physics.profiles import NCOEF, Profile
+from mastsway.physics.profiles import Profile
 
 SHAPERS = ("zv", "zvd")
 
@@ -47,7 +48,8 @@ class Shaper:
 
     def shape(self, command: Profile) -> Profile:
         """The shaped command: sum_i A_i command(t - t_i)."""
-        return profile_sum([command.shifted(float(t)).scaled(float(a)) for t, a in zip(self.times, self.amplitudes)])
+        parts = [command.shifted(float(t)).scaled(float(a)) for t, a in zip(self.times, self.amplitudes)]
+        return functools.reduce(operator.add, parts)
 
 
 def design(name: str, frequency: float, damping_ratio: float) -> Shaper:
@@ -65,25 +67,6 @@ def design(name: str, frequency: float, damping_ratio: float) -> Shaper:
     else:
         raise MastswayInputError(f"--shapers {name}: unknown shaper (known: {', '.join(SHAPERS)})")
     return Shaper(name.upper(), times, amps, float(frequency), float(damping_ratio))
-
-
-def profile_sum(profiles: list[Profile]) -> Profile:
-    """The exact sum of profiles on their merged breaks (each piece re-expanded at the new break).
-
-    ``Profile.__add__`` interpolates the sum by quintic Hermite pieces from
-    (value, rate, accel) at the breaks, which smears acceleration jumps (a sum of
-    trapezoids comes out up to a_max off in acceleration); this re-expands
-    every piece's polynomial about the merged breaks instead.
-    """
-    x = np.unique(np.concatenate([p.breaks for p in profiles]))
-    if x.size < 2:
-        return profiles[0]
-    coefs = np.zeros((NCOEF, x.size - 1))
-    powers = np.arange(NCOEF)[::-1]           # Profile coefficients: highest power first
-    for i, a in enumerate(x[:-1]):
-        c = sum(taylor_coefficients(p, float(a)) for p in profiles)
-        coefs[:, i] = c[powers]
-    return Profile(x, coefs)
 
 
 def vibration_ratio(shaper: Shaper, frequency, damping_ratio) -> np.ndarray:

@@ -3,7 +3,7 @@
 The equations of motion ``M(q) q_ddot = f(t, q, q_dot, u)`` (kernel
 :func:`~mastsway.physics.kernel.assemble`, Kane's form) are linearised about
 the equilibrium that ``mastsway modes`` uses
-(:func:`mastsway.solvers.linear.pre_pull_equilibrium`: clearance zero, pull
+(:func:`mastsway.export.equilibrium.pre_pull_equilibrium`: clearance zero, pull
 off, locks released), with ``dq = q - q_eq``::
 
     M dq_ddot + C dq_dot + K dq = B_q u
@@ -29,9 +29,11 @@ off, locks released), with ``dq = q - q_eq``::
   input needs no augmented state; integrate the acceleration twice for the
   carriage position.
 
-State (file units): ``[theta1..theta4 (rad), s4 (mm), their rates (rad/s, mm/s)]``,
-deviations from the equilibrium.  Outputs: ``markers`` -- every marker's x
-deflection relative to the reach carriage (mm), ``angles`` -- theta1..theta4 (rad).
+State (file units): the model's coordinates ``system.coordinate_names``
+(theta1..thetaR in rad, the free slides s_<joint> in mm; for the thesis mast
+theta1..theta4, s_j4) and their rates, deviations from the equilibrium.
+Outputs: ``markers`` -- every marker's x deflection relative to the reach
+carriage (mm), ``angles`` -- theta1..thetaR (rad).
 """
 from __future__ import annotations
 
@@ -44,9 +46,9 @@ import numpy as np
 from mastsway.errors import MastswayInputError, NoEquilibriumError
 from mastsway.model.parameters import Parameters
 from mastsway.model.system import MM, MastSystem
+from mastsway.export.equilibrium import Equilibrium, pre_pull_equilibrium
 from mastsway.physics import kernel as K
-from mastsway.solvers.linear import (COORDINATES, Equilibrium, linearize, marker_jacobian,
-                                     pre_pull_equilibrium)
+from mastsway.solvers.linear import linearize, marker_jacobian
 
 INPUTS = {"pull": "N", "base_x": "mm/s^2"}
 OUTPUT_GROUPS = ("markers", "angles")
@@ -70,9 +72,9 @@ def parse_signals(text: str | None, known, option: str) -> list[str]:
     return names
 
 
-def _coordinate_scale() -> np.ndarray:
+def _coordinate_scale(names: list[str]) -> np.ndarray:
     """File units per SI unit of each coordinate: 1 for angles, 1000 mm/m for slides."""
-    return np.array([1.0 / MM if c.startswith("s") else 1.0 for c in COORDINATES])
+    return np.array([1.0 if c.startswith("theta") else 1.0 / MM for c in names])
 
 
 @dataclass
@@ -179,7 +181,7 @@ def input_forces(eq: Equilibrium, parameters: Parameters, inputs: list[str]) -> 
             # a pull of UNIT_PULL N whose STEP5 ramp is over long before eq.time
             on = km._replace(pull_mag=UNIT_PULL, pull_prof=np.array([eq.time - 2.0, eq.time - 1.0]))
             sw_on = sw.copy()
-            sw_on[K.SW_PULL] = 1.0
+            sw_on[km.sw_pull] = 1.0
             cols.append((_rest_force(eq, parameters, on, sw_on) - rest) / UNIT_PULL)
         else:  # base_x: the carriage accelerating by a is gravity changed by -a e_x
             g = km.gravity.copy()
@@ -212,28 +214,29 @@ def linear_model(system: MastSystem, parameters: Parameters, inputs: list[str] |
         rows.append(np.hstack([jac, np.zeros((len(system.markers), n))]) / MM)
         names += list(system.markers)
         units += ["mm"] * len(system.markers)
+    coords = eq.system.coordinate_names
     if "angles" in groups:
-        joints = [k for k, c in enumerate(COORDINATES) if c.startswith("theta")]
+        joints = [k for k, c in enumerate(coords) if c.startswith("theta")]
         rows.append(np.eye(2 * n)[joints])
-        names += [COORDINATES[k] for k in joints]
+        names += [coords[k] for k in joints]
         units += ["rad"] * len(joints)
     C_si = np.vstack(rows)
-    scale = np.concatenate([_coordinate_scale()] * 2)          # file units per SI, per state
+    scale = np.concatenate([_coordinate_scale(coords)] * 2)    # file units per SI, per state
     u_scale = np.array([1.0 if i == "pull" else MM for i in inputs])   # SI per file unit
     A = scale[:, None] * A_si / scale[None, :]
     B = scale[:, None] * B_si * u_scale[None, :]
     C = C_si / scale[None, :]
-    coord_units = ["mm" if c.startswith("s") else "rad" for c in COORDINATES]
+    coord_units = ["rad" if c.startswith("theta") else "mm" for c in coords]
     if np.linalg.eigvals(A).real.max() > 1e-9 * np.abs(np.linalg.eigvals(A)).max():
         raise NoEquilibriumError(f"the equilibrium at height={system.height:g} mm, load={system.load:g} kg "
                                  f"is unstable (A has an eigenvalue with positive real part)")
     freq, zeta = modal_properties(A)
-    q_file = eq.q * _coordinate_scale()
+    q_file = eq.q * _coordinate_scale(coords)
     return LinearModel(A, B, C, np.zeros((C.shape[0], B.shape[1])),
-                       list(COORDINATES) + [f"{c}_dot" for c in COORDINATES],
+                       list(coords) + [f"{c}_dot" for c in coords],
                        coord_units + [f"{u}/s" for u in coord_units], inputs, [INPUTS[i] for i in inputs],
                        names, units, float(system.height), float(system.load), parameters.as_dict(),
-                       {c: float(v) for c, v in zip(COORDINATES, q_file)}, freq, zeta)
+                       {c: float(v) for c, v in zip(coords, q_file)}, freq, zeta)
 
 
 def mast_state_space(system: MastSystem, parameters: Parameters, inputs: list[str] | None = None,
