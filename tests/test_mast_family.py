@@ -78,9 +78,23 @@ def test_stable_equilibrium_and_frequency_falls_with_height(entry):
             assert freqs[1] < freqs[0]
 
 
+def test_a_stage_without_rollers_is_refused(tmp_path):
+    from mastsway.model.library import builtin_mast_text
+
+    text = builtin_mast_text("duplex-tele-1.6t")[0]
+    lines = [ln for ln in text.splitlines() if not ln.startswith("d_max =")]
+    path = tmp_path / "no-rollers.toml"
+    path.write_text("\n".join(lines))
+    with pytest.raises(MastswayInputError, match=r"no-rollers.toml: joints.j2.rollers = None: a stage needs its rollers"):
+        load_model(path)
+    path.write_text(text.replace('slide = "stage"', 'slide = "stage"\nrollers = [4407.0, 116.0]', 1))
+    assert load_model(path).joint_names == ("j1", "j2", "j3")
+
+
 def test_bad_topologies_name_the_field():
-    with pytest.raises(MastswayInputError, match="joints.j2.child"):
-        load_model(None, ["joints.j2.child=forks"])
+    with pytest.raises(MastswayInputError, match="joints.j2.child = 'mast_frame': this body already hangs"):
+        load_model(None, ["joints.j2.child=mast_frame"])
+
     with pytest.raises(MastswayInputError, match="unknown body"):
         load_model(None, ['chains.main_left.segments=[[["nobody", 0, 0, 0], ["forks", 0, 0, 1]]]'])
     with pytest.raises(MastswayInputError, match="roller overlap"):
