@@ -16,7 +16,7 @@ from mastsway.model.system import MastSystem
 from mastsway.physics import kernel as K
 from mastsway.simulation.script import Step, parse_script
 from mastsway.solvers.rosenbrock import integrate
-from mastsway.solvers.static import STATIC_TIPS_OVER, solve_static
+from mastsway.solvers.static import STATIC_TIPS_OVER, solve_static, stiffness
 
 STATUS_TEXT = {1: "too many steps", 2: "step size too small", 3: "state not finite"}
 
@@ -70,7 +70,22 @@ class Simulation:
                    if status == STATIC_TIPS_OVER else f"Newton did not converge (residual {res:.3g})")
             raise NoEquilibriumError(f"no static equilibrium at t={t:g} s for height={s.height:g} mm, "
                                      f"load={s.load:g} kg: {why}")
+        self._check_stable(t, q, sw)
         return np.concatenate([q, np.zeros(s.ndof)])
+
+    def _check_stable(self, t: float, q: np.ndarray, sw: np.ndarray) -> None:
+        """Refuse an equilibrium whose tangent stiffness on the free coordinates is not positive
+        definite (e.g. a mast leaning back on a joint too soft to hold it upright: a balance
+        point, not a state the mast rests in)."""
+        s = self.system
+        free = K.free_mask(s.km, sw)
+        stiff = stiffness(t, q, s.km, self.parameters.si(), sw, 1e-7)[np.ix_(free, free)]
+        lam = np.linalg.eigvalsh(0.5 * (stiff + stiff.T))
+        if lam[0] <= 0.0:
+            names = [n for n, f in zip(s.coordinate_names, free) if f]
+            raise NoEquilibriumError(f"the equilibrium is unstable (tangent stiffness eigenvalue {lam[0]:.3g} "
+                                     f"on {', '.join(names)}) at t={t:g} s for height={s.height:g} mm, "
+                                     f"load={s.load:g} kg: the joints are too soft to hold the mast")
 
     def dynamic(self, t: float, y: np.ndarray, sw: np.ndarray, duration: float, dtout: float,
                 h0: float = 0.0):
