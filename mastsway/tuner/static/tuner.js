@@ -163,7 +163,7 @@ async function nextSimulation() {
     render(sim);
     banner(null);
     if (job.released !== null) recordLatency(job.released, sim);
-    $("status").textContent = `${(sim.seconds * 1000).toFixed(0)} ms`;
+    $("status").textContent = `simulated in ${(sim.seconds * 1000).toFixed(0)} ms`;
     scheduleAnalysis();
   } catch (e) {
     if (job.typedName) fieldError(job.typedName, e.message);
@@ -205,11 +205,12 @@ function drawSensitivity(s) {
   const box = $("sensitivity");
   box.innerHTML = "";
   for (const [name, rel] of Object.entries(s.relative)) {
-    const g = s.gradient[name];
+    const g = s.gradient[name], p = paramOf(name), v = tuner.values[name];
+    const bound = v <= p.lower * (1 + 1e-9) ? " · at lower bound" : v >= p.upper * (1 - 1e-9) ? " · at upper bound" : "";
     box.insertAdjacentHTML("beforeend", `
       <div class="pname">${name}</div>
       <div class="bar" title="∂J/∂ln ${name} = ${fmt(g)} mm²"><div class="${g < 0 ? "down" : ""}" style="width:${(100 * rel).toFixed(1)}%"></div></div>
-      <div class="num">${(100 * rel).toFixed(0)} % · ${g < 0 ? "raise p: J falls" : g > 0 ? "raise p: J rises" : "no effect"}</div>`);
+      <div class="num">${(100 * rel).toFixed(0)} % · ${g < 0 ? "raise p: J falls" : g > 0 ? "raise p: J rises" : "no effect"}${bound}</div>`);
   }
 }
 
