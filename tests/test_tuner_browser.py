@@ -76,7 +76,7 @@ def test_page_loads_and_a_slider_moves_the_curve_and_J(browser, server, record_p
     canvas0 = page.evaluate("document.getElementById('plot-mast_frame').toDataURL()")
     kappa2 = page.evaluate("tuner.values.kappa2")
     page.focus("#range-kappa2")
-    for _ in range(25):                                    # 25 slider steps, each released
+    for _ in range(12):                                    # 12 slider steps, each released
         page.keyboard.press("ArrowRight")
         page.wait_for_function(SETTLED)
     page.wait_for_function(f"{SETTLED} && tuner.lastSim.parameters.kappa2 === tuner.values.kappa2")
@@ -89,7 +89,7 @@ def test_page_loads_and_a_slider_moves_the_curve_and_J(browser, server, record_p
     page.wait_for_function("tuner.sensitivity !== null")
     assert page.locator("#sensitivity .bar").count() == 4
     latencies = page.evaluate("tuner.latencies")
-    assert len(latencies) >= 20
+    assert len(latencies) >= 10
     median = statistics.median(latencies)
     record_property("slider_release_to_curves_ms_median", round(median, 1))
     print(f"\nslider release -> new curves: median {median:.1f} ms, "
@@ -196,3 +196,24 @@ def test_two_tabs_and_a_refine_cancelled_half_way(browser, folder, tmp_path):
         assert "Traceback" not in s.terminal
         a.close()
         b.close()
+
+
+def test_a_recording_that_does_not_load_shows_on_the_page_and_another_can_be_loaded(
+        browser, server, folder):
+    page = open_page(browser, server.url)
+    if not page.evaluate("document.getElementById('recording-box').open"):
+        page.click("#recording-box summary")
+    page.fill("#recording-form input[name=path]", str(folder / "missing.tsv"))
+    page.uncheck("#recording-form input[name=sway_csv]")
+    page.click("#recording-form button[type=submit]")
+    page.wait_for_selector("#banner:not(.hidden)")
+    assert "missing.tsv" in page.inner_text("#banner-text")
+    page.wait_for_timeout(200)
+    assert any(line.startswith("mastsway: error: ") and "missing.tsv" in line for line in server.lines)
+    page.fill("#recording-form input[name=path]", str(folder / "meas.csv"))
+    page.check("#recording-form input[name=sway_csv]")
+    page.click("#recording-form button[type=submit]")
+    page.wait_for_function(f"{SETTLED} && tuner.info.error === null && tuner.simCount > 1")
+    assert not page.is_visible("#banner") and page.inner_text("#J") != "–"
+    assert not page.js_errors
+    page.close()

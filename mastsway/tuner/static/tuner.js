@@ -332,7 +332,7 @@ async function poll() {
 
 function showRefine(st) {
   const running = st.state === "running";
-  $("fit").disabled = running;
+  $("fit").disabled = running || !(tuner.info && tuner.info.measured);
   $("cancel").disabled = !running;
   const best = st.best ? `best J = ${fmt(st.best.J, 5)} mm²` : "";
   const text = {idle: "idle", running: `running · ${st.simulations} simulations · ${best}`,
@@ -405,6 +405,7 @@ async function loadRecording(ev) {
 // ------------------------------------------------------------------- start --
 function start(info) {
   tuner.info = info;
+  tuner.lastKey = null;             // a new recording: the same values need a new J
   const rec = info.recording ? info.recording.path.split("/").pop() : "no recording";
   $("config").textContent = `${rec} · h = ${info.height / 1000} m · load ${info.load} kg · ${info.model} · fit rtol ${info.rtol}`;
   $("space-name").textContent = info.space;
@@ -414,9 +415,11 @@ function start(info) {
     $("recording-box").open = true;
     banner(info.error || "no recording loaded");
     $("fit").disabled = true; $("save").disabled = true;
+    $("empty").classList.remove("hidden"); $("plots").innerHTML = ""; $("plots").dataset.markers = "";
     return;
   }
   $("fit").disabled = false; $("save").disabled = false;
+  $("empty").classList.add("hidden");
   banner(null);
   drawCharacteristics(null);
   requestSimulation();
