@@ -141,7 +141,8 @@ _problem = [
     click.option("--release-time", type=float, default=None,
                  help="Release, s from the recording's start (default: detected)."),
     click.option("--sway-csv", is_flag=True,
-                 help="MEASUREMENT is a sway trace CSV (time s since release, one column per marker, mm)."),
+                 help="The measurement is a sway trace CSV (time s since release, one column per "
+                      "marker, mm)."),
     click.option("--space", default="table-7.1", show_default=True,
                  help="Parameter space file (TOML) or 'table-7.1'."),
     click.option("--markers", default=None, metavar="NAME[=W],...",

@@ -50,8 +50,11 @@ def tune(recording, height, load, model_file, sets, params, marker_map, axis, re
     click.echo(f"mastsway tune: serving {url_of(sock)} (Ctrl-C stops)", nl=True)
     try:
         serve(create_app(session), sock)
+    except KeyboardInterrupt:     # Ctrl-C: uvicorn has shut down, passes the signal on
+        pass
     finally:
         session.close()
+    log("mastsway tune: stopped")
 
 
 COMMANDS = [tune]

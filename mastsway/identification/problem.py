@@ -38,7 +38,7 @@ from mastsway.identification.batch import BatchEvaluator, SimConfig, calibrated
 from mastsway.identification.criterion import DEFAULT_WINDOW, Criterion, Objective
 from mastsway.identification.search import FitResult, fit
 from mastsway.identification.spaces import ParameterSpace, ResolvedSpace, load_space
-from mastsway.model.loader import MastModel, load_model
+from mastsway.model.loader import MastModel
 from mastsway.model.parameters import Parameters, resolve_parameters
 from mastsway.trace import SwayTrace
 
