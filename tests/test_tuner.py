@@ -200,7 +200,6 @@ def test_parameter_set_files_round_trip_and_refuse_bad_content(tmp_path):
         assert {"missing": "c4 is missing", "unknown": "kappa9", "negative": "c2"}[why] in str(err.value)
 
 
-@pytest.mark.xfail(strict=True, reason="needs --params FILE in core (resolve_parameters)")
 def test_simulate_params_file_reproduces_the_saved_values(tmp_path):
     values = {"kappa1": 4.3e9, "kappa2": 1.7e9, "kappa3": 2.2e9, "kappa4": 5e8,
               "c1": 1.0, "c2": 1.0, "c3": 9.1e8, "c4": 1.0}

@@ -15,7 +15,8 @@ mast_options = [
     click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
                  help="Override a model value, e.g. --set kappa1=4e9 --set clearance.alpha=0.3."),
     click.option("--params", default=None, metavar="SET",
-                 help="Parameter set: 'table-7.2' (fit for H, M) or 'table-6.1'."),
+                 help="Parameter set: 'table-7.2' (fit for H, M), 'table-6.1' (the mast's sets), or a "
+                      "parameter-set .toml file (as `mastsway tune` saves)."),
 ]
 
 

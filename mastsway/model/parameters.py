@@ -9,17 +9,18 @@ Parameter sets are named tables of ``[parameters]`` in the model file
 (``table-6.1``, ``table-7.2``: a list of per-configuration entries) or a
 parameter-set file::
 
-    # a parameter-set TOML (e.g. saved by ``mastsway tune``)
+    # a parameter-set TOML (e.g. saved by ``mastsway tune``), every parameter given
+    [parameter_set]
+    format = 1
     [parameters]
     kappa1 = 4.0e9      # N mm/rad
-    c3 = 1.0e9          # N mm s/rad
+    c1 = 1.0            # N mm s/rad
+    ...
 
-whose entries replace those of the mast's default set.
+(:mod:`mastsway.model.parameter_set` reads and writes them).
 """
 from __future__ import annotations
 
-import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -91,35 +92,13 @@ def table_7_2(model: MastModel, height: float, load: float) -> Parameters:
     return _from_table(model, "table_7_2", "table-7.2", height, load)
 
 
-def read_parameter_file(path: str | Path, names: tuple[str, ...]) -> dict[str, float]:
-    """The ``[parameters]`` entries (file units) of a parameter-set TOML, checked against ``names``."""
-    source = str(path)
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except OSError as exc:
-        raise MastswayInputError(f"{source}: cannot read parameter file ({exc.strerror})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise MastswayInputError(f"{source}: malformed TOML: {exc}") from None
-    table = data.get("parameters")
-    if not isinstance(table, dict) or not table:
-        raise MastswayInputError(f"{source}: missing table [parameters] (kappa1 = ..., c1 = ...)")
-    out = {}
-    for k, v in table.items():
-        if k not in names:
-            raise MastswayInputError(f"{source}: parameters.{k}: unknown parameter for this mast "
-                                     f"(known: {', '.join(names)})")
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise MastswayInputError(f"{source}: parameters.{k} = {v!r}: expected a finite number >= 0")
-        out[k] = float(v)
-    return out
-
-
 def resolve_parameters(model: MastModel, name: str | None, height: float, load: float) -> Parameters:
     """The named parameter set, a parameter-set file, or the model's default; plus ``--set`` overrides."""
     default = model.data.get("mast", {}).get("default_parameters", "table_6_1")
-    if name and (name.endswith(".toml") or Path(name).is_file()):
-        base = _from_table(model, _key(default), default, height, load)
-        base = Parameters.from_dict(read_parameter_file(name, base.names), base)
+    if name and (name.lower().endswith(".toml") or Path(name).is_file()):
+        from mastsway.model.parameter_set import read_parameter_set
+
+        base = read_parameter_set(name, model.parameter_names).parameters()
     else:
         key = _key(name or default)
         if key not in model.data["parameters"]:
