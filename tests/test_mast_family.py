@@ -70,12 +70,13 @@ def _first_frequency(name, h, m):
 
 @pytest.mark.parametrize("entry", [e for e in catalogue()], ids=lambda e: e["name"])
 def test_stable_equilibrium_and_frequency_falls_with_height(entry):
-    heights = sorted({entry["heights"][0], entry["heights"][-1]})
+    """At every Table 1.1 height of the class, loads 0, half and rated: a stable equilibrium
+    (``modes`` refuses an unstable one) whose first frequency falls with height."""
+    heights = sorted(entry["heights"])
     for load in (0.0, entry["rated_load"] / 2, entry["rated_load"]):
-        freqs = [_first_frequency(entry["name"], h, load) for h in heights]
-        assert all(f > 0.05 for f in freqs)
-        if len(freqs) == 2:
-            assert freqs[1] < freqs[0]
+        freqs = np.array([_first_frequency(entry["name"], h, load) for h in heights])
+        assert np.all(freqs > 0.05)
+        assert np.all(np.diff(freqs) < 0), (load, freqs)
 
 
 def test_a_stage_without_rollers_is_refused(tmp_path):
