@@ -181,6 +181,6 @@ def test_real_campaign_on_dask_processes_survives_a_killed_worker(tmp_path):
     serial = run_campaign(campaign, tmp_path / "serial", fit_configuration, "serial")
     assert rows == serial
     files = sorted(f.relative_to(tmp_path / "serial") for f in (tmp_path / "serial").rglob("*.json"))
-    assert len(files) == 4 + 2 * 3 + 1 + 5          # fits, maps and their LOO, joint.fit, joint fits
+    assert len(files) == 4 + 2 * 3 + 1 + 5 + 1      # fits, maps and their LOO, joint.fit, joint fits, campaign.json
     for f in [*files, Path("table.csv")]:
         assert (tmp_path / "out" / f).read_text() == (tmp_path / "serial" / f).read_text(), f

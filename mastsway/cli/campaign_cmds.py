@@ -34,7 +34,11 @@ def run(file, out, scheduler):
     from mastsway.campaign.runner import run_campaign
     from mastsway.campaign.spec import load_campaign
 
+    from mastsway.cli.options import check_model
+    from mastsway.model.loader import load_model
+
     spec = load_campaign(file)
+    check_model(load_model(spec.model, list(spec.sets)))
     out = Path(out) if out else spec.folder / f"{Path(file).stem}-results"
     rows = run_campaign(spec, out, _fit_function(), scheduler, on_row=_print_row,
                         note=lambda line: click.echo(f"campaign: {line}", err=True))

@@ -239,8 +239,15 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
 def _fit_plots(result, meas, criterion, staged, outdir: Path, height, load) -> None:
     from mastsway.identification.plots import plot_fit, plot_grid
 
+    flagged = []
+    for n in result.free:
+        flags = [text for text, names in (("at bound", result.at_bound), ("undetermined", result.undetermined))
+                 if n in names]
+        if flags:
+            flagged.append(f"{n} {' and '.join(flags)}")
     title = (f"Fit, h = {height / 1000:g} m, load = {load:g} kg: J = {result.criterion:.4g} mm², "
-             f"RMS {result.rms:.3g} mm ({result.method})")
+             f"RMS {result.rms:.3g} mm ({result.method})"
+             + (f"\nnot estimates: {', '.join(flagged)}" if flagged else ""))
     plot_fit(meas, result.trace, staged.path(outdir / "fit.png"), dict(criterion.weights), criterion.window,
              result.shift, title, result.offsets)
     if result.grid is not None:

@@ -34,8 +34,8 @@ BYTES_PER_SAMPLE = 400
 
 
 def check_script(model, steps=None) -> None:
-    """Refuse a script whose dynamic steps are not finite or would produce more output samples
-    than fit in memory (``DTOUT=1e-9`` over 10 s is 1e10 samples); ``steps``: parsed
+    """Refuse a script without a dynamic step, or whose dynamic steps are not finite or would
+    produce more output samples than fit in memory (``DTOUT=1e-9`` over 10 s is 1e10 samples); ``steps``: parsed
     :class:`~mastsway.simulation.script.Step` list (default: the model's script)."""
     import math
 
@@ -45,6 +45,9 @@ def check_script(model, steps=None) -> None:
 
     if steps is None:
         steps = parse_script(model.data["script"]["steps"], model.source, model)
+    if not any(step.kind == "dynamic" for step in steps):
+        raise MastswayInputError(f"{model.source}: script.steps has no SIMULATE/DYNAMIC step: there is no "
+                                 f"sway to simulate")
     samples = 0.0
     for step in steps:
         if step.kind != "dynamic":
