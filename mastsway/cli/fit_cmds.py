@@ -239,12 +239,7 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
 def _fit_plots(result, meas, criterion, staged, outdir: Path, height, load) -> None:
     from mastsway.identification.plots import plot_fit, plot_grid
 
-    flagged = []
-    for n in result.free:
-        flags = [text for text, names in (("at bound", result.at_bound), ("undetermined", result.undetermined))
-                 if n in names]
-        if flags:
-            flagged.append(f"{n} {' and '.join(flags)}")
+    flagged = [f"{n} {' and '.join(result.flags(n))}" for n in result.free if result.flags(n)]
     title = (f"Fit, h = {height / 1000:g} m, load = {load:g} kg: J = {result.criterion:.4g} mm², "
              f"RMS {result.rms:.3g} mm ({result.method})"
              + (f"\nnot estimates: {', '.join(flagged)}" if flagged else ""))
@@ -263,8 +258,7 @@ def _print_fit(result, outdir: Path) -> None:
     click.echo(f"{'parameter':<10}{'value':>12}   {f'{idf.confidence:.0%} interval':>26}")
     for n in result.free:
         lo, hi = idf.intervals.get(n, (math.nan, math.nan))
-        flag = "  undetermined" if n in idf.undetermined else ""
-        flag += "  at bound" if n in result.at_bound else ""
+        flag = "".join(f"  {f}" for f in reversed(result.flags(n)))
         click.echo(f"{n:<10}{result.parameters[n]:>12.4g}   [{lo:>11.4g}, {hi:>11.4g}]{flag}")
     if result.shift:
         click.echo(f"time shift {result.shift * 1000:.2f} ms")

@@ -107,6 +107,9 @@ def characterize(file: str, marker_map: str | None, axis: str, release_time: flo
         raise MastswayInputError(f"--window {window:g}: must be a number of seconds >= 0 (0: all)")
     if not 0 <= max_gap < float("inf"):
         raise MastswayInputError(f"--max-gap {max_gap:g}: must be a number of seconds >= 0")
+    from mastsway.cli.sim_cmds import check_writable
+
+    check_writable(plot, "--plot")
     rec = read_recording(file)
     extraction = None
     if is_sway_trace(rec):
@@ -128,8 +131,10 @@ def characterize(file: str, marker_map: str | None, axis: str, release_time: flo
     }
     if plot:
         from mastsway.measurements.plots import plot_characteristics
+        from mastsway.outputs import StagedOutputs
 
-        plot_characteristics(trace, results, plot, extraction, title=file)
+        with StagedOutputs() as staged:
+            plot_characteristics(trace, results, staged.path(plot, "--plot"), extraction, title=file)
     if as_json:
         from mastsway.jsonsafe import json_safe
 

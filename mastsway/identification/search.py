@@ -426,6 +426,12 @@ class FitResult:
     def undetermined(self) -> list[str]:
         return self.identifiability.undetermined
 
+    def flags(self, name: str) -> list[str]:
+        """Why the value of ``name`` is not an ordinary estimate: "at bound" (of the space),
+        "undetermined" (interval wider than the fit's factor), both or none."""
+        return [text for text, names in (("at bound", self.at_bound), ("undetermined", self.undetermined))
+                if name in names]
+
     def to_dict(self) -> dict:
         """JSON-ready summary (``result.json``)."""
         idf = self.identifiability

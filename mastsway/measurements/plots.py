@@ -44,9 +44,9 @@ def plot_characteristics(trace: SwayTrace, results: dict[str, SwayCharacteristic
         ax.axhline(0.0, color="0.7", lw=0.7)
         ax.set_ylabel(f"{m.replace('_', ' ')}\nx deflection [mm]")
         ax.grid(alpha=0.3)
-        ax.set_title(f"{m.replace('_', ' ')}: f = {r.frequency:.3f} Hz, "
-                     f"ζ = {r.damping_ratio:.4f} (fit), {r.damping_ratio_logdec:.4f} "
-                     f"(log dec.), deflection {r.deflection:.1f} mm, settling "
+        swing = (f"f = {r.frequency:.3f} Hz, ζ = {r.damping_ratio:.4f} (fit), {r.damping_ratio_logdec:.4f} "
+                 f"(log dec.)" if r.oscillates else "overdamped / no oscillation")
+        ax.set_title(f"{m.replace('_', ' ')}: {swing}, deflection {r.deflection:.1f} mm, settling "
                      f"{r.settling_time:.1f} s ({r.settling_method})", fontsize=9, loc="left")
         if k == 0:
             ax.legend(loc="upper right", fontsize=8, ncol=2)
