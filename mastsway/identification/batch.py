@@ -294,8 +294,8 @@ class BatchEvaluator:
             if engine is not None:
                 engine.close()        # shuts the pool down: what was in flight is not waited for
             raise
-        for ev in engine or ():      # nothing is left in flight: this ends the engine, pool kept
-            self._finish(ev, bar)
+        for evs in engine or ():     # nothing is left in flight: this ends the engine, pool kept
+            self._finish(evs, bar)
 
     def _drain(self, ahead: deque, results: dict, in_flight: set, queue: deque, engine, bar):
         """Hand out the evaluations of the first block of ``ahead`` (a generator delegate
@@ -309,12 +309,13 @@ class BatchEvaluator:
                         raise RuntimeError(f"BatchEvaluator.stream: candidate {k} was never queued")
                     engine = self._parallel(queue)
                 try:
-                    ev = next(engine)
+                    evs = next(engine)
                 except StopIteration:
                     engine = None
                     continue
-                in_flight.discard(ev.key)
-                results[ev.key] = self._finish(ev, bar)
+                for ev in self._finish(evs, bar):
+                    in_flight.discard(ev.key)
+                    results[ev.key] = ev
         out = self._hand_out(keys, results)
         later = set().union(*ahead) if ahead else set()
         for k in set(keys) - later:
@@ -388,20 +389,21 @@ class BatchEvaluator:
         else:
             source = self._serial(todo) if self.workers <= 1 else self._parallel(deque(todo))
         try:
-            for ev in source:
-                yield self._finish(ev, bar)
+            for evs in source:
+                yield from self._finish(evs, bar)
         finally:
             if outer is None:
                 bar.close()
 
-    def _finish(self, ev: Evaluation, bar=None) -> Evaluation:
-        """Store a computed evaluation (unless transient) and count it."""
-        if self.store is not None and not ev.transient:
-            self.store.put(ev)
-        self.computed += 1
+    def _finish(self, evs: list[Evaluation], bar=None) -> list[Evaluation]:
+        """Store the evaluations one task computed (in one transaction; transient
+        failures are not stored) and count them."""
+        if self.store is not None:
+            self.store.put_many(ev for ev in evs if not ev.transient)
+        self.computed += len(evs)
         if bar is not None:
-            bar.update(1)
-        return ev
+            bar.update(len(evs))
+        return evs
 
     def _on_dask(self, todo):
         if self._dask is None:
@@ -412,7 +414,7 @@ class BatchEvaluator:
 
     def _serial(self, todo):
         for key, p in todo:
-            yield evaluate_one(self.config, p, key)
+            yield [evaluate_one(self.config, p, key)]
 
     def _pool(self) -> ProcessPoolExecutor:
         if self._executor is None:
@@ -422,7 +424,7 @@ class BatchEvaluator:
         return self._executor
 
     def _parallel(self, queue: deque):
-        """Results as they complete, for the (key, parameters) items of ``queue`` (which
+        """Lists of results (one per task) as they complete, for the (key, parameters) items of ``queue`` (which
         may grow while this runs).  Candidates go to the workers in tasks of up to
         :data:`TASK_SIZE` (one pickle round trip each), at most 2 tasks per worker in
         flight.  If a worker dies, the candidates that were in flight are retried one
@@ -445,13 +447,13 @@ class BatchEvaluator:
                 for fut in done:
                     items, retried = pending.pop(fut)
                     try:
-                        yield from fut.result()
+                        yield fut.result()
                     except BrokenProcessPool as exc:
                         broken = True
                         if retried:
                             key, p = items[0]
-                            yield Evaluation(key, self.config.fingerprint, p, False,
-                                             f"worker process died ({exc})", transient=True)
+                            yield [Evaluation(key, self.config.fingerprint, p, False,
+                                              f"worker process died ({exc})", transient=True)]
                         else:
                             retry.extend(items)
                 if broken:

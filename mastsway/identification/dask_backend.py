@@ -27,8 +27,8 @@ class DaskEvaluations:
         self._stack = ExitStack()
         self.client = self._stack.enter_context(dask_client(scheduler))
 
-    def __call__(self, config: SimConfig, todo: Sequence[tuple[str, dict]]) -> Iterator[Evaluation]:
-        """Evaluations of ``todo`` in the order they finish."""
+    def __call__(self, config: SimConfig, todo: Sequence[tuple[str, dict]]) -> Iterator[list[Evaluation]]:
+        """Evaluations of ``todo``, a list per chunk, in the order the chunks finish."""
         from distributed import as_completed
 
         chunks = [list(todo[i:i + CHUNK]) for i in range(0, len(todo), CHUNK)]
@@ -36,7 +36,7 @@ class DaskEvaluations:
                                       key=task_key(chunk[0][0], evaluate_chunk, (config.fingerprint, chunk)))
                    for chunk in chunks]
         for future in as_completed(futures):
-            yield from future.result()
+            yield future.result()
 
     def close(self) -> None:
         self._stack.close()

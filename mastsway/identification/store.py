@@ -104,6 +104,22 @@ class EvaluationStore:
     def put(self, evaluation) -> bool:
         """Store one :class:`~mastsway.identification.batch.Evaluation` and commit;
         False if the key was already there (nothing is overwritten)."""
+        return self.put_many([evaluation]) == 1
+
+    def put_many(self, evaluations: Iterable) -> int:
+        """Store evaluations in one transaction (committed on return); the number of
+        new rows (a key already there is not overwritten)."""
+        rows = [self._row(ev) for ev in evaluations]
+        if not rows:
+            return 0
+        before = self.db.total_changes
+        with self.db:             # BEGIN ... COMMIT (rolled back on an error)
+            self.db.execute("BEGIN")
+            self.db.executemany("INSERT OR IGNORE INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                                rows)
+        return self.db.total_changes - before
+
+    def _row(self, evaluation) -> tuple:
         trace = evaluation.trace
         markers, n, blob = [], 0, None
         if trace is not None:
@@ -111,12 +127,9 @@ class EvaluationStore:
             n = len(trace.time)
             blob = evaluation.encoded if evaluation.encoded is not None and self.format == FORMAT \
                 else encode_trace(trace, self.format)
-        cur = self.db.execute(
-            "INSERT OR IGNORE INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-            (evaluation.key, evaluation.config, json.dumps(evaluation.parameters),
-             int(evaluation.ok), evaluation.message, float(evaluation.seconds), time.time(),
-             json.dumps(markers), n, blob))
-        return cur.rowcount == 1
+        return (evaluation.key, evaluation.config, json.dumps(evaluation.parameters),
+                int(evaluation.ok), evaluation.message, float(evaluation.seconds), time.time(),
+                json.dumps(markers), n, blob)
 
     def get_many(self, keys: Iterable[str]) -> dict:
         """{key: Evaluation} for the keys present (marked ``cached``)."""

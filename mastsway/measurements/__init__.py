@@ -10,11 +10,22 @@
 * :func:`write_synthetic_recording` (``synth``) -- a simulation written as a
   QTM TSV recording, for tests and demos.
 """
-from mastsway.measurements.characteristics import SwayCharacteristics, characterize
-from mastsway.measurements.io import read_recording
-from mastsway.measurements.preprocess import SwayExtraction, extract_sway
-from mastsway.measurements.recording import Recording
-from mastsway.measurements.synth import write_synthetic_recording
+from importlib import import_module
 
-__all__ = ["Recording", "SwayCharacteristics", "SwayExtraction", "characterize",
-           "extract_sway", "read_recording", "write_synthetic_recording"]
+_HOME = {"Recording": "recording", "SwayCharacteristics": "characteristics",
+         "SwayExtraction": "preprocess", "characterize": "characteristics",
+         "extract_sway": "preprocess", "read_recording": "io",
+         "write_synthetic_recording": "synth"}
+
+__all__ = sorted(_HOME)
+
+
+def __getattr__(name: str):
+    """The names above, imported from their module on first use: importing one module
+    of the package (``characteristics`` for ``simulate``'s summary) does not import the
+    readers, the pre-processing and the synthesiser with their scipy modules."""
+    if name not in _HOME:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(f"{__name__}.{_HOME[name]}"), name)
+    globals()[name] = value
+    return value
