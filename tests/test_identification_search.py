@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from mastsway.identification.batch import BatchEvaluator, SimConfig, evaluate_one
+from mastsway.identification.store import stored_form
 from mastsway.identification.criterion import Criterion
 from mastsway.identification.measurement import load_measurement
 from mastsway.identification.search import fit, grid_search
@@ -56,7 +57,8 @@ def test_grid_returns_the_lowest_J_of_all_candidates_by_brute_force():
     direct = SwayTest(build_system(config.model(), H, M))
     brute = []
     for cand in space.candidates():
-        tr = direct.run(Parameters.from_dict(cand, base), duration=config.duration)
+        # at the store's resolution, as every evaluation is (store.stored_form)
+        tr = stored_form(direct.run(Parameters.from_dict(cand, base), duration=config.duration))
         n = int(np.sum(meas.time <= 3.0 + 1e-9))
         brute.append(sum(w * np.sum((tr.deflection[m][:n] - meas.deflection[m][:n]) ** 2)
                          for m, w in (("mast_frame", 1.0), ("inner_guide", 0.3))))
