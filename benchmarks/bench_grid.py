@@ -1,15 +1,22 @@
 """Benchmark the grid search of Table 7.1, 11 m / 1000 kg (Theta1 u Theta2, 6820 candidates).
 
     python benchmarks/bench_grid.py [--limit N] [--workers 2] [--set solver.fit_rtol=1e-4] [--store FILE]
+                                    [--resume]
 
 Times the exhaustive grid (the thesis' method, section 7.1) as ``mastsway fit
---method grid`` runs it: batch evaluation with a persistent worker pool, each
-result stored in SQLite as it arrives, J of eq. 7.1 (mast frame, 6 s) against
-a measurement.  The measurement is the simulation at the Table 7.2 parameters
-(the cost does not depend on it).  ``--limit N`` evaluates N candidates spread
-evenly over the grid and extrapolates to all of them.  A fresh temporary store
-is used unless ``--store`` names one (then stored candidates are not timed
-again: the run reports how many were computed).
+--method grid`` runs it: the fit tolerance calibrated at the space's centre,
+batch evaluation with a persistent worker pool, each result stored in SQLite
+as it arrives, J of eq. 7.1 (mast frame, 6 s) against a measurement.  The
+measurement is the simulation at the Table 7.2 parameters (the cost does not
+depend on it).  Prints the wall time and rate, the accuracy the candidates are
+computed to (the centre's sway against an rtol 1e-8 integration, mm) and the
+size of the store (``evaluations.sqlite`` of the run).  ``--limit N`` evaluates
+N candidates spread evenly over the grid and extrapolates to all of them.  A
+fresh temporary store is used unless ``--store`` names one (then stored
+candidates are not timed again: the run reports how many were computed).
+``--resume``: afterwards, time the same grid once more into a new store that
+already holds every second candidate (a killed run started again), and print
+its rate of computed candidates beside the fresh run's (issue 9).
 """
 from __future__ import annotations
 
@@ -23,14 +30,47 @@ from pathlib import Path
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-from mastsway.identification.batch import BatchEvaluator, SimConfig, evaluate_one  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mastsway.identification.batch import BatchEvaluator, SimConfig, calibrated, evaluate_one  # noqa: E402
 from mastsway.identification.criterion import Criterion  # noqa: E402
 from mastsway.identification.search import evaluate_grid  # noqa: E402
 from mastsway.identification.spaces import load_space  # noqa: E402
 from mastsway.identification.store import EvaluationStore  # noqa: E402
 from mastsway.model.parameters import resolve_parameters  # noqa: E402
+from mastsway.model.system import build_system  # noqa: E402
+from mastsway.simulation.sway_test import SwayTest  # noqa: E402
 
 H, M = 11000.0, 1000.0
+
+
+def store_size(path: Path) -> int:
+    """Bytes of an SQLite store with its WAL files."""
+    return sum(p.stat().st_size for p in (path, Path(f"{path}-wal"), Path(f"{path}-shm")) if p.exists())
+
+
+def accuracy(config: SimConfig, parameters: dict) -> float:
+    """Largest marker deviation (mm) of the sway at ``config``'s fit tolerance from an
+    rtol 1e-8 integration."""
+    from mastsway.identification.batch import to_parameters
+
+    system = build_system(config.model(), config.height, config.load)
+    p = to_parameters(parameters)
+    fit = SwayTest(system).run(p, config.duration)
+    tight = SwayTest(system, rtol=1e-8).run(p, config.duration)
+    return max(float(np.max(np.abs(fit.deflection[m] - tight.deflection[m]))) for m in fit.deflection)
+
+
+def run_grid(config, space, chosen, objective, workers, progress, store_path: Path):
+    """(seconds for all but the first candidate, computed, grid result, store bytes)."""
+    with EvaluationStore(store_path) as store, BatchEvaluator(config, store, workers, progress) as ev:
+        ev.evaluate(chosen[:1])          # pool start, warm-up: not part of the rate
+        start_computed = ev.computed
+        t1 = time.perf_counter()
+        grid = evaluate_grid(ev, space.free, chosen[1:], objective, len(chosen) - 1, progress=progress)
+        t2 = time.perf_counter()
+        computed = ev.computed - start_computed
+    return t2 - t1, computed, grid, store_size(store_path)
 
 
 def main() -> None:
@@ -39,6 +79,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--store", default=None, help="SQLite store (default: a fresh temporary one)")
+    ap.add_argument("--resume", action="store_true", help="also time a resumed run (half stored)")
     ap.add_argument("--progress", action="store_true")
     args = ap.parse_args()
 
@@ -47,37 +88,48 @@ def main() -> None:
     model = config.model()
     base = resolve_parameters(model, None, H, M)
     space = load_space("table-7.1", model, H, M).resolve(base)
+    t0 = time.perf_counter()
+    config = calibrated(config, space.centre())
+    t_cal = time.perf_counter() - t0
+    fit_rtol = config.model().data["solver"]["fit_rtol"]
     n_all = space.count()
     stride = max(1, math.ceil(n_all / args.limit)) if args.limit else 1
     chosen = list(itertools.islice(space.candidates(), 0, None, stride))[:args.limit or None]
     truth = resolve_parameters(model, "table-7.2", H, M).as_dict()
     objective = criterion.bind(evaluate_one(config, truth).trace)
     print(f"Table 7.1, {H / 1000:g} m / {M:g} kg: {n_all} candidates; timing {len(chosen)} "
-          f"(every {stride}th), {args.workers} workers, solver fit_rtol "
-          f"{model.data['solver']['fit_rtol']:g}, window {criterion.window:g} s")
+          f"(every {stride}th), {args.workers} workers, fit_rtol {fit_rtol:g} (calibrated in "
+          f"{t_cal:.2f} s), window {criterion.window:g} s")
+    dev = accuracy(config, space.centre())
+    print(f"accuracy: the centre's sway within {dev:.4f} mm of an rtol 1e-8 integration (fits: <= 0.02 mm)")
 
     with tempfile.TemporaryDirectory() as tmp:
         store_path = Path(args.store) if args.store else Path(tmp) / "bench.sqlite"
-        with EvaluationStore(store_path) as store, \
-                BatchEvaluator(config, store, args.workers, args.progress) as ev:
-            t0 = time.perf_counter()
-            ev.evaluate(chosen[:1])          # pool start, warm-up: not part of the rate
-            t1 = time.perf_counter()
-            grid = evaluate_grid(ev, space.free, chosen[1:], objective, len(chosen) - 1,
-                                 progress=args.progress)
-            t2 = time.perf_counter()
-            computed = ev.computed
-    rate = (computed - 1) / (t2 - t1) if computed > 1 else float("nan")
-    print(f"start-up + first candidate: {t1 - t0:.2f} s")
-    print(f"{len(chosen) - 1} candidates ({computed - 1} computed, {len(grid.failures)} failed) "
-          f"in {t2 - t1:.2f} s: {rate:.2f} evaluations/s "
-          f"({args.workers / rate if rate == rate else float('nan'):.3f} s per evaluation per worker)")
-    if stride > 1 or args.limit:
-        print(f"extrapolated full grid ({n_all} candidates): {n_all / rate / 60:.1f} min")
-    else:
-        print(f"full grid wall time: {t2 - t0:.1f} s")
-    best = {k: f"{grid.best[k]:.3g}" for k in space.free}
-    print(f"best of the timed candidates: {best}, J = {grid.best_value.J:.4g} mm^2")
+        seconds, computed, grid, size = run_grid(config, space, chosen, objective, args.workers,
+                                                 args.progress, store_path)
+        rate = computed / seconds if computed else float("nan")
+        print(f"{len(chosen) - 1} candidates ({computed} computed, {len(grid.failures)} failed) "
+              f"in {seconds:.2f} s: {rate:.1f} computed/s "
+              f"({args.workers / rate if rate == rate else float('nan'):.4f} s per evaluation per worker)")
+        if stride > 1 or args.limit:
+            print(f"extrapolated full grid ({n_all} candidates): {n_all / rate:.1f} s")
+        else:
+            print(f"full grid wall time: {seconds:.1f} s (target <= 10 s)")
+        per = size / max(1, len(chosen))
+        print(f"evaluations.sqlite: {size / 1e6:.1f} MB, {per / 1e3:.2f} kB per candidate "
+              f"(a {n_all}-candidate grid: {n_all * per / 1e6:.1f} MB, target <= 20 MB)")
+        best = {k: f"{grid.best[k]:.3g}" for k in space.free}
+        print(f"best of the timed candidates: {best}, J = {grid.best_value.J:.4g} mm^2")
+        if args.resume:
+            resumed = Path(tmp) / "resumed.sqlite"
+            with EvaluationStore(resumed) as store, BatchEvaluator(config, store, args.workers) as ev:
+                ev.evaluate(chosen[::2])               # what the killed run had stored
+            seconds, computed, grid2, _ = run_grid(config, space, chosen, objective, args.workers,
+                                                   args.progress, resumed)
+            assert np.array_equal(grid2.J, grid.J), "a resumed grid must give the fresh grid's J"
+            print(f"resumed (every second candidate stored): {computed} computed in {seconds:.2f} s: "
+                  f"{computed / seconds:.1f} computed/s against {rate:.1f} fresh "
+                  f"({computed / seconds / rate:.2f}x); J identical to the fresh run")
 
 
 if __name__ == "__main__":

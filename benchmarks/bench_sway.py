@@ -2,9 +2,11 @@
 
     python benchmarks/bench_sway.py [--repeat 7]
 
-Reports: the full scripted sway test (21 s simulated), "static equilibrium +
-6 s free sway" (what a fit evaluates per candidate), the right-hand side
-evaluation, and `mastsway simulate` end to end (start-up included, caches warm).
+Reports: the full scripted sway test (21 s simulated) with its accuracy (sway
+against an rtol 1e-8 run of the script, mm), "static equilibrium + 6 s free
+sway" (what a fit evaluates per candidate), and `mastsway simulate` end to end
+(a fresh process each time: start-up included, numba caches warm; median of
+``--cli-repeat``).  Per-load fit evaluations: ``bench_fit_eval.py``.
 """
 from __future__ import annotations
 
@@ -17,6 +19,8 @@ import tempfile
 import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
 
 from mastsway.model.loader import load_model  # noqa: E402
 from mastsway.model.parameters import resolve_parameters  # noqa: E402
@@ -38,6 +42,7 @@ def median_time(func, repeat: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--cli-repeat", type=int, default=7)
     args = ap.parse_args()
     model = load_model()
     system = build_system(model, 11000.0, 1000.0)
@@ -45,16 +50,21 @@ def main() -> None:
     test = SwayTest(system)
     test.run(params, 6.0)
     full = median_time(lambda: Simulation(system, params).run(), args.repeat)
+    a = Simulation(system, params).run().sway()
+    b = Simulation(system, params, rtol=1e-8).run().sway()
+    dev = max(float(np.max(np.abs(a.deflection[m] - b.deflection[m]))) for m in a.deflection)
     fit_eval = median_time(lambda: test.run(params, 6.0), args.repeat)
     steps = test.run(params, 6.0).meta["steps"]
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "mastsway", "simulate", "--height", "11000", "--load", "1000",
                "--params", "table-7.2", "--out", os.path.join(tmp, "s.csv")]
-        cli = median_time(lambda: subprocess.run(cmd, check=True, capture_output=True), max(3, args.repeat // 2))
-    print(f"full scripted sway test (21 s simulated): {full * 1e3:8.1f} ms   (target <= 50 ms)")
+        cli = median_time(lambda: subprocess.run(cmd, check=True, capture_output=True), args.cli_repeat)
+    print(f"full scripted sway test (21 s simulated): {full * 1e3:8.1f} ms   (target <= 50 ms), "
+          f"sway within {dev:.4f} mm of rtol 1e-8 (<= 0.04 mm)")
     print(f"static + 6 s free sway (fit evaluation):   {fit_eval * 1e3:8.1f} ms   (target <= 5 ms), "
           f"{steps} integrator steps")
-    print(f"mastsway simulate end to end:              {cli:8.2f} s    (target <= 2 s)")
+    print(f"mastsway simulate 11 m / 1000 kg end to end: {cli:6.2f} s    (target <= 0.5 s), "
+          f"same sway as above")
 
 
 if __name__ == "__main__":

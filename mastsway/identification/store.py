@@ -13,8 +13,9 @@ deflections in steps of :data:`QUANTUM` mm (float32's resolution at the ~80 mm
 a mast sways; :func:`stored_form` rounds every evaluation to it, computed or
 read back alike, so a resumed run gives the very numbers of an uninterrupted
 one), second differences, bytes shuffled, zlib-compressed, and the time as
-its first and last value when it is evenly spaced: ~2.3 kB a candidate instead
-of 11.6 kB, a 6820-candidate grid in <20 MB.  Format 1 (user_version 0, raw
+its first and last value when it is evenly spaced, in 64 kB pages: ~2.6 kB a
+candidate instead of 12.3 kB (a 4 kB page per 2.5 kB row and three pages per
+float64 row wasted the rest), a 6820-candidate grid in <20 MB.  Format 1 (user_version 0, raw
 float64 rows) is recognised: such a file is read and extended in its own format.
 """
 from __future__ import annotations
@@ -52,6 +53,7 @@ FORMAT_RAW = 1            #: the first layout: float64 rows [time; markers], no 
 STEPS_PER_MM = 100_000    #: stored deflections are whole multiples of 1/STEPS_PER_MM mm
 QUANTUM = 1.0 / STEPS_PER_MM   #: mm, their resolution (max rounding error QUANTUM/2)
 _LIMIT = QUANTUM * 2.0 ** 28   #: mm (2.7 m): larger deflections are kept as float64 (int32 second differences)
+PAGE_SIZE = 65536         #: bytes; a ~2.5 kB row would take a whole default 4 kB page
 _HEADER = struct.Struct("<BBdd")   # deflection coding, time coding, first and last time
 _FIXED, _FLOAT = 0, 1      # deflection coding
 _EVEN, _LISTED = 0, 1      # time coding
@@ -65,6 +67,7 @@ class EvaluationStore:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.db = sqlite3.connect(str(self.path), isolation_level=None, timeout=30.0)
+            self.db.execute(f"PRAGMA page_size={PAGE_SIZE}")   # takes effect in a new file only
             self.db.execute("PRAGMA journal_mode=WAL")
             self.db.execute("PRAGMA synchronous=NORMAL")
             self.format = self._format()
