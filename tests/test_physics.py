@@ -274,6 +274,23 @@ def test_fast_sway_test_equals_full_script(mast_11m):
         assert np.max(np.abs(full.deflection[m] - fast.deflection[m])) < 1e-4 * np.abs(full.deflection[m]).max()
 
 
+def test_shared_equilibria_are_those_of_a_fresh_solve(mast_11m):
+    """SwayTest keeps the equilibria per kappa: damping cannot move a static equilibrium,
+    so a parameter set with other c gets exactly what a fresh SwayTest solves, and
+    another kappa gets its own."""
+    from mastsway.model.parameters import Parameters
+
+    system, parameters = mast_11m
+    shared = SwayTest(system)
+    shared.equilibria(parameters)
+    other_c = Parameters(parameters.kappa, tuple(10.0 * c for c in parameters.c))
+    for got, fresh in zip(shared.equilibria(other_c), SwayTest(system).equilibria(other_c)):
+        assert np.array_equal(got, fresh)
+    softer = Parameters((parameters.kappa[0], 0.8 * parameters.kappa[1], *parameters.kappa[2:]),
+                        parameters.c)
+    assert not np.allclose(shared.equilibria(softer)[1], shared.equilibria(parameters)[1])
+
+
 def test_fit_tolerance_calibration_meets_its_accuracy_per_configuration():
     """The light 11 m mast needs a tighter tolerance than the loaded one; both then meet the
     accuracy against an rtol 1e-8 reference."""

@@ -22,6 +22,9 @@ from mastsway.simulation.simulate import Simulation, _switch, initial_switches
 from mastsway.trace import SwayTrace
 
 
+STATICS_KEPT = 16   #: equilibria kept per SwayTest (keyed by kappa)
+
+
 class SwayTest:
     """Shared raise of one configuration; :meth:`run` per parameter set.
 
@@ -35,6 +38,7 @@ class SwayTest:
         self.rtol = rtol if rtol is not None else system.solver["fit_rtol"]
         self._plan()
         self._raised = None
+        self._statics: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}   # equilibria by kappa
 
     def _plan(self) -> None:
         kinds = [(s.kind, s.element) for s in self.steps]
@@ -80,12 +84,22 @@ class SwayTest:
         return self._raised[1].copy()
 
     def equilibria(self, parameters: Parameters) -> tuple[np.ndarray, np.ndarray]:
-        """(pre-pull, full-pull) equilibrium states [q, 0] in SI."""
-        y, sw = self._raise(parameters)
-        sim = Simulation(self.system, parameters, [], rtol=self.rtol)
-        pre = sim.static(self.t_unlock, y, sw)
-        pulled = sim.static(self.t_release, pre, sw)
-        return pre, pulled
+        """(pre-pull, full-pull) equilibrium states [q, 0] in SI.
+
+        Statics have zero velocities, so the damping c drops out: parameter sets
+        that share kappa share both equilibria (a grid has many c values per kappa,
+        Table 7.1: 10).  The last STATICS_KEPT kappa sets are kept."""
+        key = tuple(parameters.kappa)
+        if key not in self._statics:
+            y, sw = self._raise(parameters)
+            sim = Simulation(self.system, parameters, [], rtol=self.rtol)
+            pre = sim.static(self.t_unlock, y, sw)
+            pulled = sim.static(self.t_release, pre, sw)
+            if len(self._statics) >= STATICS_KEPT:
+                self._statics.pop(next(iter(self._statics)))
+            self._statics[key] = (pre, pulled)
+        pre, pulled = self._statics[key]
+        return pre.copy(), pulled.copy()
 
     def calibrate(self, parameters: Parameters, accuracy_mm: float, duration: float | None = None,
                   rtol_min: float = 1e-7) -> float:
