@@ -10,7 +10,11 @@ the parent first so that children inherit the compiled kernels and the raise),
 skips what the :class:`~mastsway.identification.store.EvaluationStore` already
 has, stores every result the moment it arrives and never lets one candidate
 stop the batch: a candidate whose simulation fails is returned as failed with
-the reason.
+the reason.  Candidates travel to the workers in tasks of up to
+:data:`TASK_SIZE` (one pickle round trip and one store transaction each);
+:meth:`BatchEvaluator.stream` feeds a grid of any length through the pool
+without letting it run dry between blocks (a resumed grid's stored rows are read
+and scored while the workers compute the rest).
 """
 from __future__ import annotations
 
@@ -424,11 +428,12 @@ class BatchEvaluator:
         return self._executor
 
     def _parallel(self, queue: deque):
-        """Lists of results (one per task) as they complete, for the (key, parameters) items of ``queue`` (which
-        may grow while this runs).  Candidates go to the workers in tasks of up to
-        :data:`TASK_SIZE` (one pickle round trip each), at most 2 tasks per worker in
-        flight.  If a worker dies, the candidates that were in flight are retried one
-        at a time in a new pool, so only the one that kills its worker is reported failed."""
+        """Lists of results (one per task) as they complete, for the (key, parameters)
+        items of ``queue`` (which may grow while this runs).  Candidates go to the
+        workers in tasks of up to :data:`TASK_SIZE` (one pickle round trip each), at
+        most 2 tasks per worker in flight.  If a worker dies, the candidates that were
+        in flight are retried one at a time in a new pool, so only the one that kills
+        its worker is reported failed."""
         if self._executor is None and queue:
             warm_up(self.config, queue[0][1])
         retry, pending = deque(), {}
