@@ -3,10 +3,10 @@ simulation/script.py): every number that enters the model is finite and in its r
 model that cannot mean anything is refused by ``load_model`` with one MastswayInputError that
 names the file (or ``--set``), the field and the value.
 
-These checks belong to the loader, which the lead is rewriting; they fail today and are
-marked ``xfail(strict=True)``: a check that starts to pass turns into a failure that asks for
-its marker to be removed.  (The commands already refuse some of these one level up, in
-mastsway/cli/options.py ``check_model`` -- the loader must not rely on that.)
+The script is the experiment, not the model: its steps are checked where a simulation parses
+them (:func:`mastsway.simulation.script.parse_script`), so the loader does not depend on the
+simulation layer.  (The commands also refuse some of these one level up, in
+mastsway/cli/options.py ``check_model`` -- the loader does not rely on that.)
 """
 from __future__ import annotations
 
@@ -17,15 +17,18 @@ import pytest
 from mastsway.errors import MastswayInputError
 from mastsway.model.loader import load_model
 
-BUILT_IN = Path(__file__).resolve().parents[1] / "mastsway" / "data" / "thesis_mast.toml"
-loader_check = pytest.mark.xfail(strict=True, raises=(AssertionError, pytest.fail.Exception),
-                                 reason="issue 9: the loader does not check this yet (lead)")
+BUILT_IN = Path(__file__).resolve().parents[1] / "mastsway" / "data" / "masts" / "triplex-hilo-1.6t.toml"
 
 
-def refused(sets=(), path=None) -> str:
-    """The one-line message of the MastswayInputError ``load_model`` must raise."""
+def refused(sets=(), path=None, script=False) -> str:
+    """The one-line message of the MastswayInputError ``load_model`` (or, with ``script``,
+    parsing the model's script) must raise."""
     try:
-        load_model(path, list(sets))
+        model = load_model(path, list(sets))
+        if script:
+            from mastsway.simulation.script import parse_script
+
+            parse_script(model.data["script"]["steps"], model.source, model)
     except MastswayInputError as exc:
         return str(exc)
     except Exception as exc:  # noqa: BLE001 - a traceback is what the issue reports
@@ -33,7 +36,6 @@ def refused(sets=(), path=None) -> str:
     pytest.fail(f"load_model accepted {sets or path}")
 
 
-@loader_check
 @pytest.mark.parametrize("setting", ["c1=nan", "kappa1=nan", "kappa1=inf", "kappa1=1e400", "c3=inf"])
 def test_set_parameter_must_be_finite(setting):
     name, value = setting.split("=")
@@ -41,7 +43,6 @@ def test_set_parameter_must_be_finite(setting):
     assert name in msg and value in msg
 
 
-@loader_check
 @pytest.mark.parametrize("setting, field", [
     ("gravity.vector=[0, 0, nan]", "gravity.vector"),
     ("gravity.vector=[0, 0, inf]", "gravity.vector"),
@@ -53,7 +54,6 @@ def test_set_model_numbers_must_be_finite(setting, field):
     assert field in refused([setting])
 
 
-@loader_check
 @pytest.mark.parametrize("original, hostile, field", [
     ("vector = [0.0, 0.0, -9800.0]", "vector = [0.0, 0.0, nan]", "gravity.vector"),
     ("cm = [873.0, 0.0, 2384.0]", "cm = [873.0, 0.0, inf]", "bodies.mast_frame.cm"),
@@ -69,7 +69,6 @@ def test_model_file_numbers_must_be_finite(tmp_path, original, hostile, field):
     assert field in msg
 
 
-@loader_check
 @pytest.mark.parametrize("setting, fragment", [
     ("bodies=1", "bodies"),                                   # TypeError traceback today
     ("rollers=1", "rollers"),
@@ -80,10 +79,9 @@ def test_model_file_numbers_must_be_finite(tmp_path, original, hostile, field):
     ('script.steps=["SIMULATE/STATIC", "SIMULATE/DYNAMIC, DURATION=10, DTOUT=1e-9"]', "DTOUT"),
 ])
 def test_structure_and_script_that_cannot_run_are_refused(setting, fragment):
-    assert fragment in refused([setting])
+    assert fragment in refused([setting], script=setting.startswith("script."))
 
 
-@loader_check
 @pytest.mark.parametrize("setting, fragment", [
     ("pull.body=reach_carriage", "grounded"),                 # a pull that deflects nothing
     ("criterion.window_s=0", "criterion.window_s"),

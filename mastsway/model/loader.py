@@ -117,6 +117,9 @@ def apply_set(model: MastModel, item: str) -> None:
     if not isinstance(node, dict) or parts[-1] not in node:
         raise MastswayInputError(f"--set {name}={raw}: unknown field {name!r}")
     old = node[parts[-1]]
+    if isinstance(old, dict) and not isinstance(value, dict):
+        raise MastswayInputError(f"--set {name}={raw}: {name} is a table; set one of its fields "
+                                 f"({', '.join(old)})")
     if _is_number(old) and not (_is_number(value) and math.isfinite(value)):
         raise MastswayInputError(f"--set {name}={raw}: not a finite number")
     if isinstance(old, list) and not isinstance(value, list):
@@ -230,6 +233,8 @@ def validate(model: MastModel) -> None:
     _check_pull(c)
     _check_markers(c)
     _check_parameters(c, model)
+    if c.get("criterion", required=False) is not None:
+        c.number("criterion.window_s", 0.0, strict=True)
     for key in ("rtol", "fit_rtol", "fit_accuracy", "atol_angle", "atol_slide", "atol_rate", "max_step", "static_tol"):
         c.number(f"solver.{key}", 0.0, strict=True)
     for key, most in (("rtol", 1e-2), ("fit_rtol", 0.1), ("static_tol", 1e-6), ("max_step", 1.0)):

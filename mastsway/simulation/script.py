@@ -98,7 +98,11 @@ def parse_script(steps, source: str, model) -> list[Step]:
     """Parse a list of step strings (``[script].steps`` of a model or scenario file)."""
     if not isinstance(steps, list) or not steps:
         raise MastswayInputError(f"{source}: script.steps = {steps!r}: expected a non-empty list")
-    return [parse_step(s, f"{source}: script.steps[{i}]", model) for i, s in enumerate(steps)]
+    parsed = [parse_step(s, f"{source}: script.steps[{i}]", model) for i, s in enumerate(steps)]
+    if not any(step.kind == "dynamic" for step in parsed):
+        raise MastswayInputError(f"{source}: script.steps = {steps!r}: no SIMULATE/DYNAMIC step, "
+                                 f"so nothing moves")
+    return parsed
 
 
 def load_scenario(path: str | Path, model) -> list[Step]:
