@@ -32,7 +32,7 @@ def main() -> None:
 def _register() -> None:
     import importlib
 
-    for name in ("sim_cmds", "measure_cmds", "fit_cmds", "campaign_cmds"):
+    for name in ("sim_cmds", "scenario_cmds", "measure_cmds", "fit_cmds", "campaign_cmds"):
         try:
             module = importlib.import_module(f"mastsway.cli.{name}")
         except ModuleNotFoundError as exc:  # a command group not written yet

@@ -29,29 +29,46 @@ def check_writable(path: str | None, option: str) -> None:
 
 @click.command()
 @with_mast_options
-@click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
-              help="Sway CSV: time,mast_frame,middle_guide,inner_guide (s, mm).")
+@click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
+              help="Sway CSV after the release: time,mast_frame,middle_guide,inner_guide (s, mm).")
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None, help="PNG plot of the sway.")
 @click.option("--full", "full", type=click.Path(dir_okay=False), default=None,
               help="CSV of every output of the whole script (angles, torques, tensions, bodies).")
-@click.option("--scenario", "scenario", type=click.Path(dir_okay=False), default=None,
-              help="Scenario TOML with [script] steps (default: the model's script, section 4.6).")
+@click.option("--scenario", "scenario", default=None, metavar="NAME|FILE",
+              help="A library scenario (mastsway scenarios) or a scenario TOML: script steps and "
+                   "base/lift motions; --set scenario.NAME=VALUE sets its parameters.")
+@click.option("--trace", "trace", type=click.Path(dir_okay=False), default=None,
+              help="With --scenario: CSV of time (s, script) and each marker's x relative to the reach carriage (mm).")
+@click.option("--animate", "animate", type=click.Path(dir_okay=False), default=None,
+              help="With --scenario: animated GIF of the side view (deflections exaggerated).")
+@click.option("--band", "band", type=float, default=10.0, show_default=True,
+              help="With --scenario: settling band half-width, mm.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def simulate(height, load, model_file, sets, params, out, plot, full, scenario, as_json):
-    """Run the sway-test script and write the sway after release (60 Hz, 10 s).
+def simulate(height, load, model_file, sets, params, out, plot, full, scenario, trace, animate, band, as_json):
+    """Run the sway-test script and write the sway after release (60 Hz, 10 s),
+    or run a scenario (--scenario) and print its sway metrics.
 
     The printed frequency and damping ratio describe the fit window
     ([criterion].window_s, 6 s after release), as `mastsway characterize` does.
     """
-    from mastsway.simulation.script import load_scenario
+    from mastsway.cli.scenario_cmds import simulate_scenario, split_sets
+    from mastsway.errors import MastswayInputError
     from mastsway.simulation.simulate import Simulation
 
-    for path, opt in ((out, "--out"), (plot, "--plot"), (full, "--full")):
+    for path, opt in ((out, "--out"), (plot, "--plot"), (full, "--full"), (trace, "--trace"),
+                      (animate, "--animate")):
         check_writable(path, opt)
+    sets, scenario_sets = split_sets(sets)
+    if not scenario and (trace or animate or scenario_sets):
+        raise MastswayInputError("--trace, --animate and --set scenario.* need --scenario NAME|FILE")
+    if not scenario and not out:
+        raise MastswayInputError("--out FILE is required (or run a --scenario)")
     start = time.perf_counter()
     system, parameters = _setup(height, load, model_file, sets, params)
-    steps = load_scenario(scenario, system.model) if scenario else None
-    result = Simulation(system, parameters, steps).run()
+    if scenario:
+        return simulate_scenario(system, parameters, scenario, scenario_sets, out, plot, full, trace,
+                                 animate, band, as_json)
+    result = Simulation(system, parameters).run()
     trace = result.sway()
     trace.to_csv(out)
     if full:

@@ -1,0 +1,217 @@
+"""The prescribed motions of a scenario, as Profiles of script time in file units.
+
+A base channel (``[base] x``, ``z``, ``pitch``) is written as one of
+
+* an Adams expression string in ``time`` (:mod:`mastsway.physics.expressions`),
+  e.g. ``"STEP5(time, 8, 0, 9.5, 500)"``;
+* ``{csv = "file.csv", column = "x"}``: a time series (:mod:`mastsway.scenarios.series`),
+  the path relative to the scenario file;
+* ``{trapezoid = {start = s, distance = mm, speed = mm/s, accel = mm/s^2}}``:
+  a move with speed and acceleration limits (accelerate, cruise, decelerate);
+* ``{brake = {start = s, speed = mm/s, decel = mm/s^2}}``: travel at ``speed``
+  until ``start``, then decelerate at ``decel`` to rest.
+
+Numbers in the tables may be constant expressions of the scenario
+parameters (strings).  ``[lift]`` commands the fork height: a trapezoid from
+the configuration's height to ``target`` mm.  Units: x, z and distances mm,
+pitch rad (positive = tilting forward), time s.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mastsway.errors import MastswayInputError
+from mastsway.physics.expressions import Expression
+from mastsway.physics.profiles import NCOEF, Profile
+from mastsway.scenarios.series import read_series
+
+BASE_CHANNELS = ("x", "z", "pitch")
+CHANNEL_UNITS = {"x": "mm", "z": "mm", "pitch": "rad", "lift": "mm"}
+MOTION_FORMS = {"trapezoid": ("start", "distance", "speed", "accel"),
+                "brake": ("start", "speed", "decel"),
+                "csv": ("column",)}
+LIFT_FIELDS = ("target", "speed", "accel", "start")
+
+
+@dataclass(frozen=True)
+class Motions:
+    """The motions a scenario prescribes for one configuration (Profiles of script time).
+
+    base_x, base_z: reach-carriage translation, mm; base_pitch: its rotation
+    about +y, rad, about base_pivot [x, z] mm (model coordinates); lift: the
+    fork-height change, mm, added to the configuration's height.  None: not
+    prescribed.  ``start``/``end``: first and last time (s) any of them
+    accelerates (None when nothing moves).
+    """
+
+    base_x: Profile | None = None
+    base_z: Profile | None = None
+    base_pitch: Profile | None = None
+    lift: Profile | None = None
+    base_pivot: tuple[float, float] | None = None
+
+    @property
+    def profiles(self) -> dict[str, Profile]:
+        """The prescribed channels by name (x, z, pitch, lift)."""
+        named = {"x": self.base_x, "z": self.base_z, "pitch": self.base_pitch, "lift": self.lift}
+        return {k: p for k, p in named.items() if p is not None}
+
+    @property
+    def any(self) -> bool:
+        return bool(self.profiles)
+
+    def kwargs(self) -> dict:
+        """Keyword arguments of ``MastSystem.with_motions``."""
+        return {"base_x": self.base_x, "base_z": self.base_z, "base_pitch": self.base_pitch,
+                "lift": self.lift, "base_pivot": self.base_pivot}
+
+    @property
+    def active(self) -> tuple[float, float] | None:
+        """(start, end) s of the time span in which some channel accelerates, or None."""
+        spans = [s for s in (accelerating_span(p) for p in self.profiles.values()) if s]
+        if not spans:
+            return None
+        return min(s[0] for s in spans), max(s[1] for s in spans)
+
+    def channel(self, name: str, t) -> np.ndarray:
+        """Value of channel ``name`` at times t (zero when not prescribed)."""
+        prof = self.profiles.get(name)
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return prof.evaluate(t)[0] if prof is not None else np.zeros(t.shape)
+
+    def base_pose(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reach-carriage (x mm, z mm, pitch rad) at times t."""
+        return self.channel("x", t), self.channel("z", t), self.channel("pitch", t)
+
+    def to_carriage(self, t, xz: np.ndarray) -> np.ndarray:
+        """Global points xz (n, 2) mm at times t (n,) in reach-carriage coordinates, mm.
+
+        The reach carriage moves a model point p to ``pivot + (x, z) + R(pitch)(p - pivot)``
+        with R(phi)(x, z) = (c x + s z, -s x + c z) (kernel convention); this
+        is its inverse, so a point fixed to the reach carriage keeps its
+        model coordinates and a marker's x here includes no base pitch.
+        """
+        bx, bz, phi = self.base_pose(t)
+        px, pz = self.base_pivot if self.base_pivot is not None else (0.0, 0.0)
+        dx, dz = xz[:, 0] - px - bx, xz[:, 1] - pz - bz
+        c, s = np.cos(phi), np.sin(phi)
+        return np.column_stack([px + c * dx - s * dz, pz + s * dx + c * dz])
+
+
+def accelerating_span(profile: Profile, rel: float = 1e-9) -> tuple[float, float] | None:
+    """(start, end) s of the pieces of ``profile`` with non-zero acceleration, or None."""
+    curv = np.abs(profile.coefs[:NCOEF - 2]).max(axis=0)
+    scale = max(1.0, float(np.abs(profile.coefs).max()))
+    moving = np.flatnonzero(curv > rel * scale)
+    if not moving.size:
+        return None
+    return float(profile.breaks[moving[0]]), float(profile.breaks[moving[-1] + 1])
+
+
+def brake_profile(start: float, speed: float, decel: float) -> Profile:
+    """Travel at ``speed`` from time 0 to ``start``, then decelerate at ``decel`` to rest.
+
+    x(t) = speed t, then speed t - decel (t - start)^2 / 2 until
+    t_stop = start + speed/decel, then held: mm against s.
+    """
+    t_stop = start + speed / decel
+    breaks, pieces = [], []
+    if start > 0:
+        breaks.append(0.0)
+        pieces.append([0.0, speed, 0.0])
+    breaks += [start, t_stop]
+    pieces.append([-0.5 * decel, speed, speed * start])
+    coefs = np.zeros((NCOEF, len(pieces)))
+    coefs[3:] = np.array(pieces).T
+    return Profile(np.array(breaks), coefs)
+
+
+class ChannelBuilder:
+    """Builds the Profiles of one scenario file's motions for one configuration."""
+
+    def __init__(self, source: str, folder: Path, constants: dict[str, float], t_end: float):
+        self.source, self.folder, self.constants, self.t_end = source, folder, constants, t_end
+
+    def number(self, value, where: str) -> float:
+        """A number or a constant expression of the parameters."""
+        if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+            raise MastswayInputError(f"{self.source}: {where} = {value!r}: expected a number "
+                                     f"or an expression of the parameters")
+        if isinstance(value, str):
+            expr = Expression.parse(value, f"{self.source}: {where}", self.constants)
+            if not expr.is_constant:
+                raise MastswayInputError(f"{self.source}: {where} = {value!r}: must not depend on time")
+            value = float(expr.evaluate(0.0)[0][0])
+        if not np.isfinite(value):
+            raise MastswayInputError(f"{self.source}: {where} = {value!r}: not finite")
+        return float(value)
+
+    def positive(self, value, where: str, unit: str) -> float:
+        x = self.number(value, where)
+        if x <= 0:
+            raise MastswayInputError(f"{self.source}: {where} = {_show(value, x)}: must be > 0 {unit}")
+        return x
+
+    def base(self, name: str, spec) -> Profile:
+        """Profile of base channel ``name`` from its scenario entry."""
+        where = f"base.{name}"
+        if isinstance(spec, str):
+            return Expression.parse(spec, f"{self.source}: {where}", self.constants).to_profile(self.t_end)
+        if isinstance(spec, (int, float)) and not isinstance(spec, bool):
+            return Profile.constant(float(spec))
+        if not isinstance(spec, dict):
+            raise MastswayInputError(f"{self.source}: {where} = {spec!r}: expected an expression "
+                                     f"string or a table (csv, trapezoid, brake)")
+        if "csv" in spec:
+            self._keys(spec, {"csv", "column"}, where)
+            if "column" not in spec:
+                raise MastswayInputError(f"{self.source}: missing field '{where}.column'")
+            return read_series(self.folder / str(spec["csv"]), str(spec["column"]), f"{self.source}: {where}")
+        forms = [k for k in spec if k in MOTION_FORMS]
+        if len(spec) != 1 or len(forms) != 1 or not isinstance(spec[forms[0]], dict):
+            raise MastswayInputError(f"{self.source}: {where} = {spec!r}: expected one of "
+                                     f"{{csv = ..., column = ...}}, {{trapezoid = {{...}}}}, {{brake = {{...}}}}")
+        form = forms[0]
+        args = spec[form]
+        self._keys(args, set(MOTION_FORMS[form]), f"{where}.{form}", required=True)
+        sub = f"{where}.{form}"
+        unit = CHANNEL_UNITS[name]
+        if form == "trapezoid":
+            return Profile.trapezoid(self.number(args["start"], f"{sub}.start"),
+                                     self.number(args["distance"], f"{sub}.distance"),
+                                     self.positive(args["speed"], f"{sub}.speed", f"{unit}/s"),
+                                     self.positive(args["accel"], f"{sub}.accel", f"{unit}/s^2"))
+        return brake_profile(self.number(args["start"], f"{sub}.start"),
+                             self.positive(args["speed"], f"{sub}.speed", f"{unit}/s"),
+                             self.positive(args["decel"], f"{sub}.decel", f"{unit}/s^2"))
+
+    def lift(self, spec: dict, height: float, h_range: tuple[float, float]) -> Profile:
+        """Fork-height change (mm) of the ``[lift]`` command from ``height`` mm."""
+        self._keys(spec, set(LIFT_FIELDS), "lift", required=True)
+        target = self.number(spec["target"], "lift.target")
+        lo, hi = h_range
+        if not lo <= target <= hi:
+            raise MastswayInputError(f"{self.source}: lift.target = {_show(spec['target'], target)}: outside "
+                                     f"the mast's range [{lo:g}, {hi:g}] mm (configuration height {height:g} mm)")
+        speed = self.positive(spec["speed"], "lift.speed", "mm/s")
+        accel = self.positive(spec["accel"], "lift.accel", "mm/s^2")
+        start = self.number(spec["start"], "lift.start")
+        if start < 0:
+            raise MastswayInputError(f"{self.source}: lift.start = {_show(spec['start'], start)}: must be >= 0 s")
+        return Profile.trapezoid(start, target - height, speed, accel)
+
+    def _keys(self, table: dict, allowed: set, where: str, required: bool = False) -> None:
+        unknown = set(table) - allowed
+        if unknown:
+            raise MastswayInputError(f"{self.source}: unknown field '{where}.{sorted(unknown)[0]}' "
+                                     f"(expected {', '.join(sorted(allowed))})")
+        missing = allowed - set(table) if required else set()
+        if missing:
+            raise MastswayInputError(f"{self.source}: missing field '{where}.{sorted(missing)[0]}'")
+
+
+def _show(raw, value: float) -> str:
+    return f"{value:g}" if not isinstance(raw, str) else f"{raw!r} = {value:g}"

@@ -1,0 +1,165 @@
+"""Figures of a scenario run: motions above the sway, and an animated side view.
+
+:func:`plot_scenario` draws the prescribed base and lift motions (only the
+channels that move) above the x deflection of every marker and the load
+relative to the reach carriage.  :func:`animate_scenario` writes a GIF of the
+mast seen from the side (x forward, z up, mm) in which the deflections
+relative to the reach carriage are exaggerated by a factor written on every
+frame; the base pose (translation and pitch) is drawn true.
+"""
+from __future__ import annotations
+
+import math
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mastsway.plotting import COLORS  # noqa: E402
+from mastsway.scenarios.results import ScenarioResult  # noqa: E402
+
+MOTION_AXES = {"x": ("base x [mm]", 1.0), "z": ("base z [mm]", 1.0), "pitch": ("base pitch [mrad]", 1e3),
+               "lift": ("fork height [mm]", None)}
+MAST_BODIES = ("mast_frame", "middle_guide", "inner_guide")
+CARRIAGE_BOX = [(450.0, 0.0), (960.0, 0.0), (960.0, 700.0), (450.0, 700.0), (450.0, 0.0)]  # mm, ASSUMPTION (drawing only)
+FORK_SHAPE = [(930.0, 1100.0), (930.0, 100.0), (2300.0, 100.0)]                        # mm, drawing only
+LOAD_HALF = (600.0, 500.0)   # mm, the 1200 x 1000 mm box of the load's inertia assumption
+
+
+def plot_scenario(res: ScenarioResult, path, title: str = "") -> None:
+    """PNG: moving base/lift channels on top, the sway (x deflection, mm) below."""
+    moving = [k for k, p in res.motions.profiles.items() if np.ptp(p.evaluate(res.time)[0]) > 0]
+    ratios = [1.0] * len(moving) + [2.6]
+    fig, axes = plt.subplots(len(ratios), 1, figsize=(9, 2.0 * len(moving) + 4.2), sharex=True,
+                             gridspec_kw={"height_ratios": ratios}, squeeze=False)
+    axes = axes[:, 0]
+    t0, t1 = res.window
+    for ax, name in zip(axes, moving):
+        label, scale = MOTION_AXES[name]
+        y = res.fork_height if name == "lift" else res.motions.channel(name, res.time) * scale
+        ax.plot(res.time, y, color="0.2", lw=1.2)
+        ax.set_ylabel(label)
+    ax = axes[-1]
+    for m, d in res.deflection.items():
+        ax.plot(res.time, d, lw=1.2, color=COLORS.get(m, "tab:red" if m == "load" else None),
+                label=m.replace("_", " "))
+    main = max(res.metrics.values(), key=lambda v: abs(v.peak_deflection), default=None)
+    if main is not None and main.rest_value is not None:
+        ax.axhspan(main.rest_value - main.band, main.rest_value + main.band, color="0.85", zorder=0,
+                   label=f"settling band ±{main.band:g} mm ({main.channel.replace('_', ' ')})")
+    ax.set_ylabel("x deflection relative to\nthe reach carriage [mm]")
+    ax.set_xlabel("script time [s]")
+    ax.legend(loc="upper right", fontsize=8)
+    for a in axes:
+        a.axvspan(t0, t1, color="tab:blue", alpha=0.07, lw=0)
+        a.grid(alpha=0.3)
+    axes[0].set_xlim(max(res.time[0], t0 - 1.0), res.time[-1])
+    fig.suptitle(title or f"{res.scenario}: h = {res.height / 1000:g} m, load = {res.load:g} kg")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def exaggeration(res: ScenarioResult, shown: float = 1200.0) -> float:
+    """A round factor that shows the largest deflection as about ``shown`` mm."""
+    peak = max((abs(v.peak_deflection) for v in res.metrics.values()), default=0.0)
+    if peak <= 0:
+        return 1.0
+    raw = shown / peak
+    mag = 10 ** math.floor(math.log10(raw))
+    factor = max(f * mag for f in (1, 2, 5) if f * mag <= raw) if raw >= 1 else 1.0
+    return float(min(max(factor, 1.0), 1000.0))
+
+
+def side_view_lines(res: ScenarioResult, i: int, factor: float) -> dict[str, np.ndarray]:
+    """Global (x, z) mm polylines of reach carriage, mast parts, forks and load at sample i,
+    with deflections relative to the reach carriage exaggerated by ``factor``."""
+    model = res.simulation.system.model.data
+    bodies = res.simulation.body_positions
+    t = res.time[i:i + 1]
+    keep = _sample_index(res, i)
+    lines = {"reach_carriage": _carriage_to_global(res, t, np.array(CARRIAGE_BOX))}
+    shapes = {b: _body_outline(model, b) for b in (*MAST_BODIES, "forks", "load") if b in bodies}
+    for b, pts in shapes.items():
+        cm0 = np.array([model["bodies"][b]["cm"][0], model["bodies"][b]["cm"][2]])
+        x, z, phi = bodies[b][keep]
+        c, s = math.cos(phi), math.sin(phi)
+        d = pts - cm0
+        glob = np.column_stack([x + c * d[:, 0] + s * d[:, 1], z - s * d[:, 0] + c * d[:, 1]])
+        rel = res.motions.to_carriage(np.repeat(t, len(pts)), glob)
+        rel[:, 0] = pts[:, 0] + factor * (rel[:, 0] - pts[:, 0])
+        lines[b] = _carriage_to_global(res, t, rel)
+    return lines
+
+
+def animate_scenario(res: ScenarioResult, path, fps: float = 10.0, max_frames: int = 240,
+                     factor: float | None = None) -> float:
+    """Write an animated GIF of the side view; returns the exaggeration factor used."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    factor = exaggeration(res) if factor is None else factor
+    rate = 1.0 / float(np.median(np.diff(res.time)))
+    first = int(np.searchsorted(res.time, res.window[0] - 0.5))
+    stride = max(1, int(round(rate / fps)), math.ceil((len(res.time) - first) / max_frames))
+    frames = list(range(first, len(res.time), stride))
+    all_pts = np.vstack([np.vstack(list(side_view_lines(res, k, factor).values())) for k in (frames[0], frames[-1])])
+    fig, ax = plt.subplots(figsize=(4.2, 7.0))
+    ax.set_aspect("equal")
+    span_x = (min(all_pts[:, 0].min(), res.base[:, 0].min() + 300) - 600, max(all_pts[:, 0].max(), 2500) + 900)
+    ax.set_xlim(*span_x)
+    ax.set_ylim(-300, all_pts[:, 1].max() + 700)
+    ax.axhline(0.0, color="0.6", lw=0.8, ls="--")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("z [mm]")
+    artists = {name: ax.plot([], [], lw=2.2 if name in MAST_BODIES else 1.5,
+                             color=COLORS.get(name, {"load": "tab:red", "forks": "0.35"}.get(name, "0.2")))[0]
+               for name in side_view_lines(res, frames[0], factor)}
+    ax.text(0.03, 0.06, f"x deflections relative to the\nreach carriage exaggerated x{factor:g}",
+            transform=ax.transAxes, va="bottom", fontsize=8,
+            bbox={"facecolor": "white", "edgecolor": "0.7", "alpha": 0.9})
+    clock = ax.text(0.97, 0.02, "", transform=ax.transAxes, ha="right", fontsize=8)
+    ax.set_title(f"{res.scenario}: h = {res.height / 1000:g} m, {res.load:g} kg", fontsize=9)
+
+    def draw(k):
+        for name, pts in side_view_lines(res, k, factor).items():
+            artists[name].set_data(pts[:, 0], pts[:, 1])
+        clock.set_text(f"t = {res.time[k]:5.2f} s")
+        return [*artists.values(), clock]
+
+    fig.tight_layout()
+    FuncAnimation(fig, draw, frames=frames, blit=True).save(path, writer=PillowWriter(fps=fps), dpi=70)
+    plt.close(fig)
+    return factor
+
+
+def _sample_index(res: ScenarioResult, i: int) -> int:
+    """Index into the SimulationResult's arrays of ScenarioResult sample i."""
+    from mastsway.scenarios.results import _last_of_equal_times
+
+    return int(_last_of_equal_times(res.simulation.time)[i])
+
+
+def _carriage_to_global(res: ScenarioResult, t: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Reach-carriage (model) coordinates -> global mm at time t (1,)."""
+    bx, bz, phi = (float(v[0]) for v in res.motions.base_pose(t))
+    px, pz = res.motions.base_pivot if res.motions.base_pivot is not None else (0.0, 0.0)
+    c, s = math.cos(phi), math.sin(phi)
+    d = pts - np.array([px, pz])
+    return np.column_stack([px + bx + c * d[:, 0] + s * d[:, 1], pz + bz - s * d[:, 0] + c * d[:, 1]])
+
+
+def _body_outline(model: dict, body: str) -> np.ndarray:
+    """Material points (initial model x, z, mm) that outline a body in the side view."""
+    cm = model["bodies"][body]["cm"]
+    if body == "load":
+        hx, hz = LOAD_HALF
+        return np.array([(cm[0] - hx, cm[2] - hz), (cm[0] + hx, cm[2] - hz), (cm[0] + hx, cm[2] + hz),
+                         (cm[0] - hx, cm[2] + hz), (cm[0] - hx, cm[2] - hz)])
+    if body == "forks":
+        return np.array(FORK_SHAPE)
+    marker = model["markers"].get(body)
+    top = (marker[1], marker[3]) if marker and marker[0] == body else (cm[0], 2 * cm[2])
+    bottom_z = max(0.0, 2 * cm[2] - top[1])
+    return np.array([(top[0], bottom_z), top])
