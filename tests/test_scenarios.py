@@ -276,3 +276,40 @@ def test_simulate_scenario_bad_input_is_one_line_exit_2(tmp_path):
         proc = run_cli("simulate", "--height", "11000", "--load", "1000", *args, check=False)
         assert proc.returncode == 2, proc.stderr
         assert fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+# ---------------------------------------------------------------- figures --
+@pytest.fixture(scope="module")
+def sway_test_result():
+    from mastsway.model.parameters import resolve_parameters
+    from mastsway.scenarios import run_scenario
+
+    model = load_model()
+    return run_scenario(load_scenario("sway-test"), build_system(model, 11000.0, 1000.0),
+                        resolve_parameters(model, "table-7.2", 11000.0, 1000.0))
+
+
+def test_side_view_draws_the_markers_where_they_are_and_exaggerates_only_deflection(sway_test_result):
+    from mastsway.scenarios.plots import side_view_lines
+
+    res = sway_test_result
+    k = int(np.searchsorted(res.time, 10.5))
+    true = side_view_lines(res, k, 1.0)
+    for body in ("mast_frame", "middle_guide", "inner_guide"):
+        assert np.allclose(true[body][-1], res.absolute[body][k], atol=1e-6)     # the line ends at the marker
+    big = side_view_lines(res, k, 10.0)
+    x0 = load_model().data["markers"]["inner_guide"][1]
+    assert big["inner_guide"][-1, 0] - x0 == pytest.approx(10 * (res.absolute["inner_guide"][k, 0] - x0))
+    assert big["inner_guide"][-1, 1] == pytest.approx(res.absolute["inner_guide"][k, 1])
+
+
+def test_plot_and_animation_are_written(tmp_path, sway_test_result):
+    from PIL import Image
+
+    from mastsway.scenarios.plots import animate_scenario, plot_scenario
+
+    plot_scenario(sway_test_result, tmp_path / "p.png")
+    assert Image.open(tmp_path / "p.png").size[0] > 800
+    factor = animate_scenario(sway_test_result, tmp_path / "a.gif", max_frames=6)
+    gif = Image.open(tmp_path / "a.gif")
+    assert 4 <= gif.n_frames <= 7 and factor == 10.0          # 107 mm peak shown as ~1 m

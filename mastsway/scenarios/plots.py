@@ -96,8 +96,12 @@ def side_view_lines(res: ScenarioResult, i: int, factor: float) -> dict[str, np.
 
 def animate_scenario(res: ScenarioResult, path, fps: float = 10.0, max_frames: int = 240,
                      factor: float | None = None) -> float:
-    """Write an animated GIF of the side view; returns the exaggeration factor used."""
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    """Write an animated GIF of the side view; returns the exaggeration factor used.
+
+    The axes are drawn once; each frame redraws only the moving lines onto
+    that background (Agg blitting) and Pillow writes the frames.
+    """
+    from PIL import Image
 
     factor = exaggeration(res) if factor is None else factor
     rate = 1.0 / float(np.median(np.diff(res.time)))
@@ -105,32 +109,34 @@ def animate_scenario(res: ScenarioResult, path, fps: float = 10.0, max_frames: i
     stride = max(1, int(round(rate / fps)), math.ceil((len(res.time) - first) / max_frames))
     frames = list(range(first, len(res.time), stride))
     all_pts = np.vstack([np.vstack(list(side_view_lines(res, k, factor).values())) for k in (frames[0], frames[-1])])
-    fig, ax = plt.subplots(figsize=(4.2, 7.0))
+    fig, ax = plt.subplots(figsize=(4.2, 7.0), dpi=70)
     ax.set_aspect("equal")
-    span_x = (min(all_pts[:, 0].min(), res.base[:, 0].min() + 300) - 600, max(all_pts[:, 0].max(), 2500) + 900)
-    ax.set_xlim(*span_x)
+    ax.set_xlim(min(all_pts[:, 0].min(), res.base[:, 0].min() + 300) - 600, max(all_pts[:, 0].max(), 2500) + 900)
     ax.set_ylim(-300, all_pts[:, 1].max() + 700)
     ax.axhline(0.0, color="0.6", lw=0.8, ls="--")
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("z [mm]")
-    artists = {name: ax.plot([], [], lw=2.2 if name in MAST_BODIES else 1.5,
+    ax.set_title(f"{res.scenario}: h = {res.height / 1000:g} m, {res.load:g} kg\n"
+                 f"x deflections relative to the reach\ncarriage exaggerated x{factor:g}", fontsize=9)
+    artists = {name: ax.plot([], [], lw=2.2 if name in MAST_BODIES else 1.5, animated=True,
                              color=COLORS.get(name, {"load": "tab:red", "forks": "0.35"}.get(name, "0.2")))[0]
                for name in side_view_lines(res, frames[0], factor)}
-    ax.text(0.03, 0.06, f"x deflections relative to the\nreach carriage exaggerated x{factor:g}",
-            transform=ax.transAxes, va="bottom", fontsize=8,
-            bbox={"facecolor": "white", "edgecolor": "0.7", "alpha": 0.9})
-    clock = ax.text(0.97, 0.02, "", transform=ax.transAxes, ha="right", fontsize=8)
-    ax.set_title(f"{res.scenario}: h = {res.height / 1000:g} m, {res.load:g} kg", fontsize=9)
-
-    def draw(k):
+    clock = ax.text(0.97, 0.02, "", transform=ax.transAxes, ha="right", fontsize=8, animated=True)
+    fig.tight_layout()
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
+    images = []
+    for k in frames:
+        fig.canvas.restore_region(background)
         for name, pts in side_view_lines(res, k, factor).items():
             artists[name].set_data(pts[:, 0], pts[:, 1])
+            ax.draw_artist(artists[name])
         clock.set_text(f"t = {res.time[k]:5.2f} s")
-        return [*artists.values(), clock]
-
-    fig.tight_layout()
-    FuncAnimation(fig, draw, frames=frames, blit=True).save(path, writer=PillowWriter(fps=fps), dpi=70)
+        ax.draw_artist(clock)
+        rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3]
+        images.append(Image.fromarray(rgb.copy()).convert("P", palette=Image.Palette.ADAPTIVE, colors=32))
     plt.close(fig)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(round(1000 / fps)), loop=0)
     return factor
 
 
