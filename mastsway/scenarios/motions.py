@@ -68,6 +68,10 @@ class Motions:
         return {"base_x": self.base_x, "base_z": self.base_z, "base_pitch": self.base_pitch,
                 "lift": self.lift, "base_pivot": self.base_pivot}
 
+    def bind(self, system):
+        """``system.with_motions(...)`` with these motions; ``system`` itself when there are none."""
+        return system.with_motions(**self.kwargs()) if self.any else system
+
     @property
     def active(self) -> tuple[float, float] | None:
         """(start, end) s of the time span in which some channel accelerates, or None."""

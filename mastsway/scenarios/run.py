@@ -16,6 +16,5 @@ def run_scenario(scenario: Scenario, system, parameters, rtol: float | None = No
     from mastsway.simulation.simulate import Simulation
 
     motions = scenario.motions(system)
-    bound = system.with_motions(**motions.kwargs()) if motions.any else system
-    sim = Simulation(bound, parameters, scenario.script(system.model), rtol).run()
+    sim = Simulation(motions.bind(system), parameters, scenario.script(system.model), rtol).run()
     return ScenarioResult.from_simulation(scenario.name, scenario.constants(system), motions, sim, band)

@@ -149,8 +149,7 @@ class Scenario:
     def bind(self, system):
         """``system`` with this scenario's motions (``system.with_motions(...)``);
         ``system`` itself when the scenario prescribes none."""
-        motions = self.motions(system)
-        return system.with_motions(**motions.kwargs()) if motions.any else system
+        return self.motions(system).bind(system)
 
     def summary(self) -> dict:
         """JSON-ready description: name, source, description, parameters, presets."""
