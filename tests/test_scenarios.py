@@ -25,10 +25,23 @@ def system_11m():
 
 
 def run_cli(*args, check=True):
+    """The command as a user runs it (a new process)."""
     proc = subprocess.run([sys.executable, "-m", "mastsway.cli", *args], capture_output=True, text=True)
     if check and proc.returncode != 0:
         raise AssertionError(proc.stderr)
     return proc
+
+
+def invoke(*args, check=True):
+    """The command in this process (click's runner): same parser, error handling and exit codes."""
+    from click.testing import CliRunner
+
+    from mastsway.cli import main
+
+    res = CliRunner().invoke(main, list(args))
+    if check and res.exit_code != 0:
+        raise AssertionError(res.stderr or res.output)
+    return res
 
 
 def dense(profile, t0, t1, n=20001):
@@ -235,13 +248,13 @@ def test_metrics_say_no_oscillation_for_a_creeping_trace():
 
 # -------------------------------------------------------------------- CLI --
 def test_scenarios_command_lists_the_library_and_shows_a_copyable_file():
-    items = json.loads(run_cli("scenarios", "--json").stdout)
+    items = json.loads(invoke("scenarios", "--json").stdout)
     assert [i["name"] for i in items] == LIBRARY
     floor = next(i for i in items if i["name"] == "floor-slope")
     assert set(floor["presets"]["floor_class"]["options"]) == {"DM1", "DM2", "DM3", "FM1", "FM2", "FM3", "FM4"}
-    text = run_cli("scenarios", "--show", "reach-out").stdout
+    text = invoke("scenarios", "--show", "reach-out").stdout
     assert tomllib.loads(text) == tomllib.loads(library()["reach-out"].read_text())
-    plain = run_cli("scenarios").stdout
+    plain = invoke("scenarios").stdout
     assert all(name in plain for name in LIBRARY)
 
 
@@ -273,9 +286,10 @@ def test_simulate_scenario_bad_input_is_one_line_exit_2(tmp_path):
                            (["--scenario", "reach-out", "--set", "scenario.accel=0"],
                             "base.x.trapezoid.accel = 'accel' = 0: must be > 0"),
                            (["--trace", str(tmp_path / "t.csv")], "need --scenario")):
-        proc = run_cli("simulate", "--height", "11000", "--load", "1000", *args, check=False)
-        assert proc.returncode == 2, proc.stderr
-        assert fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+        res = invoke("simulate", "--height", "11000", "--load", "1000", *args, check=False)
+        assert res.exit_code == 2, res.output
+        assert fragment in res.stderr and len(res.stderr.strip().splitlines()) == 1
+        assert res.stderr.startswith("mastsway: error: ")
 
 
 # ---------------------------------------------------------------- figures --
