@@ -7,7 +7,7 @@
 * with damping and clearance off, the work of the base equals the change of
   the mast's (absolute) mechanical energy;
 * a lift trapezoid reaches its height at its speed limit with the chains taut;
-* every library scenario runs for the built-in mast at its highest height
+* every library scenario runs for every built-in mast at its highest height
   and rated load with finite metrics.
 """
 import math
@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from scipy.integrate import simpson
 
+from mastsway.model.library import mast_names
 from mastsway.model.loader import load_model
 from mastsway.model.parameters import Parameters, resolve_parameters
 from mastsway.model.system import MM, build_system
@@ -170,15 +171,17 @@ def test_lift_trapezoid_reaches_the_height_at_the_speed_limit_with_chains_taut(h
         assert tension[i0:].min() > 0.3 * tension[i0], name                   # N
 
 
+@pytest.mark.parametrize("mast", mast_names())
 @pytest.mark.parametrize("name", sorted(library()))
-def test_every_library_scenario_runs_at_the_highest_height_and_rated_load(name):
-    """Highest height h_max (lift-stop: h_max - rise, the highest it can start from), 1000 kg
-    (Table 5.1's largest load, the thesis mast's tested capacity at 11 m)."""
-    model = load_model()
+def test_every_library_scenario_runs_for_every_mast_at_its_highest_height_and_rated_load(mast, name):
+    """h_max and [mast].rated_load, the mast's default parameters; lift-stop cannot rise from
+    h_max, so it starts `rise` lower (the highest height it can run at)."""
+    model = load_model(f"mast:{mast}")
+    h_max, rated = model.data["lift"]["h_max"], model.data["mast"]["rated_load"]
     scenario = load_scenario(name)
-    height = model.data["lift"]["h_max"] - (scenario.constants(build_system(model, H, M))["rise"]
-                                            if name == "lift-stop" else 0.0)
-    res = run_scenario(scenario, build_system(model, height, M), params())
+    height = h_max - (scenario.constants(build_system(model, h_max, rated))["rise"] if name == "lift-stop" else 0.0)
+    system = build_system(model, height, rated)
+    res = run_scenario(scenario, system, resolve_parameters(model, None, height, rated))
     assert set(res.metrics) == {*model.data["markers"], "load"}
     for m, v in res.metrics.items():
         assert math.isfinite(v.peak_deflection) and abs(v.peak_deflection) > 0.0, (name, m)
