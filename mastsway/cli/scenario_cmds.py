@@ -50,28 +50,33 @@ def simulate_scenario(system, parameters, scenario_arg: str, scenario_sets, out,
     from mastsway.scenarios import load_scenario, run_scenario
     from mastsway.scenarios.results import peak_summary
 
+    from mastsway.cli.options import check_script
+    from mastsway.outputs import StagedOutputs
+
     start = time.perf_counter()
     scenario = load_scenario(scenario_arg).with_settings(scenario_sets)
+    check_script(system.model, scenario.script(system.model))
     res = run_scenario(scenario, system, parameters, band=band)
     sim = res.simulation
-    if out:
-        if sim.release_time is None:
-            raise MastswayInputError(f"--out {out}: scenario {scenario.name!r} releases no pull; "
-                                     f"use --trace for the sway in operation")
-        sim.sway().to_csv(out)
-    if full:
-        sim.to_csv(full)
-    if trace:
-        res.write_trace(trace)
-    if plot:
-        from mastsway.scenarios.plots import plot_scenario
-
-        plot_scenario(res, plot)
+    if out and sim.release_time is None:
+        raise MastswayInputError(f"--out {out}: scenario {scenario.name!r} releases no pull; "
+                                 f"use --trace for the sway in operation")
     factor = None
-    if animate:
-        from mastsway.scenarios.plots import animate_scenario
+    with StagedOutputs() as staged:   # all outputs appear together, only once all succeeded
+        if out:
+            sim.sway().to_csv(staged.path(out, "--out"))
+        if full:
+            sim.to_csv(staged.path(full, "--full"))
+        if trace:
+            res.write_trace(staged.path(trace, "--trace"))
+        if plot:
+            from mastsway.scenarios.plots import plot_scenario
 
-        factor = animate_scenario(res, animate)
+            plot_scenario(res, staged.path(plot, "--plot"))
+        if animate:
+            from mastsway.scenarios.plots import animate_scenario
+
+            factor = animate_scenario(res, staged.path(animate, "--animate"))
     summary = res.summary() | {"parameters": parameters.as_dict(), "trace": trace, "plot": plot,
                                "animation": animate, "exaggeration": factor,
                                "wall_time_s": round(time.perf_counter() - start, 3)}

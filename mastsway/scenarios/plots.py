@@ -5,7 +5,8 @@ channels that move) above the x deflection of every marker and the load
 relative to the reach carriage.  :func:`animate_scenario` writes a GIF of the
 mast seen from the side (x forward, z up, mm) in which the deflections
 relative to the reach carriage are exaggerated by a factor written on every
-frame; the base pose (translation and pitch) is drawn true.
+frame; the base pose (translation and pitch) is drawn true (the view follows a
+truck that travels more than 2 m).
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ MAST_BODIES = ("mast_frame", "middle_guide", "inner_guide")
 CARRIAGE_BOX = [(450.0, 0.0), (960.0, 0.0), (960.0, 700.0), (450.0, 700.0), (450.0, 0.0)]  # mm, ASSUMPTION (drawing only)
 FORK_SHAPE = [(930.0, 1100.0), (930.0, 100.0), (2300.0, 100.0)]                        # mm, drawing only
 LOAD_HALF = (600.0, 500.0)   # mm, the 1200 x 1000 mm box of the load's inertia assumption
+FOLLOW_TRAVEL = 2000.0       # mm: base travel beyond which the animation follows the truck
 
 
 def plot_scenario(res: ScenarioResult, path, title: str = "") -> None:
@@ -36,14 +38,15 @@ def plot_scenario(res: ScenarioResult, path, title: str = "") -> None:
                              gridspec_kw={"height_ratios": ratios}, squeeze=False)
     axes = axes[:, 0]
     t0, t1 = res.window
+    shown = res.time >= max(res.time[0], t0 - 1.0) - 1e-9
     for ax, name in zip(axes, moving):
         label, scale = MOTION_AXES[name]
         y = res.fork_height if name == "lift" else res.motions.channel(name, res.time) * scale
-        ax.plot(res.time, y, color="0.2", lw=1.2)
+        ax.plot(res.time[shown], y[shown], color="0.2", lw=1.2)
         ax.set_ylabel(label)
     ax = axes[-1]
     for m, d in res.deflection.items():
-        ax.plot(res.time, d, lw=1.2, color=COLORS.get(m, "tab:red" if m == "load" else None),
+        ax.plot(res.time[shown], d[shown], lw=1.2, color=COLORS.get(m, "tab:red" if m == "load" else None),
                 label=m.replace("_", " "))
     main = max(res.metrics.values(), key=lambda v: abs(v.peak_deflection), default=None)
     if main is not None and main.rest_value is not None:
@@ -108,19 +111,30 @@ def animate_scenario(res: ScenarioResult, path, fps: float = 10.0, max_frames: i
     first = int(np.searchsorted(res.time, res.window[0] - 0.5))
     stride = max(1, int(round(rate / fps)), math.ceil((len(res.time) - first) / max_frames))
     frames = list(range(first, len(res.time), stride))
-    all_pts = np.vstack([np.vstack(list(side_view_lines(res, k, factor).values())) for k in (frames[0], frames[-1])])
+    travel = res.base[frames, 0]
+    follow = float(np.ptp(travel)) > FOLLOW_TRAVEL       # a travelling truck: the view moves with it
+    shift = {k: (res.base[k, 0] - travel[0] if follow else 0.0) for k in frames}
+
+    def lines(k):
+        out = side_view_lines(res, k, factor)
+        for pts in out.values():
+            pts[:, 0] -= shift[k]
+        return out
+
+    all_pts = np.vstack([np.vstack(list(lines(k).values())) for k in (frames[0], frames[-1])])
     fig, ax = plt.subplots(figsize=(4.2, 7.0), dpi=70)
     ax.set_aspect("equal")
-    ax.set_xlim(min(all_pts[:, 0].min(), res.base[:, 0].min() + 300) - 600, max(all_pts[:, 0].max(), 2500) + 900)
+    ax.set_xlim(all_pts[:, 0].min() - 600, max(all_pts[:, 0].max(), all_pts[:, 0].min() + 2500) + 900)
     ax.set_ylim(-300, all_pts[:, 1].max() + 700)
     ax.axhline(0.0, color="0.6", lw=0.8, ls="--")
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("z [mm]")
     ax.set_title(f"{res.scenario}: h = {res.height / 1000:g} m, {res.load:g} kg\n"
-                 f"x deflections relative to the reach\ncarriage exaggerated x{factor:g}", fontsize=9)
+                 f"x deflections relative to the reach\ncarriage exaggerated x{factor:g}"
+                 + ("; the view\nfollows the travelling truck" if follow else ""), fontsize=9)
     artists = {name: ax.plot([], [], lw=2.2 if name in MAST_BODIES else 1.5, animated=True,
                              color=COLORS.get(name, {"load": "tab:red", "forks": "0.35"}.get(name, "0.2")))[0]
-               for name in side_view_lines(res, frames[0], factor)}
+               for name in lines(frames[0])}
     clock = ax.text(0.97, 0.02, "", transform=ax.transAxes, ha="right", fontsize=8, animated=True)
     fig.tight_layout()
     fig.canvas.draw()
@@ -128,7 +142,7 @@ def animate_scenario(res: ScenarioResult, path, fps: float = 10.0, max_frames: i
     images = []
     for k in frames:
         fig.canvas.restore_region(background)
-        for name, pts in side_view_lines(res, k, factor).items():
+        for name, pts in lines(k).items():
             artists[name].set_data(pts[:, 0], pts[:, 1])
             ax.draw_artist(artists[name])
         clock.set_text(f"t = {res.time[k]:5.2f} s")
