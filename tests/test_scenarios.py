@@ -71,8 +71,12 @@ def test_reach_out_respects_its_speed_and_acceleration_limits(system_11m):
     x = sc.motions(system_11m).base_x
     t, v, r, a = dense(x, 0.0, 27.0)
     assert v[-1] == pytest.approx(700.0) and v[0] == 0.0
-    assert r.max() == pytest.approx(250.0, rel=1e-6) and r.min() >= -1e-9
-    assert np.abs(a).max() == pytest.approx(400.0, rel=1e-6)
+    assert r.max() == pytest.approx(250.0, rel=1e-5) and r.min() >= -1e-5
+    assert np.abs(a).max() == pytest.approx(400.0, rel=1e-5)
+    # the acceleration ramps in and out over jerk_time (0.2 s): continuous, yet it reaches the limit
+    assert np.abs(np.diff(a)).max() < 400.0 * 5 * (t[1] - t[0]) / 0.2
+    sharp = load_scenario("reach-out").with_settings(["jerk_time=0"]).motions(system_11m).base_x
+    assert np.abs(np.diff(sharp.evaluate(t)[2])).max() == pytest.approx(400.0)
     back = load_scenario("reach-in").motions(system_11m).base_x
     assert back.evaluate(27.0)[0][0] == pytest.approx(-600.0)
 
@@ -82,11 +86,12 @@ def test_brake_travels_at_speed_then_decelerates_to_rest(system_11m):
     c = sc.constants(system_11m)
     x = sc.motions(system_11m).base_x
     t, v, r, a = dense(x, 0.01, 26.9)
-    assert np.allclose(r[t < c["start"] - 1e-3], 1500.0) and np.allclose(r[t > c["stop"] + 1e-3], 0.0)
-    assert np.abs(a).max() == pytest.approx(1000.0) and r.min() >= -1e-9
-    assert x.evaluate(27.0)[0][0] == pytest.approx(1500.0 * 8.0 + 1500.0 ** 2 / (2 * 1000.0))
+    assert np.allclose(r[t < c["start"]], 1500.0) and np.allclose(r[t > c["stop"]], 0.0, atol=1e-5)
+    assert np.abs(a).max() == pytest.approx(1000.0, rel=1e-5) and r.min() >= -1e-5
+    # distance: the sharp braking distance plus speed * jerk_time / 2 (the ramps delay it by half)
+    assert x.evaluate(27.0)[0][0] == pytest.approx(1500.0 * 8.0 + 1500.0 ** 2 / (2 * 1000.0) + 1500.0 * 0.1)
     # the derived stop time follows a --set of its inputs
-    assert load_scenario("brake").with_settings(["decel=500"]).constants(system_11m)["stop"] == pytest.approx(11.0)
+    assert load_scenario("brake").with_settings(["decel=500"]).constants(system_11m)["stop"] == pytest.approx(11.2)
 
 
 @pytest.mark.parametrize("floor_class, per_m", [("DM1", 1.4), ("DM3", 2.8), ("FM2", 2.1667), ("FM4", 3.3333)])
@@ -118,8 +123,24 @@ def test_lift_commands_a_trapezoid_from_the_configuration_height():
     system = build_system(load_model(), 9000.0, 1000.0)
     m = load_scenario("lift-stop").motions(system)
     t, dh, rate, acc = dense(m.lift, 0.0, 27.0)
-    assert dh[-1] == pytest.approx(1000.0) and rate.max() == pytest.approx(500.0) and np.abs(acc).max() == 1000.0
+    assert dh[-1] == pytest.approx(1000.0) and rate.max() == pytest.approx(500.0, rel=1e-6)
+    assert np.abs(acc).max() == pytest.approx(1000.0, rel=1e-5)
     assert load_scenario("lower-stop").motions(system).lift.evaluate(27.0)[0][0] == pytest.approx(-1000.0)
+
+
+@pytest.mark.parametrize("distance", [600.0, 60.0, -250.0])     # trapezoid, triangle, backwards
+def test_jerk_limited_moves_keep_distance_speed_and_acceleration_limits(distance):
+    from mastsway.scenarios.motions import trapezoid_profile
+
+    sharp = trapezoid_profile(8.0, distance, 200.0, 400.0, 27.0)
+    smooth = trapezoid_profile(8.0, distance, 200.0, 400.0, 27.0, jerk_time=0.3)
+    t, v, r, a = dense(smooth, 0.0, 27.0, 100001)
+    assert v[-1] == pytest.approx(distance, abs=1e-8) and sharp.evaluate(27.0)[0][0] == pytest.approx(distance)
+    assert np.abs(r).max() <= 200.0 * (1 + 1e-6) and np.abs(a).max() <= 400.0 * (1 + 1e-5)
+    assert t[np.flatnonzero(np.abs(r) > 1e-9)[0]] == pytest.approx(8.0, abs=1e-3)   # starts when commanded
+    jerk = np.abs(np.diff(a)).max() / (t[1] - t[0])
+    jumps = 2 if abs(distance) < 200.0 ** 2 / 400.0 else 1  # a triangle's apex ramps 2 a at once
+    assert 1.8 * jumps * 400.0 / 0.3 < jerk < 1.9 * jumps * 400.0 / 0.3    # STEP5 ramp: peak jerk 1.875 da / tj
 
 
 # ------------------------------------------------------------- bad input --
@@ -130,6 +151,7 @@ def test_lift_commands_a_trapezoid_from_the_configuration_height():
     ("lift-stop", ["rise=-500", "accel=-1"], "lift.accel = 'accel' = -1: must be > 0 mm/s^2"),
     ("reach-out", ["speed=0"], "base.x.trapezoid.speed = 'speed' = 0: must be > 0 mm/s"),
     ("brake", ["decel=-2"], "base.x.brake.decel = 'decel' = -2: must be > 0 mm/s^2"),
+    ("reach-out", ["jerk_time=-1"], "base.x.trapezoid.jerk_time = 'jerk_time' = -1: must be >= 0 s"),
 ])
 def test_bad_motion_values_give_one_line_naming_the_field(system_11m, scenario, sets, fragment):
     with pytest.raises(MastswayInputError) as err:

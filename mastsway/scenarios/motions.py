@@ -11,6 +11,12 @@ A base channel (``[base] x``, ``z``, ``pitch``) is written as one of
 * ``{brake = {start = s, speed = mm/s, decel = mm/s^2}}``: travel at ``speed``
   until ``start``, then decelerate at ``decel`` to rest.
 
+Both (and ``[lift]``) take an optional ``jerk_time`` (s, default 0): each
+jump of the acceleration becomes a STEP5 ramp of that duration.  A sharp jump
+excites the undamped high-frequency chain modes, which the integrator must
+then follow for the rest of the run (2.6 times the steps for a reach); real
+valves ramp the flow.
+
 Numbers in the tables may be constant expressions of the scenario
 parameters (strings).  ``[lift]`` commands the fork height: a trapezoid from
 the configuration's height to ``target`` mm.  Units: x, z and distances mm,
@@ -33,7 +39,9 @@ CHANNEL_UNITS = {"x": "mm", "z": "mm", "pitch": "rad", "lift": "mm"}
 MOTION_FORMS = {"trapezoid": ("start", "distance", "speed", "accel"),
                 "brake": ("start", "speed", "decel"),
                 "csv": ("column",)}
+OPTIONAL = {"jerk_time": 0.0}          # s: acceleration ramps of trapezoid, brake and lift (0: jumps)
 LIFT_FIELDS = ("target", "speed", "accel", "start")
+RAMP_PIECES = 16
 
 
 @dataclass(frozen=True)
@@ -115,13 +123,66 @@ def accelerating_span(profile: Profile, rel: float = 1e-9) -> tuple[float, float
     return float(profile.breaks[moving[0]]), float(profile.breaks[moving[-1] + 1])
 
 
-def brake_profile(start: float, speed: float, decel: float) -> Profile:
-    """Travel at ``speed`` from time 0 to ``start``, then decelerate at ``decel`` to rest.
+def acceleration_steps(jumps, t_end: float, speed0: float = 0.0, jerk_time: float = 0.0) -> Profile:
+    """Position (u, from 0 at t = 0) of a motion whose acceleration jumps by ``da`` at ``time``.
 
-    x(t) = speed t, then speed t - decel (t - start)^2 / 2 until
-    t_stop = start + speed/decel, then held: mm against s.
+    ``jumps``: [(time s, da u/s^2), ...]; ``speed0``: speed at t = 0, u/s.  With
+    ``jerk_time`` tj > 0 s each jump becomes a STEP5 ramp of that duration
+    centred on it and the whole motion is delayed by tj/2, so it starts at the
+    first jump time: final speed and distance are those of the sharp motion
+    when the jumps add up to zero, the speed and acceleration limits hold, and
+    the acceleration is continuous (C2 motion; finite jerk, as valves give).
+    """
+    jumps = [(float(t) + 0.5 * jerk_time, float(da)) for t, da in jumps if da != 0.0]
+
+    def fun(t):
+        t = np.asarray(t, dtype=float)
+        x, v, a = speed0 * t, np.full(t.shape, speed0), np.zeros(t.shape)
+        for tk, da in jumps:
+            if jerk_time > 0.0:
+                w = jerk_time
+                d = np.clip((t - tk + 0.5 * w) / w, 0.0, 1.0)
+                tau = np.clip(t - tk - 0.5 * w, 0.0, None)
+                s = d ** 3 * (10 - 15 * d + 6 * d * d)
+                i1 = d ** 4 * (2.5 - 3 * d + d * d)
+                i2 = d ** 5 * (0.5 - 0.5 * d + d * d / 7)
+                x, v, a = x + da * (w * w * i2 + w * i1 * tau + 0.5 * tau ** 2), v + da * (w * i1 + tau), a + da * s
+            else:
+                tau = np.clip(t - tk, 0.0, None)
+                x, v, a = x + 0.5 * da * tau ** 2, v + da * tau, a + da * (t >= tk)
+        return x, v, a
+
+    # 16 quintic pieces per ramp (each ramp is degree 7 in x): acceleration within ~1e-4 relative
+    ramp = np.linspace(-0.5, 0.5, RAMP_PIECES + 1) if jerk_time else np.zeros(1)
+    edges = np.concatenate([[0.0, t_end], *[tk + ramp * jerk_time for tk, _ in jumps]])
+    return Profile.from_function(fun, edges[(edges >= 0.0) & (edges <= t_end)])
+
+
+def trapezoid_jumps(start: float, distance: float, speed: float, accel: float) -> list[tuple[float, float]]:
+    """Acceleration jumps (s, u/s^2) of a move by ``distance`` with speed and acceleration limits
+    (accelerate, cruise, decelerate; a triangle when too short to reach ``speed``)."""
+    sign = 1.0 if distance >= 0 else -1.0
+    d = abs(distance)
+    if d == 0:
+        return []
+    t_acc = speed / accel
+    t_cruise = d / speed - t_acc
+    if t_cruise < 0:
+        t_acc, t_cruise = (d / accel) ** 0.5, 0.0
+    a = sign * accel
+    return [(start, a), (start + t_acc, -a), (start + t_acc + t_cruise, -a), (start + 2 * t_acc + t_cruise, a)]
+
+
+def brake_profile(start: float, speed: float, decel: float, t_end: float, jerk_time: float = 0.0) -> Profile:
+    """Travel at ``speed`` (mm/s) from time 0, from ``start`` s decelerate at ``decel`` (mm/s^2) to rest.
+
+    Sharp (``jerk_time`` 0): x = speed t, then speed t - decel (t - start)^2 / 2 until
+    t_stop = start + speed/decel, then held (exact pieces); otherwise the
+    deceleration ramps in and out over ``jerk_time`` s (:func:`acceleration_steps`).
     """
     t_stop = start + speed / decel
+    if jerk_time > 0.0:
+        return acceleration_steps([(start, -decel), (t_stop, decel)], t_end, speed, jerk_time)
     breaks, pieces = [], []
     if start > 0:
         breaks.append(0.0)
@@ -131,6 +192,15 @@ def brake_profile(start: float, speed: float, decel: float) -> Profile:
     coefs = np.zeros((NCOEF, len(pieces)))
     coefs[3:] = np.array(pieces).T
     return Profile(np.array(breaks), coefs)
+
+
+def trapezoid_profile(start: float, distance: float, speed: float, accel: float, t_end: float,
+                      jerk_time: float = 0.0) -> Profile:
+    """A move by ``distance`` from ``start`` with speed and acceleration limits, its
+    acceleration jumps sharp (:meth:`Profile.trapezoid`) or ramped over ``jerk_time`` s."""
+    if jerk_time > 0.0:
+        return acceleration_steps(trapezoid_jumps(start, distance, speed, accel), t_end, 0.0, jerk_time)
+    return Profile.trapezoid(start, distance, speed, accel)
 
 
 class ChannelBuilder:
@@ -180,21 +250,29 @@ class ChannelBuilder:
                                      f"{{csv = ..., column = ...}}, {{trapezoid = {{...}}}}, {{brake = {{...}}}}")
         form = forms[0]
         args = spec[form]
-        self._keys(args, set(MOTION_FORMS[form]), f"{where}.{form}", required=True)
         sub = f"{where}.{form}"
+        self._keys(args, set(MOTION_FORMS[form]), sub, required=True, optional=set(OPTIONAL))
         unit = CHANNEL_UNITS[name]
+        jerk = self.jerk_time(args, sub)
+        start = self.number(args["start"], f"{sub}.start")
         if form == "trapezoid":
-            return Profile.trapezoid(self.number(args["start"], f"{sub}.start"),
-                                     self.number(args["distance"], f"{sub}.distance"),
+            return trapezoid_profile(start, self.number(args["distance"], f"{sub}.distance"),
                                      self.positive(args["speed"], f"{sub}.speed", f"{unit}/s"),
-                                     self.positive(args["accel"], f"{sub}.accel", f"{unit}/s^2"))
-        return brake_profile(self.number(args["start"], f"{sub}.start"),
-                             self.positive(args["speed"], f"{sub}.speed", f"{unit}/s"),
-                             self.positive(args["decel"], f"{sub}.decel", f"{unit}/s^2"))
+                                     self.positive(args["accel"], f"{sub}.accel", f"{unit}/s^2"), self.t_end, jerk)
+        return brake_profile(start, self.positive(args["speed"], f"{sub}.speed", f"{unit}/s"),
+                             self.positive(args["decel"], f"{sub}.decel", f"{unit}/s^2"), self.t_end, jerk)
+
+    def jerk_time(self, table: dict, where: str) -> float:
+        """The optional acceleration ramp time, s (>= 0)."""
+        value = self.number(table.get("jerk_time", OPTIONAL["jerk_time"]), f"{where}.jerk_time")
+        if value < 0:
+            raise MastswayInputError(f"{self.source}: {where}.jerk_time = {_show(table['jerk_time'], value)}: "
+                                     f"must be >= 0 s")
+        return value
 
     def lift(self, spec: dict, height: float, h_range: tuple[float, float]) -> Profile:
         """Fork-height change (mm) of the ``[lift]`` command from ``height`` mm."""
-        self._keys(spec, set(LIFT_FIELDS), "lift", required=True)
+        self._keys(spec, set(LIFT_FIELDS), "lift", required=True, optional=set(OPTIONAL))
         target = self.number(spec["target"], "lift.target")
         lo, hi = h_range
         if not lo <= target <= hi:
@@ -205,10 +283,11 @@ class ChannelBuilder:
         start = self.number(spec["start"], "lift.start")
         if start < 0:
             raise MastswayInputError(f"{self.source}: lift.start = {_show(spec['start'], start)}: must be >= 0 s")
-        return Profile.trapezoid(start, target - height, speed, accel)
+        return trapezoid_profile(start, target - height, speed, accel, self.t_end, self.jerk_time(spec, "lift"))
 
-    def _keys(self, table: dict, allowed: set, where: str, required: bool = False) -> None:
-        unknown = set(table) - allowed
+    def _keys(self, table: dict, allowed: set, where: str, required: bool = False,
+              optional: set = frozenset()) -> None:
+        unknown = set(table) - allowed - optional
         if unknown:
             raise MastswayInputError(f"{self.source}: unknown field '{where}.{sorted(unknown)[0]}' "
                                      f"(expected {', '.join(sorted(allowed))})")
