@@ -334,7 +334,8 @@ def test_side_view_draws_the_markers_where_they_are_and_exaggerates_only_deflect
     for body in ("mast_frame", "middle_guide", "inner_guide"):
         assert np.allclose(true[body][-1], res.absolute[body][k], atol=1e-6)     # the line ends at the marker
     big = side_view_lines(res, k, 10.0)
-    x0 = load_model().data["markers"]["inner_guide"][1]
+    x0 = res.relative["inner_guide"][res.reference_index, 0]       # at the start of the motion
+    assert res.time[res.reference_index] == pytest.approx(7.0)
     assert big["inner_guide"][-1, 0] - x0 == pytest.approx(10 * (res.absolute["inner_guide"][k, 0] - x0))
     assert big["inner_guide"][-1, 1] == pytest.approx(res.absolute["inner_guide"][k, 1])
 

@@ -77,24 +77,39 @@ def exaggeration(res: ScenarioResult, shown: float = 1200.0) -> float:
 
 
 def side_view_lines(res: ScenarioResult, i: int, factor: float) -> dict[str, np.ndarray]:
-    """Global (x, z) mm polylines of reach carriage, mast parts, forks and load at sample i,
-    with deflections relative to the reach carriage exaggerated by ``factor``."""
+    """Global (x, z) mm polylines of reach carriage, mast parts, forks and load at sample i.
+
+    In the reach carriage's coordinates each point's x deflection from the
+    start of the motion (sample ``res.reference_index``, as the metrics count
+    it) is multiplied by ``factor``; z and the base pose are drawn true.
+    """
+    t = res.time[i:i + 1]
+    lines = {"reach_carriage": _carriage_to_global(res, t, np.array(CARRIAGE_BOX))}
+    now, ref = _carriage_outlines(res, i), _carriage_outlines(res, res.reference_index)
+    for b, rel in now.items():
+        rel[:, 0] = ref[b][:, 0] + factor * (rel[:, 0] - ref[b][:, 0])
+        lines[b] = _carriage_to_global(res, t, rel)
+    return lines
+
+
+def _carriage_outlines(res: ScenarioResult, i: int) -> dict[str, np.ndarray]:
+    """Outline points of the moving bodies at sample i in reach-carriage coordinates, mm."""
     model = res.simulation.system.model.data
     bodies = res.simulation.body_positions
     t = res.time[i:i + 1]
     keep = _sample_index(res, i)
-    lines = {"reach_carriage": _carriage_to_global(res, t, np.array(CARRIAGE_BOX))}
-    shapes = {b: _body_outline(model, b) for b in (*MAST_BODIES, "forks", "load") if b in bodies}
-    for b, pts in shapes.items():
+    out = {}
+    for b in (*MAST_BODIES, "forks", "load"):
+        if b not in bodies:
+            continue
+        pts = _body_outline(model, b)
         cm0 = np.array([model["bodies"][b]["cm"][0], model["bodies"][b]["cm"][2]])
         x, z, phi = bodies[b][keep]
         c, s = math.cos(phi), math.sin(phi)
         d = pts - cm0
         glob = np.column_stack([x + c * d[:, 0] + s * d[:, 1], z - s * d[:, 0] + c * d[:, 1]])
-        rel = res.motions.to_carriage(np.repeat(t, len(pts)), glob)
-        rel[:, 0] = pts[:, 0] + factor * (rel[:, 0] - pts[:, 0])
-        lines[b] = _carriage_to_global(res, t, rel)
-    return lines
+        out[b] = res.motions.to_carriage(np.repeat(t, len(pts)), glob)
+    return out
 
 
 def animate_scenario(res: ScenarioResult, path, fps: float = 10.0, max_frames: int = 240,
@@ -130,7 +145,7 @@ def animate_scenario(res: ScenarioResult, path, fps: float = 10.0, max_frames: i
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("z [mm]")
     ax.set_title(f"{res.scenario}: h = {res.height / 1000:g} m, {res.load:g} kg\n"
-                 f"x deflections relative to the reach\ncarriage exaggerated x{factor:g}"
+                 f"x deflections relative to the reach carriage\nfrom {res.window[0]:g} s exaggerated x{factor:g}"
                  + ("; the view\nfollows the travelling truck" if follow else ""), fontsize=9)
     artists = {name: ax.plot([], [], lw=2.2 if name in MAST_BODIES else 1.5, animated=True,
                              color=COLORS.get(name, {"load": "tab:red", "forks": "0.35"}.get(name, "0.2")))[0]

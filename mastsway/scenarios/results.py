@@ -28,7 +28,8 @@ class ScenarioResult:
     base: (N, 3) reach-carriage [x mm, z mm, pitch rad]; fork_height: (N,) mm
     commanded; relative / absolute: channel -> (N, 2) [x, z] mm in
     reach-carriage / global coordinates (markers, then "load"); deflection:
-    channel -> (N,) mm, relative x minus its value at ``window[0]``;
+    channel -> (N,) mm, relative x minus its value at ``window[0]`` (sample
+    ``reference_index``);
     joint_angles: (N, n) rad; chain_tensions: name -> (N,) N; window:
     (start, end) s of the motion; metrics: channel -> SwayMetrics.
     """
@@ -47,6 +48,7 @@ class ScenarioResult:
     joint_angles: np.ndarray
     chain_tensions: dict
     window: tuple[float, float]
+    reference_index: int = 0
     metrics: dict = field(default_factory=dict)
     simulation: object = None
 
@@ -67,7 +69,7 @@ class ScenarioResult:
         out = cls(scenario, float(sim.system.height), float(sim.system.load), constants, motions, t, base,
                   sim.system.height + motions.channel("lift", t), relative, absolute, deflection,
                   sim.joint_angles[keep], {c: v[keep] for c, v in sim.chain_tensions.items()}, window,
-                  simulation=sim)
+                  i0, simulation=sim)
         out.metrics = {m: sway_metrics(m, t, d, window[0], window[1], band) for m, d in deflection.items()}
         return out
 
