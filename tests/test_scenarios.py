@@ -307,6 +307,8 @@ def test_simulate_scenario_bad_input_is_one_line_exit_2(tmp_path):
                            (["--scenario", "lift-stop", "--set", "scenario.speed=-5"], "lift.target"),
                            (["--scenario", "reach-out", "--set", "scenario.accel=0"],
                             "base.x.trapezoid.accel = 'accel' = 0: must be > 0"),
+                           (["--scenario", "brake", "--animate", str(tmp_path / "a.mp4")], "expected a .gif"),
+                           (["--scenario", "brake", "--band", "0"], "--band 0: must be > 0 mm"),
                            (["--trace", str(tmp_path / "t.csv")], "need --scenario")):
         res = invoke("simulate", "--height", "11000", "--load", "1000", *args, check=False)
         assert res.exit_code == 2, res.output

@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import textwrap
 import time
+from pathlib import Path
 
 import click
 
@@ -53,6 +54,10 @@ def simulate_scenario(system, parameters, scenario_arg: str, scenario_sets, out,
     from mastsway.cli.options import check_script
     from mastsway.outputs import StagedOutputs
 
+    if animate and Path(animate).suffix.lower() != ".gif":
+        raise MastswayInputError(f"--animate {animate}: expected a .gif file")
+    if not band > 0:
+        raise MastswayInputError(f"--band {band:g}: must be > 0 mm")
     start = time.perf_counter()
     scenario = load_scenario(scenario_arg).with_settings(scenario_sets)
     check_script(system.model, scenario.script(system.model))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from mastsway.cli.options import check_model, check_script, with_mast_options
+from mastsway.cli.options import check_model, with_mast_options
 
 
 def _setup(height, load, model_file, sets, params):
