@@ -12,9 +12,8 @@ of the motion) and the time span of the motion [t_start, t_end] (s):
   the end of the run;
 * dominant frequency and damping ratio of the residual sway, from
   :mod:`mastsway.measurements.characteristics` (periodogram, damped-sinusoid
-  fit, logarithmic decrement) -- only when the residual really oscillates
-  (at least three alternating extrema above the threshold, and a fit that
-  explains it); otherwise "no oscillation" and no f, zeta.
+  fit, logarithmic decrement, the swing test ``oscillates``) -- only when the
+  residual really oscillates; otherwise "no oscillation" and no f, zeta.
 """
 from __future__ import annotations
 
@@ -23,7 +22,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from mastsway.jsonsafe import json_safe
-from mastsway.measurements.characteristics import dominant_frequency, fit_damped_sine, log_decrement
+from mastsway.measurements.characteristics import (dominant_frequency, fit_damped_sine, log_decrement,
+                                                   noise_level, oscillates)
 
 DEFAULT_BAND = 10.0          #: mm, settling band half-width
 MIN_AMPLITUDE = 0.01         #: mm, residual sway smaller than this is no oscillation
@@ -87,9 +87,11 @@ def sway_metrics(channel: str, t: np.ndarray, x: np.ndarray, t_start: float, t_e
 def residual_oscillation(tau: np.ndarray, x: np.ndarray) -> tuple[float, float, float] | None:
     """(frequency Hz, damping ratio, offset mm) of the free sway x(tau), or None if it does not oscillate.
 
-    It oscillates when the periodogram peak shows at least three alternating
-    extrema of more than MIN_AMPLITUDE about the fitted offset and the damped
-    sinusoid fit explains the trace (rms residual < 30 % of its amplitude).
+    It oscillates when a damped sinusoid (started from the periodogram peak and
+    the logarithmic decrement) explains the trace -- amplitude above
+    MIN_AMPLITUDE, rms residual below 30 % of it -- and the trace swings through
+    the fitted rest position at least twice within at least one fitted period
+    (:func:`mastsway.measurements.characteristics.oscillates`).
     """
     if np.ptp(x) < 2 * MIN_AMPLITUDE or tau[-1] <= 0:
         return None
@@ -102,8 +104,6 @@ def residual_oscillation(tau: np.ndarray, x: np.ndarray) -> tuple[float, float, 
     fit = fit_damped_sine(tau, x, f0, z0)
     if not fit.success or abs(fit.amplitude) < MIN_AMPLITUDE or fit.rms_residual > 0.3 * abs(fit.amplitude):
         return None
-    dec = log_decrement(tau, x, fit.frequency, fit.offset, from_rest=False)
-    big = np.abs(dec.peak_values) > MIN_AMPLITUDE
-    if big.sum() < 3:
+    if not oscillates(tau, x, fit, noise_level(x)):
         return None
     return float(fit.frequency), float(fit.damping_ratio), float(fit.offset)
