@@ -87,8 +87,8 @@ def test_integration_failure_is_one_line_and_writes_nothing(tmp_path):
     res = CliRunner().invoke(main, [*args, *[a for s in IMPOSSIBLE for a in ("--set", s)]])
     assert res.exit_code == 2 and "Traceback" not in res.output
     lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0] == ("mastsway: error: integration failed at height=11000 mm, "
-                                            "load=1000 kg: step size too small")
+    assert len(lines) == 1 and lines[0].startswith("mastsway: error: integration failed at t=")
+    assert lines[0].endswith("height=11000 mm, load=1000 kg: step size too small")
     assert not out.exists()
 
 
@@ -99,7 +99,7 @@ def test_integration_failure_in_a_fit(tmp_path):
     ev = evaluate_one(config, {"kappa1": 4e9, "kappa2": 1.8e9, "kappa3": 2e9, "kappa4": 5e8,
                                "c1": 1.0, "c2": 1.0, "c3": 1e9, "c4": 1.0})
     assert not ev.ok and not ev.transient and ev.trace is None
-    assert ev.message.startswith("integration failed at height=11000 mm, load=1000 kg")
+    assert ev.message.startswith("integration failed at t=") and "height=11000 mm, load=1000 kg" in ev.message
     meas = tmp_path / "m.csv"
     res = CliRunner().invoke(main, ["simulate", "--height", "11000", "--load", "1000", "--out", str(meas)])
     assert res.exit_code == 0, res.output

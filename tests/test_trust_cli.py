@@ -222,9 +222,12 @@ def test_simulate_replaces_its_outputs_only_when_it_succeeds(tmp_path):
     assert result.exit_code == 0, result.output
     assert victim.read_text() == "precious\n" and not out.is_symlink()
     assert out.read_text().startswith("time,mast_frame")
-    # a solver setting too loose for the stated accuracy is named on stderr
-    warned = run_cli("static", *MAST, "--set", "solver.static_tol=1")
-    assert "warning: solver.static_tol = 1" in warned.stderr
+    # a solver setting too loose for the stated accuracy is named on stderr; one that cannot
+    # mean anything (static_tol = 1: 108 mm instead of 62.7 mm) is refused
+    warned = run_cli("static", *MAST, "--set", "solver.rtol=0.005")
+    assert "warning: solver.rtol = 0.005" in warned.stderr
+    refused = run_cli("static", *MAST, "--set", "solver.static_tol=1")
+    assert refused.exit_code == 2 and "solver.static_tol" in refused.stderr
 
 
 def test_predict_prints_frequency_damping_and_deflection(tmp_path):
