@@ -222,9 +222,12 @@ def test_simulate_replaces_its_outputs_only_when_it_succeeds(tmp_path):
     assert result.exit_code == 0, result.output
     assert victim.read_text() == "precious\n" and not out.is_symlink()
     assert out.read_text().startswith("time,mast_frame")
-    # a solver setting too loose for the stated accuracy is named on stderr
-    warned = run_cli("static", *MAST, "--set", "solver.static_tol=1")
-    assert "warning: solver.static_tol = 1" in warned.stderr
+    # a solver setting too loose for the stated accuracy is named on stderr; one that cannot
+    # mean anything (static_tol = 1: 108 mm instead of 62.7 mm) is refused
+    warned = run_cli("static", *MAST, "--set", "solver.rtol=0.005")
+    assert "warning: solver.rtol = 0.005" in warned.stderr
+    refused = run_cli("static", *MAST, "--set", "solver.static_tol=1")
+    assert refused.exit_code == 2 and "solver.static_tol" in refused.stderr
 
 
 def test_predict_prints_frequency_damping_and_deflection(tmp_path):
@@ -242,3 +245,13 @@ def test_predict_prints_frequency_damping_and_deflection(tmp_path):
     assert "deflection [mm]" in result.output
     rows = [line.split() for line in result.output.splitlines() if line.startswith(("mast_frame", "inner_guide"))]
     assert len(rows) == 2 and 0.1 < float(rows[0][1]) < 2.0 and float(rows[1][3]) > float(rows[0][3]) > 0
+
+
+@pytest.mark.parametrize("steps, fragment", [
+    ('["SIMULATE/STATIC"]', "no SIMULATE/DYNAMIC step"),                        # IndexError before
+    ('["SIMULATE/STATIC", "SIMULATE/DYNAMIC, DURATION=nan, DTOUT=0.01"]', "must be finite"),
+    ('["SIMULATE/STATIC", "SIMULATE/DYNAMIC, DURATION=10, DTOUT=1e-9"]', "GiB of memory"),  # 74.5 GiB before
+])
+def test_scripts_that_cannot_run_are_refused_by_the_commands(tmp_path, steps, fragment):
+    one_line_error(run_cli("simulate", *MAST, "--set", f"script.steps={steps}", "--out", str(tmp_path / "s.csv")),
+                   "script", fragment)

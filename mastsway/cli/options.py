@@ -15,7 +15,8 @@ mast_options = [
     click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
                  help="Override a model value, e.g. --set kappa1=4e9 --set clearance.alpha=0.3."),
     click.option("--params", default=None, metavar="SET",
-                 help="Parameter set: 'table-7.2' (fit for H, M) or 'table-6.1'."),
+                 help="Parameter set: 'table-7.2' (fit for H, M), 'table-6.1' (the mast's sets), or a "
+                      "parameter-set .toml file (as `mastsway tune` saves)."),
 ]
 
 
@@ -53,8 +54,8 @@ BYTES_PER_SAMPLE = 400
 
 
 def check_script(model, steps=None) -> None:
-    """Refuse a script whose dynamic steps are not finite or would produce more output samples
-    than fit in memory (``DTOUT=1e-9`` over 10 s is 1e10 samples); ``steps``: parsed
+    """Refuse a script without a dynamic step, or whose dynamic steps are not finite or would
+    produce more output samples than fit in memory (``DTOUT=1e-9`` over 10 s is 1e10 samples); ``steps``: parsed
     :class:`~mastsway.simulation.script.Step` list (default: the model's script)."""
     import math
 
@@ -64,6 +65,9 @@ def check_script(model, steps=None) -> None:
 
     if steps is None:
         steps = parse_script(model.data["script"]["steps"], model.source, model)
+    if not any(step.kind == "dynamic" for step in steps):
+        raise MastswayInputError(f"{model.source}: script.steps has no SIMULATE/DYNAMIC step: there is no "
+                                 f"sway to simulate")
     samples = 0.0
     for step in steps:
         if step.kind != "dynamic":
