@@ -90,6 +90,21 @@ def test_eigenvalues_equal_modes_frequencies():
     assert np.all(lm.damping_ratios < 1e-6)
 
 
+def test_duplex_model_has_its_own_coordinates_and_modes():
+    """A Duplex (3 revolute joints): states, outputs and eigenvalues follow the model, not the thesis mast."""
+    model = load_model(None, UNDAMPED[:3], mast="duplex-tele-1.6t")
+    from mastsway.model.parameters import resolve_parameters
+    from mastsway.model.system import build_system
+    system = build_system(model, 6000.0, 800.0)
+    parameters = resolve_parameters(model, None, 6000.0, 800.0)
+    lm = linear_model(system, parameters)
+    assert lm.states[:4] == ["theta1", "theta2", "theta3", "s_j3"] and lm.A.shape == (8, 8)
+    assert lm.outputs == list(system.markers) + ["theta1", "theta2", "theta3"]
+    lam = np.linalg.eigvals(lm.A)
+    f = np.sort(lam.imag[lam.imag > 0]) / (2 * np.pi)
+    assert f == pytest.approx(natural_modes(system, parameters).frequencies, rel=1e-6)
+
+
 def test_damping_is_bistop_step_at_the_equilibrium_penetration():
     """C = -df/dq_dot is diagonal on the joints with STEP(|theta_eq|, 0, 0, 1 deg, c_j); and the
     damped model's sway mode is damped (zeta > 0) at a lower frequency than the undamped one."""
