@@ -222,6 +222,12 @@ def test_lpv_family_modal_form_interpolates_and_tracks_modes(table_map):
             assert mac(neighbour.vectors[:, 0], f.vectors[:, 0]) > 0.95
     freq, zeta = fam.modal_quantities()
     assert np.all(np.diff(freq[:, 0, 0]) < 0) and np.all(zeta[:, :, 0] > 0)
+    # a coarse grid (2 m apart): the modes still match one to one, the sway mode stays first
+    coarse = linear_family(model, pmap, [9000.0, 11000.0], [750.0])
+    true = linear_model(build_system(model, 10000.0, 750.0), Parameters.from_dict(pmap.predict(10000.0, 750.0), base))
+    lowest = [row[0].frequencies[0] for row in coarse.models]
+    assert coarse.modal_quantities()[0][:, 0, 0] == pytest.approx(lowest, rel=1e-9)
+    assert coarse.interpolate(10000.0, 750.0).frequencies[0] == pytest.approx(true.frequencies[0], rel=0.05)
 
 
 def test_linearize_map_outside_its_range_warns_and_flags(tmp_path, table_map):

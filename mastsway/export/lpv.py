@@ -59,6 +59,10 @@ class LinearFamily:
 
     def interpolate(self, height: float, load: float) -> LinearModel:
         """The model (modal states) at (height mm, load kg), bilinear in the modal form."""
+        for v, a, what in ((height, self.heights, "height"), (load, self.loads, "load")):
+            if not a[0] <= v <= a[-1]:
+                raise MastswayInputError(f"interpolate: {what} {v:g} is outside the family's grid "
+                                         f"{a[0]:g}-{a[-1]:g}")
         axes = [a for a in (self.heights, self.loads) if a.size > 1]
         point = [v for v, a in ((height, self.heights), (load, self.loads)) if a.size > 1]
         mats = {}

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 
 @dataclass
@@ -56,7 +57,8 @@ def mac(u: np.ndarray, v: np.ndarray) -> float:
 
 def modal_form(A, B, C, D, previous: ModalForm | None = None) -> ModalForm:
     """The real modal form; with ``previous`` (a neighbouring point) modes are matched to it by
-    MAC and scaled by the same reference rows, so that the forms interpolate."""
+    the MAC of their outputs and states ([C; I] v), one to one (the assignment of largest total
+    MAC, per kind), and scaled by the same reference rows, so that the forms interpolate."""
     lam, vec, kinds = _modes(A)
     n = A.shape[0]
     observe = np.vstack([C, np.eye(n)])
@@ -64,10 +66,14 @@ def modal_form(A, B, C, D, previous: ModalForm | None = None) -> ModalForm:
         if sorted(kinds) != sorted(previous.kinds):
             raise ValueError("the modal structure changes between neighbouring points "
                              f"({kinds.count('real')} vs {previous.kinds.count('real')} overdamped modes)")
-        order = []
-        for j in range(len(previous.kinds)):
-            cand = [i for i in range(lam.size) if i not in order and kinds[i] == previous.kinds[j]]
-            order.append(max(cand, key=lambda i: mac(previous.vectors[:, j], vec[:, i])))
+        order = np.empty(lam.size, dtype=int)
+        for kind in set(kinds):
+            old = [j for j, k in enumerate(previous.kinds) if k == kind]
+            new = [i for i, k in enumerate(kinds) if k == kind]
+            score = np.array([[mac(observe @ previous.vectors[:, j], observe @ vec[:, i]) for i in new]
+                              for j in old])
+            rows, cols = linear_sum_assignment(-score)
+            order[[old[r] for r in rows]] = [new[c] for c in cols]
         lam, vec, kinds = lam[order], vec[:, order], [kinds[i] for i in order]
         reference = list(previous.reference)
     else:
