@@ -102,3 +102,27 @@ def test_bad_topologies_name_the_field():
         load_model(None, ["lift.h_max=20000"])
     with pytest.raises(MastswayInputError, match="unknown mast"):
         load_model(None, [], mast="quintuplex")
+
+
+def test_a_duplex_is_identified_like_a_triplex(tmp_path):
+    """Identification knows no fixed parameter count: a 3-joint duplex fit finds its truth."""
+    from mastsway.identification.spaces import load_space
+    from mastsway.model.parameters import Parameters
+
+    space_file = tmp_path / "space.toml"
+    space_file.write_text('fixed = { c1 = 1.0, c2 = 1.0, c3 = 1.0, kappa3 = 5e8 }\n'
+                          '[theta1]\nkappa1 = "8e8:2e8:1.6e9"\nkappa2 = "6e8:2e8:1.2e9"\n')
+    model = load_model(None, [], mast="duplex-tele-1.6t")
+    base = Parameters((1e9, 1e9, 5e8), (1.0, 1.0, 1.0))
+    space = load_space(str(space_file), model, 6000.0, 800.0).resolve(base)
+    assert space.names == model.parameter_names and space.free == ["kappa1", "kappa2"]
+    assert len(list(space.candidates())) == 5 * 4
+    with pytest.raises(MastswayInputError, match="kappa4: unknown parameter for this mast"):
+        bad = tmp_path / "bad.toml"
+        bad.write_text('[theta1]\nkappa4 = "1e9:1e9:2e9"\n')
+        load_space(str(bad), model, 6000.0, 800.0).resolve(base)
+    from mastsway.identification.batch import to_parameters   # any complete kappa/c dict
+
+    assert to_parameters({**base.as_dict(), "kappa2": 7e8}).kappa == (1e9, 7e8, 5e8)
+    with pytest.raises(MastswayInputError, match="missing 'c3'"):
+        to_parameters({"kappa1": 1, "kappa2": 1, "kappa3": 1, "c1": 1, "c2": 1})

@@ -32,7 +32,6 @@ from scipy.optimize import least_squares
 from scipy.spatial import Delaunay
 
 from mastsway.errors import MastswayInputError
-from mastsway.model.loader import PARAMETER_NAMES
 
 MAP_FORMAT = "mastsway-parameter-map"
 MAP_VERSION = 1
@@ -237,7 +236,8 @@ def build_map(points: Sequence[FittedPoint], form: str, names: Sequence[str], de
 
 def fixed_values(points: Sequence[FittedPoint], names: Sequence[str]) -> dict[str, float]:
     """The unmapped parameters (those not in ``names``), taken as their median over the points."""
-    return {n: float(np.median([p.values[n] for p in points])) for n in PARAMETER_NAMES
+    every = list(points[0].values) if points else []
+    return {n: float(np.median([p.values[n] for p in points])) for n in every
             if n not in names and all(n in p.values for p in points)}
 
 

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mastsway.errors import MastswayInputError
-from mastsway.model.loader import PARAMETER_NAMES
+from mastsway.model.parameters import is_parameter_name
 
 FIT_METHODS = ("grid", "refine", "grid+refine", "global")
 MAP_FORMS = ("interpolation", "polynomial", "joint")
@@ -236,10 +236,10 @@ def _maps(table: dict, path: Path) -> MapSettings:
     where = f"{path.name}: maps"
     _known_keys(table, {"parameters", "forms", "degree"}, where)
     names = tuple(_strings(table.get("parameters", list(MapSettings.parameters)), path, "maps.parameters"))
-    bad = sorted(set(names) - set(PARAMETER_NAMES))
+    bad = sorted(n for n in names if not is_parameter_name(n))
     if bad or not names:
         raise MastswayInputError(f"{where}.parameters = {list(names)!r}: must name some of "
-                                 f"{', '.join(PARAMETER_NAMES)}")
+                                 f"kappa1..kappaN, c1..cN")
     forms = tuple(_strings(table.get("forms", list(MAP_FORMS)), path, "maps.forms"))
     bad = sorted(set(forms) - set(MAP_FORMS))
     if bad or not forms:

@@ -121,10 +121,10 @@ def _ranges_option(items: tuple[str, ...]) -> dict[str, tuple[float, float]]:
 
 
 def _check_name(name: str, option: str) -> None:
-    from mastsway.model.loader import PARAMETER_NAMES
+    from mastsway.model.parameters import is_parameter_name
 
-    if name not in PARAMETER_NAMES:
-        raise MastswayInputError(f"{option} {name}: unknown parameter (known: {', '.join(PARAMETER_NAMES)})")
+    if not is_parameter_name(name):
+        raise MastswayInputError(f"{option} {name}: unknown parameter (known: kappa1..kappaN, c1..cN)")
 
 
 def default_fit_offset(fit_offset: bool | None, sway_csv: bool) -> bool:

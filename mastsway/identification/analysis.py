@@ -19,7 +19,7 @@ import numpy as np
 
 from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import BatchEvaluator, Evaluation
-from mastsway.model.loader import PARAMETER_NAMES, MastModel
+from mastsway.model.loader import MastModel
 from mastsway.trace import MODEL_MARKERS, SwayTrace
 
 CHARACTERISTICS = ("frequency", "damping_ratio", "deflection")
@@ -34,9 +34,9 @@ def table_6_3(model: MastModel) -> dict[str, list[float]]:
     """The one-at-a-time values of the model's ``[parameter_analysis]`` (Table 6.3)."""
     table = model.data.get("parameter_analysis") or {}
     for name in table:
-        if name not in PARAMETER_NAMES:
+        if name not in model.parameter_names:
             raise MastswayInputError(f"{model.source}: parameter_analysis.{name}: unknown parameter")
-    return {n: [float(v) for v in table[n]] for n in PARAMETER_NAMES if n in table}
+    return {n: [float(v) for v in table[n]] for n in model.parameter_names if n in table}
 
 
 def characteristics(trace: SwayTrace, marker: str) -> dict[str, float]:
@@ -125,9 +125,9 @@ def one_at_a_time(evaluator: BatchEvaluator, base: dict[str, float],
     if not values:
         raise MastswayInputError("sweep: no parameter to vary")
     for name in values:
-        if name not in PARAMETER_NAMES:
+        if name not in base:
             raise MastswayInputError(f"sweep: unknown parameter {name!r} "
-                                     f"(known: {', '.join(PARAMETER_NAMES)})")
+                                     f"(known: {', '.join(base)})")
     candidates = [dict(base)] + [{**base, n: float(v)} for n, vs in values.items() for v in vs]
     evs = evaluator.evaluate(candidates, desc="sweep")
     if not evs[0].ok:
@@ -266,8 +266,8 @@ def sensitivity(evaluator: BatchEvaluator, base: dict[str, float],
         raise MastswayInputError("sensitivity: give at least two parameters to compare")
     for n in names:
         lo, hi = bounds[n]
-        if n not in PARAMETER_NAMES:
-            raise MastswayInputError(f"--range {n}: unknown parameter (known: {', '.join(PARAMETER_NAMES)})")
+        if n not in base:
+            raise MastswayInputError(f"--range {n}: unknown parameter (known: {', '.join(base)})")
         if not 0 < lo < hi:
             raise MastswayInputError(f"--range {n}={lo:g}..{hi:g}: need 0 < low < high")
     problem = {"num_vars": len(names), "names": names,

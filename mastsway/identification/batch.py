@@ -35,9 +35,9 @@ from typing import Iterable, Iterator, Mapping, Sequence
 import numpy as np
 
 from mastsway.errors import MastswayInputError
-from mastsway.model.loader import PARAMETER_NAMES, MastModel, load_model
+from mastsway.model.loader import MastModel, load_model
 from mastsway.identification.store import encode_trace, stored_form
-from mastsway.model.parameters import Parameters
+from mastsway.model.parameters import Parameters, names_of
 from mastsway.trace import SwayTrace
 
 STORE_FORMAT = 2          #: bump when what a stored row means changes (2: traces at store.QUANTUM)
@@ -116,16 +116,13 @@ class Evaluation:
 
 
 def to_parameters(values: Mapping[str, float] | Parameters) -> Parameters:
-    """A :class:`Parameters` from a full 8-name dict (or itself)."""
+    """A :class:`Parameters` from a complete dict kappa1..N, c1..N (or itself)."""
     if isinstance(values, Parameters):
         return values
-    missing = [n for n in PARAMETER_NAMES if n not in values]
-    unknown = [n for n in values if n not in PARAMETER_NAMES]
-    if missing or unknown:
-        raise MastswayInputError(f"candidate {dict(values)}: "
-                                 + (f"missing {missing[0]!r}" if missing else f"unknown parameter {unknown[0]!r}"))
-    return Parameters(tuple(float(values[f"kappa{i}"]) for i in range(1, 5)),
-                      tuple(float(values[f"c{i}"]) for i in range(1, 5)))
+    names = names_of(values)
+    n = len(names) // 2
+    return Parameters(tuple(float(values[f"kappa{i}"]) for i in range(1, n + 1)),
+                      tuple(float(values[f"c{i}"]) for i in range(1, n + 1)))
 
 
 def calibrated(config: SimConfig, parameters: Mapping[str, float] | Parameters) -> SimConfig:
@@ -146,7 +143,7 @@ def calibrated(config: SimConfig, parameters: Mapping[str, float] | Parameters) 
 
 def candidate_key(fingerprint: str, parameters: Mapping[str, float]) -> str:
     """Store key: hash of the configuration fingerprint and the exact 8 floats."""
-    text = fingerprint + "|" + ";".join(f"{n}={float(parameters[n])!r}" for n in PARAMETER_NAMES)
+    text = fingerprint + "|" + ";".join(f"{n}={float(parameters[n])!r}" for n in names_of(parameters))
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
@@ -165,7 +162,7 @@ def sway_test(config: SimConfig):
 def evaluate_one(config: SimConfig, parameters: Mapping[str, float], key: str | None = None) -> Evaluation:
     """Simulate one candidate (file units) for ``config.duration`` s after release.
     Any failure of the simulation becomes a failed :class:`Evaluation` with the reason."""
-    params = {n: float(parameters[n]) for n in PARAMETER_NAMES}
+    params = {n: float(parameters[n]) for n in names_of(parameters)}
     key = key or candidate_key(config.fingerprint, params)
     start = time.perf_counter()
     try:
@@ -371,8 +368,7 @@ class BatchEvaluator:
     @staticmethod
     def _full(candidate) -> dict[str, float]:
         values = candidate.as_dict() if isinstance(candidate, Parameters) else candidate
-        to_parameters(values)  # validates the names
-        return {n: float(values[n]) for n in PARAMETER_NAMES}
+        return {n: float(values[n]) for n in names_of(values)}   # validates the names
 
     def _remember(self, ev: Evaluation) -> None:
         self._memo[ev.key] = ev

@@ -31,8 +31,8 @@ from pathlib import Path
 from typing import Iterator
 
 from mastsway.errors import MastswayInputError
-from mastsway.model.loader import PARAMETER_NAMES, MastModel
-from mastsway.model.parameters import Parameters
+from mastsway.model.loader import MastModel
+from mastsway.model.parameters import Parameters, is_parameter_name
 
 BUILTIN_NAMES = ("table-7.1", "table_7_1", "table7.1")
 _NUM = r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"
@@ -179,12 +179,18 @@ class ParameterSpace:
     load: float | None = None
 
     def resolve(self, base: Parameters) -> "ResolvedSpace":
-        """Complete every subspace to all 8 parameters (fixed, then ``base``)."""
+        """Complete every subspace to all the mast's parameters (fixed, then ``base``)."""
+        names = base.names
+        for sub in self.subspaces:
+            for n in [*sub.values, *self.fixed]:
+                if n not in names:
+                    raise MastswayInputError(f"{self.source}: {n}: unknown parameter for this mast "
+                                             f"(known: {', '.join(names)})")
         start = {**base.as_dict(), **self.fixed}
         full = []
         for sub in self.subspaces:
             dims = {n: sub.values.get(n) or ValueSet(repr(start[n]), (canonical(start[n]),))
-                    for n in PARAMETER_NAMES}
+                    for n in names}
             full.append(Subspace(sub.name, dims))
         return ResolvedSpace(self.source, full, {n: canonical(v) for n, v in start.items()})
 
@@ -198,9 +204,14 @@ class ResolvedSpace:
     start: dict[str, float]
 
     @property
+    def names(self) -> tuple[str, ...]:
+        """The mast's parameter names, kappa1..N, c1..N."""
+        return tuple(self.start)
+
+    @property
     def free(self) -> list[str]:
         """Parameters that take more than one value somewhere (thesis order)."""
-        return [n for n in PARAMETER_NAMES
+        return [n for n in self.names
                 if any(s.values[n].size != 1 for s in self.subspaces)
                 or len({s.values[n].values for s in self.subspaces}) > 1]
 
@@ -219,7 +230,7 @@ class ResolvedSpace:
         for r in range(1, len(self.subspaces) + 1):
             for group in itertools.combinations(self.subspaces, r):
                 size = 1
-                for n in PARAMETER_NAMES:
+                for n in self.names:
                     common = set(group[0].values[n].values)
                     for s in group[1:]:
                         common &= set(s.values[n].values)
@@ -236,9 +247,9 @@ class ResolvedSpace:
         self.count()  # refuses intervals
         for j, sub in enumerate(self.subspaces):
             earlier = self.subspaces[:j]
-            for combo in itertools.product(*(sub.values[n].values for n in PARAMETER_NAMES)):
-                point = dict(zip(PARAMETER_NAMES, combo))
-                if not any(all(s.values[n].contains(point[n]) for n in PARAMETER_NAMES)
+            for combo in itertools.product(*(sub.values[n].values for n in self.names)):
+                point = dict(zip(self.names, combo))
+                if not any(all(s.values[n].contains(point[n]) for n in self.names)
                            for s in earlier):
                     yield point
 
@@ -312,7 +323,7 @@ def parse_space(entry: dict, source: str) -> ParameterSpace:
             tables += [(f"theta[{i}]", t) for i, t in enumerate(value)]
         elif key.startswith("theta") and isinstance(value, dict):
             tables.append((key, value))
-        elif key in PARAMETER_NAMES:
+        elif is_parameter_name(key):
             top[key] = value
         else:
             _known(key, source, "")
@@ -339,10 +350,10 @@ def parse_space(entry: dict, source: str) -> ParameterSpace:
 
 
 def _known(name: str, source: str, table: str) -> None:
-    if name not in PARAMETER_NAMES:
+    if not is_parameter_name(name):
         where = f"{table}.{name}" if table else name
         raise MastswayInputError(f"{source}: {where}: unknown parameter {name!r} "
-                                 f"(known: {', '.join(PARAMETER_NAMES)})")
+                                 f"(known: kappa1..kappaN, c1..cN)")
 
 
 def check_size(n: int, limit: int, confirmed: bool, source: str) -> None:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mastsway.model.loader import PARAMETER_NAMES
+from mastsway.model.parameters import is_parameter_name
 
 
 def synthesize_recording(path: str | Path, height: float, load: float,
@@ -22,6 +22,6 @@ def synthesize_recording(path: str | Path, height: float, load: float,
     from mastsway.simulation import run_sway_test
 
     overrides = list(sets) + [f"{n}={float(v)!r}" for n, v in parameters.items()
-                              if n in PARAMETER_NAMES]
+                              if is_parameter_name(n)]
     result = run_sway_test(height, load, model_file=model_file, overrides=overrides, params=params)
     return write_synthetic_recording(result, path, noise=noise, seed=seed)

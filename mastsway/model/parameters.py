@@ -21,6 +21,7 @@ parameter-set file::
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,6 +62,31 @@ class Parameters:
     def si(self) -> np.ndarray:
         """[kappa1..N (N m/rad), c1..N (N m s/rad)] for the kernels."""
         return np.array([*self.kappa, *self.c], dtype=float) * 1e-3
+
+
+def parameter_names(n_joints: int) -> tuple[str, ...]:
+    """kappa1..kappaN, c1..cN for a mast with N revolute joints."""
+    return tuple(f"kappa{i}" for i in range(1, n_joints + 1)) + tuple(f"c{i}" for i in range(1, n_joints + 1))
+
+
+def names_of(values) -> tuple[str, ...]:
+    """The parameter names of a complete candidate dict, in canonical order (kappa1..N, c1..N).
+
+    Raises :class:`MastswayInputError` naming the first missing or unknown name."""
+    n = sum(1 for k in values if re.fullmatch(r"kappa[1-9][0-9]*", k))
+    names = parameter_names(n)
+    missing = [k for k in names if k not in values]
+    unknown = [k for k in values if k not in names]
+    if n == 0 or missing or unknown:
+        what = f"missing {missing[0]!r}" if missing else (f"unknown parameter {unknown[0]!r}" if unknown
+                                                            else "no kappa1")
+        raise MastswayInputError(f"candidate {dict(values)}: {what}")
+    return names
+
+
+def is_parameter_name(name: str) -> bool:
+    """kappaN or cN (N >= 1): a name the torsion parameters of some mast use."""
+    return re.fullmatch(r"(kappa|c)[1-9][0-9]*", name) is not None
 
 
 def named_sets(model: MastModel) -> list[str]:
