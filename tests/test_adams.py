@@ -58,3 +58,17 @@ def test_bistop_one_sided():
     f = BISTOP(x, 0.0, -0.1, 0.1, 10.0, 1.0, 5.0, 0.5)
     assert np.all(f[x > 0.1] < 0) and np.all(f[x < -0.1] > 0)
     assert np.max(np.abs(np.diff(f))) < 0.05          # continuous at the boundaries
+
+
+def test_ufuncs_are_built_on_first_use_only():
+    """Importing the simulator builds no ufunc (numba's ufunc set-up costs start-up time
+    of every command); the first access builds it and keeps it."""
+    import subprocess
+    import sys
+
+    code = ("import mastsway.simulation.simulate, mastsway.physics.adams as a\n"
+            "assert 'STEP5' not in vars(a)\n"
+            "assert a.STEP5(0.5, 0.0, 0.0, 1.0, 2.0) == 1.0 and a.STEP5 is vars(a)['STEP5']\n"
+            "assert 'STEP' not in vars(a) and 'BISTOP' not in vars(a)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

@@ -143,3 +143,20 @@ def test_helpers():
     x = 30 * np.sin(2 * np.pi * 0.7 * t) + rng.normal(0, 0.25, t.size)
     assert noise_level(x) == pytest.approx(0.25, rel=0.2)
     assert dominant_frequency(x, RATE) == pytest.approx(0.7, abs=0.01)
+
+
+def test_characteristics_do_not_import_the_readers():
+    """``simulate``'s summary needs only the characteristics: importing them leaves the
+    package's readers, pre-processing and synthesiser unimported; the package still
+    offers them by name."""
+    import subprocess
+    import sys
+
+    code = ("import sys, mastsway.measurements.characteristics\n"
+            "heavy = [m for m in ('mastsway.measurements.preprocess', 'mastsway.measurements.io',\n"
+            "         'mastsway.measurements.synth') if m in sys.modules]\n"
+            "assert not heavy, heavy\n"
+            "from mastsway.measurements import extract_sway, read_recording\n"
+            "assert 'mastsway.measurements.preprocess' in sys.modules\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
