@@ -84,8 +84,8 @@ def test_campaign_run_fits_maps_and_stores(campaign, first_run):
         assert fit["rms"] == pytest.approx(0.1, rel=0.25)           # down to the noise
     assert sorted(f for f in files if f.startswith("joint")) == \
         sorted(["joint/all.json"] + [f"joint/without-{key(h, m)}.json" for h, m in TRUTH])
-    table = (campaign / "out" / "table.md").read_text().splitlines()
-    assert len(table) == 2 + len(TRUTH)
+    table = [ln for ln in (campaign / "out" / "table.md").read_text().splitlines() if ln.startswith("|")]
+    assert len(table) == 2 + len(TRUTH)          # header, rule, one row per configuration
     for form in ("interpolation", "joint"):
         assert (campaign / "out" / "maps" / f"{form}.json").is_file()
         assert (campaign / "out" / "maps" / f"{form}.loo.json").is_file()

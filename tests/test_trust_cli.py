@@ -250,7 +250,7 @@ def test_predict_prints_frequency_damping_and_deflection(tmp_path):
 @pytest.mark.parametrize("steps, fragment", [
     ('["SIMULATE/STATIC"]', "no SIMULATE/DYNAMIC step"),                        # IndexError before
     ('["SIMULATE/STATIC", "SIMULATE/DYNAMIC, DURATION=nan, DTOUT=0.01"]', "must be finite"),
-    ('["SIMULATE/STATIC", "SIMULATE/DYNAMIC, DURATION=10, DTOUT=1e-9"]', "GiB of memory"),  # 74.5 GiB before
+    ('["SIMULATE/STATIC", "SIMULATE/DYNAMIC, DURATION=10, DTOUT=1e-9"]', "output samples"),  # 74.5 GiB before
 ])
 def test_scripts_that_cannot_run_are_refused_by_the_commands(tmp_path, steps, fragment):
     one_line_error(run_cli("simulate", *MAST, "--set", f"script.steps={steps}", "--out", str(tmp_path / "s.csv")),

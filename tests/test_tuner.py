@@ -152,12 +152,16 @@ def test_a_refine_cancelled_half_way_leaves_the_app_responsive_and_the_store_int
     assert status["state"] == "cancelled", status
     with sqlite3.connect(session.store_path) as con:
         assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
-        stored = con.execute("SELECT ok, n, length(data), markers FROM evaluations").fetchall()
+        stored = con.execute("SELECT ok, n, data, markers FROM evaluations").fetchall()
     rows = len(stored)
     assert 12 <= rows <= status["simulations"]      # repeats (the Jacobian's centre) are not stored twice
     n = int(round(setup.config.duration * 60)) + 1
-    assert all(ok == 1 and k == n and size == 8 * n * (1 + len(json.loads(m)))
-               for ok, k, size, m in stored)          # every row a whole trace
+    from mastsway.identification.store import decode_trace
+
+    for ok, k, data, m in stored:                    # every row a whole trace
+        trace = decode_trace(json.loads(m), k, data)
+        assert ok == 1 and k == n and len(trace.time) == n
+        assert all(len(v) == n and np.all(np.isfinite(v)) for v in trace.deflection.values())
     # the same refine again finishes from the stored rows at the uninterrupted result
     client.post("/api/refine", json={"parameters": far})
     session.job.join(timeout=120)

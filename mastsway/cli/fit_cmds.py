@@ -319,6 +319,10 @@ def sweep(height, load, model_file, sets, params, parameters, values, duration, 
         if name not in table:
             raise MastswayInputError(f"--parameter {name}: no values (give --values {name}=...)")
     chosen = {n: table[n] for n in (parameters or table)}
+    unknown = [n for n in chosen if n not in base.as_dict()]
+    if unknown:
+        raise MastswayInputError(f"--values {unknown[0]}: unknown parameter for this mast "
+                                 f"(known: {', '.join(base.names)})")
     n_sims = 1 + sum(sum(v != base.as_dict()[n] for v in vs) for n, vs in chosen.items())
     around = ", ".join(f"{k}={v:.3g}" for k, v in base.as_dict().items())
     click.echo(f"sweeping {', '.join(chosen)} around {around}: {n_sims} simulations", err=True)

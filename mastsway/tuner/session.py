@@ -194,6 +194,17 @@ class TuneSession:
                 out += self._sim.evaluate([candidate])
         return out
 
+    def _exact(self, values: dict):
+        """The sway test's trace itself (not the store's rounded form), under the lock."""
+        from mastsway.identification.batch import sway_test, to_parameters
+
+        config = self.setup.config
+        with self._lock:
+            try:
+                return sway_test(config).run(to_parameters(values), duration=config.duration)
+            except MastswayInputError as exc:
+                raise MastswayInputError(f"the simulation at these values fails: {exc}") from None
+
     def simulate(self, given: Mapping[str, object]) -> dict:
         """The simulated sway at ``given`` (the sway test's fast path, exactly
         :class:`~mastsway.simulation.sway_test.SwayTest`: time s, mm per marker), J
@@ -203,12 +214,10 @@ class TuneSession:
         problem = self._require()
         values = self.values(given)
         self._serial += 1
-        ev = self._evaluate([values])[0]
-        if not ev.ok:
-            raise MastswayInputError(f"the simulation at these values fails: {ev.message}")
-        cv = problem.objective.value(ev.trace)
-        return {"parameters": values, "time": np.asarray(ev.trace.time).tolist(),
-                "markers": {m: np.asarray(v).tolist() for m, v in ev.trace.deflection.items()},
+        trace = self._exact(values)
+        cv = problem.objective.value(trace)
+        return {"parameters": values, "time": np.asarray(trace.time).tolist(),
+                "markers": {m: np.asarray(v).tolist() for m, v in trace.deflection.items()},
                 "J": cv.J, "rms": cv.rms, "shift": cv.shift, "offsets": cv.offsets,
                 "seconds": time.perf_counter() - start}
 
