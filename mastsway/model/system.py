@@ -89,6 +89,11 @@ class MastSystem:
         return np.array([s["atol_angle"]] * self.n_rot + [s["atol_slide"] * MM] * nf
                         + [s["atol_rate"]] * self.n_rot + [s["atol_rate"] * MM] * nf)
 
+    def motion_jumps(self, t0: float, t1: float) -> np.ndarray:
+        """Times in (t0, t1), s, where a prescribed motion's rate or acceleration jumps."""
+        times = np.concatenate([p.jumps() for p in self.profiles]) if self.profiles else np.zeros(0)
+        return np.unique(times[(times > t0) & (times < t1)])
+
     def initial_state(self) -> np.ndarray:
         """[q, qd] in the initial configuration (mast retracted, forks lowest)."""
         return np.zeros(2 * self.ndof)
@@ -308,6 +313,7 @@ def build_system(model: MastModel, height: float, load: float) -> MastSystem:
         pull_point=pull_point, pull_dir=direction / np.hypot(*direction),
         pull_mag=float(pull["magnitude"]), pull_prof=np.array([t0p, t1p]),
         sw_pull=n_rot, sw_main=n_rot + 1, sw_free_lift=n_rot + 2, sw_base=n_rot + 3, sw_chain0=n_rot + 4,
+        seg_lo=math.nan, seg_hi=math.nan,
     )
     return MastSystem(model, height, load, strokes, km, markers, chains, joint_names, free_slides,
                       frames, profiles, dict(d["solver"]))

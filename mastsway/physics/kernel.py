@@ -72,6 +72,7 @@ KernelModel = namedtuple("KernelModel", [
     "pr_off", "pr_breaks", "pr_coef", "pr_step5",                    # motion profiles
     "pull_point", "pull_dir", "pull_mag", "pull_prof",               # pull
     "sw_pull", "sw_main", "sw_free_lift", "sw_base", "sw_chain0",    # switch layout (locks first)
+    "seg_lo", "seg_hi",   # s: the integration segment, whose ends see its own pieces (NaN: none)
 ])
 
 
@@ -111,7 +112,11 @@ def motion_values_into(t, km, sw, out):
 
 @nb.njit(cache=True, inline="always", _nrt=False)
 def _motion_row(t, km, m, on, row):
-    profile_eval(km.pr_breaks, km.pr_coef, km.pr_step5[m], km.pr_off[m], km.pr_off[m + 1], t, row)
+    tp = t
+    if km.seg_lo == km.seg_lo:          # inside a segment [lo, hi]: its ends take the inner pieces
+        eps = 1e-9 * (km.seg_hi - km.seg_lo)
+        tp = min(max(t, km.seg_lo + eps), km.seg_hi - eps)
+    profile_eval(km.pr_breaks, km.pr_coef, km.pr_step5[m], km.pr_off[m], km.pr_off[m + 1], t, row, tp)
     if not on:
         row[1] = 0.0
         row[2] = 0.0

@@ -204,6 +204,24 @@ class Profile:
             profile_eval(self.breaks, coef, step, 0, self.breaks.size, ti, out[i])
         return out[:, 0], out[:, 1], out[:, 2]
 
+    def jumps(self, rel: float = 1e-12) -> np.ndarray:
+        """Break times (s) where the rate or the acceleration jumps (the integrator stops there).
+
+        A single Adams STEP5 has none (it is C2); neither has a constant or a C2 spline's
+        interior."""
+        if self.step5_args is not None:
+            return np.zeros(0)
+        x, c = self.breaks, self.coefs
+        n = x.size - 1
+        left = np.array([[np.polyval(np.polyder(np.poly1d(c[:, i]), k), x[i + 1] - x[i]) for k in (1, 2)]
+                         for i in range(n)])                       # at the end of each piece
+        right = np.array([[np.polyval(np.polyder(np.poly1d(c[:, i]), k), 0.0) for k in (1, 2)]
+                          for i in range(n)])                      # at the start of each piece
+        before = np.vstack([np.zeros(2), left])                    # held before the first break
+        after = np.vstack([right, np.zeros(2)])                    # held after the last
+        scale = max(float(np.abs(np.vstack([left, right])).max()), 1e-300)
+        return x[np.any(np.abs(before - after) > rel * scale, axis=1)]
+
     @property
     def t_end(self) -> float:
         """Time after which the profile is constant, s."""
@@ -229,29 +247,33 @@ def pack(profiles: list[Profile]) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
 
 
 @nb.njit(cache=True, _nrt=False)
-def profile_eval(breaks, coef, step, lo, hi, t, out):
+def profile_eval(breaks, coef, step, lo, hi, t, out, t_piece=np.nan):
     """(value, rate, accel) at t of the profile stored in breaks[lo:hi], coef[lo:hi-1] into out (3,).
 
     step: its [kind, t0, h0, t1, h1] row; kind 1 is one Adams STEP5, evaluated by
     Adams' formula (:func:`mastsway.physics.adams.step5_rates`) rather than the
     equal polynomial, so its values are those of the Adams function to the last bit.
+    t_piece: the piece is the one holding t_piece, evaluated at t (an integration
+    segment ending at a break where the rate or acceleration jumps passes a time
+    just inside itself, so its last stage sees its own piece); NaN: the one holding t.
     """
     if step[0] == 1.0:
         out[0], out[1], out[2] = step5_rates(t, step[1], step[2], step[3], step[4])
         return
-    if t < breaks[lo]:
+    tp = t if t_piece != t_piece else t_piece
+    if tp < breaks[lo]:
         i = lo
         dt = 0.0
         hold = True
-    elif t >= breaks[hi - 1]:
+    elif tp >= breaks[hi - 1]:
         i = hi - 2
         dt = breaks[hi - 1] - breaks[i]
         hold = True
     else:
-        a, b = lo, hi - 1          # breaks[a] <= t < breaks[b]
+        a, b = lo, hi - 1          # breaks[a] <= tp < breaks[b]
         while b - a > 1:
             m = (a + b) // 2
-            if breaks[m] <= t:
+            if breaks[m] <= tp:
                 a = m
             else:
                 b = m

@@ -93,13 +93,28 @@ class Simulation:
         s = self.system
         n = max(1, int(round(duration / dtout)))
         t_out = t + np.linspace(0.0, duration, n + 1)
-        Y, status, ns, nr, nf, h = integrate((s.km, self.parameters.si(), sw, K.make_workspace(s.km)),
-                                             y, t, t_out, self.rtol, s.atol, h0,
-                                             s.solver["max_step"], 2_000_000)
-        if status != 0:
-            raise IntegrationError(f"integration failed at t={t:g} s, height={s.height:g} mm, load={s.load:g} kg: "
-                                   f"{STATUS_TEXT.get(status, status)}")
-        return t_out, Y, (ns, nr, nf, h)
+        # integrate segment by segment between the times where a prescribed motion's rate or
+        # acceleration jumps (a trapezoid command): each segment sees its own pieces, also at
+        # its ends, so no step straddles a jump
+        edges = np.concatenate([[t], s.motion_jumps(t, t_out[-1]), [t_out[-1]]])
+        Y = np.empty((t_out.size, y.size))
+        counts = np.zeros(3, dtype=np.int64)
+        par, ws = self.parameters.si(), K.make_workspace(s.km)
+        for a, b in zip(edges[:-1], edges[1:]):
+            inside = (t_out > a) & (t_out < b)
+            times = np.concatenate([[a], t_out[inside], [b]])
+            km = s.km if edges.size == 2 else s.km._replace(seg_lo=a, seg_hi=b)
+            Ys, status, ns, nr, nf, h = integrate((km, par, sw, ws), y, a, times, self.rtol, s.atol, h0,
+                                                  s.solver["max_step"], 2_000_000)
+            if status != 0:
+                raise IntegrationError(f"integration failed at t={a:g} s, height={s.height:g} mm, "
+                                       f"load={s.load:g} kg: {STATUS_TEXT.get(status, status)}")
+            Y[np.nonzero(inside)[0]] = Ys[1:-1]
+            Y[np.isclose(t_out, a, rtol=0.0, atol=1e-12)] = Ys[0]
+            Y[np.isclose(t_out, b, rtol=0.0, atol=1e-12)] = Ys[-1]
+            counts += (ns, nr, nf)
+            y, h0 = Ys[-1].copy(), h
+        return t_out, Y, (int(counts[0]), int(counts[1]), int(counts[2]), h)
 
     def run(self) -> "SimulationResult":
         from mastsway.simulation.results import SimulationResult
