@@ -21,7 +21,6 @@ from typing import Callable
 
 import numba as nb
 import numpy as np
-from scipy.interpolate import BPoly, CubicSpline, PPoly
 
 from mastsway.physics.adams import step5_rates
 
@@ -100,7 +99,7 @@ class Profile:
         return cls(np.array(breaks), coefs)
 
     @classmethod
-    def from_ppoly(cls, pp: PPoly) -> "Profile":
+    def from_ppoly(cls, pp) -> "Profile":
         """A scipy PPoly of degree <= 5 (padded to quintic)."""
         c = np.asarray(pp.c, dtype=float)
         if c.shape[0] > NCOEF:
@@ -116,6 +115,8 @@ class Profile:
         y = np.asarray(y, dtype=float)
         if t.size == 1:
             return cls.constant(float(y[0]))
+        from scipy.interpolate import CubicSpline   # here: scipy.interpolate costs ~0.5 s to import
+
         return cls.from_ppoly(CubicSpline(t, y, bc_type="clamped"))
 
     @classmethod
@@ -143,6 +144,8 @@ class Profile:
 
     @classmethod
     def _hermite(cls, fun, x: np.ndarray) -> "Profile":
+        from scipy.interpolate import BPoly, PPoly
+
         v, r, a = (np.broadcast_to(np.asarray(arr, dtype=float), x.shape) for arr in fun(x))
         bp = BPoly.from_derivatives(x, np.column_stack([v, r, a]), orders=5)
         return cls.from_ppoly(PPoly.from_bernstein_basis(bp))
