@@ -24,7 +24,7 @@ import multiprocessing
 import os
 import sys
 import time
-from collections import OrderedDict, deque
+from collections import Counter, OrderedDict, deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -46,6 +46,7 @@ PERSISTENT_FAILURES = (MastswayInputError, ArithmeticError, np.linalg.LinAlgErro
 _TESTS: dict = {}         #: process-local SwayTest per configuration fingerprint
 PROGRESS_MIN = 16         #: smaller batches (a Jacobian, a CMA-ES generation) get no bar
 TASK_SIZE = 16            #: candidates per pool task (~80 ms of work: the round trip is amortised)
+TASKS_IN_FLIGHT = 3       #: tasks per worker submitted ahead (work for the pool while the caller scores)
 
 
 @dataclass(frozen=True)
@@ -302,10 +303,12 @@ class BatchEvaluator:
             self._finish(evs, bar)
 
     def _drain(self, ahead: deque, results: dict, in_flight: set, queue: deque, engine, bar):
-        """Hand out the evaluations of the first block of ``ahead`` (a generator delegate
-        of :meth:`stream`), pulling results from the pool ``engine`` (restarted when it
-        ran dry) as needed; returns the engine."""
+        """Hand out the evaluations of the first block of ``ahead`` in order, each as soon
+        as it is there (a generator delegate of :meth:`stream`), pulling results from the
+        pool ``engine`` (restarted when it ran dry) as needed; returns the engine."""
         keys = ahead.popleft()
+        left = Counter(keys)
+        later = set().union(*ahead) if ahead else set()
         for k in keys:
             while k not in results:
                 if engine is None:
@@ -320,11 +323,11 @@ class BatchEvaluator:
                 for ev in self._finish(evs, bar):
                     in_flight.discard(ev.key)
                     results[ev.key] = ev
-        out = self._hand_out(keys, results)
-        later = set().union(*ahead) if ahead else set()
-        for k in set(keys) - later:
-            results.pop(k, None)
-        yield from out
+            ev = self._hand_out([k], results)[0]
+            left[k] -= 1
+            if not left[k] and k not in later:
+                del results[k]
+            yield ev
         return engine
 
     def _look_up(self, params: list[dict], bar, skip=()):
@@ -431,24 +434,37 @@ class BatchEvaluator:
         """Lists of results (one per task) as they complete, for the (key, parameters)
         items of ``queue`` (which may grow while this runs).  Candidates go to the
         workers in tasks of up to :data:`TASK_SIZE` (one pickle round trip each), at
-        most 2 tasks per worker in flight.  If a worker dies, the candidates that were
+        most :data:`TASKS_IN_FLIGHT` tasks per worker in flight.  If a worker dies, the candidates that were
         in flight are retried one at a time in a new pool, so only the one that kills
         its worker is reported failed."""
         if self._executor is None and queue:
             warm_up(self.config, queue[0][1])
         retry, pending = deque(), {}
+
+        def died(items, exc) -> list[Evaluation]:
+            key, p = items[0]
+            return [Evaluation(key, self.config.fingerprint, p, False,
+                               f"worker process died ({exc})", transient=True)]
+
         try:
             while queue or retry or pending:
                 pool = self._pool()
-                while retry and not pending:
-                    item = retry.popleft()
-                    pending[pool.submit(evaluate_chunk, self.config, [item])] = ([item], True)
-                while queue and not retry and len(pending) < 2 * self.workers:
-                    size = max(1, min(TASK_SIZE, len(queue) // (2 * self.workers)))
-                    items = [queue.popleft() for _ in range(size)]
-                    pending[pool.submit(evaluate_chunk, self.config, items)] = (items, False)
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                broken = False
+                broken = retried = False
+                try:
+                    while retry and not pending:
+                        items, retried = [retry.popleft()], True
+                        pending[pool.submit(evaluate_chunk, self.config, items)] = (items, True)
+                    while queue and not retry and len(pending) < TASKS_IN_FLIGHT * self.workers:
+                        size = max(1, min(TASK_SIZE, len(queue) // (TASKS_IN_FLIGHT * self.workers)))
+                        items, retried = [queue.popleft() for _ in range(size)], False
+                        pending[pool.submit(evaluate_chunk, self.config, items)] = (items, False)
+                except BrokenProcessPool as exc:   # a worker died while tasks were handed in
+                    broken = True
+                    if retried:                    # a fresh pool that cannot take one task
+                        yield died(items, exc)
+                    else:
+                        retry.extend(items)
+                done = wait(pending, return_when=FIRST_COMPLETED)[0] if pending else ()
                 for fut in done:
                     items, retried = pending.pop(fut)
                     try:
@@ -456,9 +472,7 @@ class BatchEvaluator:
                     except BrokenProcessPool as exc:
                         broken = True
                         if retried:
-                            key, p = items[0]
-                            yield [Evaluation(key, self.config.fingerprint, p, False,
-                                              f"worker process died ({exc})", transient=True)]
+                            yield died(items, exc)
                         else:
                             retry.extend(items)
                 if broken:
