@@ -15,7 +15,7 @@ N candidates spread evenly over the grid and extrapolates to all of them.  A
 fresh temporary store is used unless ``--store`` names one (then stored
 candidates are not timed again: the run reports how many were computed).
 ``--resume``: afterwards, time the same grid once more into a new store that
-already holds every second candidate (a killed run started again), and print
+already holds its first half (a run killed halfway, started again), and print
 its rate of computed candidates beside the fresh run's (issue 9).
 """
 from __future__ import annotations
@@ -79,7 +79,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--store", default=None, help="SQLite store (default: a fresh temporary one)")
-    ap.add_argument("--resume", action="store_true", help="also time a resumed run (half stored)")
+    ap.add_argument("--resume", action="store_true", help="also time a resumed run (first half stored)")
     ap.add_argument("--progress", action="store_true")
     args = ap.parse_args()
 
@@ -123,11 +123,11 @@ def main() -> None:
         if args.resume:
             resumed = Path(tmp) / "resumed.sqlite"
             with EvaluationStore(resumed) as store, BatchEvaluator(config, store, args.workers) as ev:
-                ev.evaluate(chosen[::2])               # what the killed run had stored
+                ev.evaluate(chosen[:len(chosen) // 2])   # what the killed run had stored
             seconds, computed, grid2, _ = run_grid(config, space, chosen, objective, args.workers,
                                                    args.progress, resumed)
             assert np.array_equal(grid2.J, grid.J), "a resumed grid must give the fresh grid's J"
-            print(f"resumed (every second candidate stored): {computed} computed in {seconds:.2f} s: "
+            print(f"resumed (first half stored): {computed} computed in {seconds:.2f} s: "
                   f"{computed / seconds:.1f} computed/s against {rate:.1f} fresh "
                   f"({computed / seconds / rate:.2f}x); J identical to the fresh run")
 
