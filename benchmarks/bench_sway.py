@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
@@ -27,16 +25,7 @@ from mastsway.model.parameters import resolve_parameters  # noqa: E402
 from mastsway.model.system import build_system  # noqa: E402
 from mastsway.simulation.simulate import Simulation  # noqa: E402
 from mastsway.simulation.sway_test import SwayTest  # noqa: E402
-
-
-def median_time(func, repeat: int) -> float:
-    func()  # warm-up (compilation, caches)
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        func()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+from timing import median_time  # noqa: E402  (benchmarks/timing.py)
 
 
 def main() -> None:

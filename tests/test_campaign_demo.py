@@ -16,7 +16,7 @@ from mastsway.campaign.maps import JointFit, build_map, fixed_values, load_map
 from mastsway.campaign.runner import points_of, run_campaign
 from mastsway.campaign.spec import load_campaign
 from mastsway.campaign.tasks import simulate_sway
-from mastsway.identification.campaign import fit_configuration
+from mastsway.campaign.fitting import fit_configuration
 from mastsway.identification.measurement import load_measurement
 
 from dask_cluster import DASK, dask_processes, isolated, kill_a_busy_worker

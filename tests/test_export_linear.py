@@ -22,7 +22,7 @@ from mastsway.physics import kernel as K
 from mastsway.physics.adams import STEP
 from mastsway.physics.profiles import Profile
 from mastsway.simulation.sway_test import SwayTest
-from mastsway.export.equilibrium import pre_pull_equilibrium
+from mastsway.simulation.modes import pre_pull_equilibrium
 from mastsway.simulation.modes import natural_modes
 
 UNDAMPED = ["c1=0", "c2=0", "c3=0", "c4=0"]

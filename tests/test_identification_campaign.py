@@ -1,7 +1,7 @@
 """The campaign fit the identification package provides to ``mastsway campaign run``."""
 import pytest
 
-from mastsway.identification.campaign import fit_configuration, store_path
+from mastsway.campaign.fitting import fit_configuration, store_path
 from mastsway.identification.synthetic import synthesize_recording
 from mastsway.model.loader import load_model
 from mastsway.model.parameters import resolve_parameters

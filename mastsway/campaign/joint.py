@@ -9,7 +9,7 @@ once")::
     min_a  sum_k J_k(p = 10 ** (A(h_k, m_k) a))        J_k: eq. 7.1 of configuration k
 
 with each configuration's markers, window and reference offsets
-(:func:`~mastsway.identification.campaign.campaign_criterion`) and the
+(:func:`~mastsway.campaign.fitting.campaign_criterion`) and the
 tolerance its own fit was calibrated to, so the sum is comparable with the
 per-configuration J of the campaign table.  :func:`member_residuals` gives the
 residuals and their Jacobian in log10 p by finite differences (step
@@ -94,7 +94,7 @@ def joint_fit_task(start: ParameterMap, members: tuple[JointMember, ...]) -> Joi
 
 def members_of(campaign, out: Path) -> dict[tuple[float, float], JointMember]:
     """The recording of every fitted configuration, by (height mm, load kg), from ``out/fits``."""
-    from mastsway.identification.campaign import campaign_criterion
+    from mastsway.campaign.fitting import campaign_criterion
 
     criterion = campaign_criterion(campaign)
     model_file = None if campaign.model is None else str(campaign.model)

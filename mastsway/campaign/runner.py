@@ -16,7 +16,7 @@ Layout of the output folder ``DIR``::
 Dask workers can import it) that fits one configuration and returns
 ``{"key", "height", "load", "parameters", "intervals", "criterion", "rms"}``
 and optionally ``"traces"``, ``"characteristics"``;
-:func:`mastsway.identification.campaign.fit_configuration` is the real one.
+:func:`mastsway.campaign.fitting.fit_configuration` is the real one.
 """
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ from mastsway.campaign.spec import Campaign, Configuration
 from mastsway.campaign.tasks import simulate_sway
 from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import PERSISTENT_FAILURES
-from mastsway.identification.campaign import THESIS_SPACES
+from mastsway.campaign.fitting import THESIS_SPACES
 from mastsway.outputs import StagedOutputs, check_output_folder, write_text
 
 FIT_VERSION = 1   #: bump when a fit's result changes for the same inputs: stored fits are redone

@@ -12,9 +12,9 @@ def _fit_function():
     from mastsway.errors import MastswayInputError
 
     try:
-        from mastsway.identification.campaign import fit_configuration  # type: ignore[import-not-found]
+        from mastsway.campaign.fitting import fit_configuration  # type: ignore[import-not-found]
     except ImportError:
-        raise MastswayInputError("campaign run: mastsway.identification.campaign.fit_configuration is not "
+        raise MastswayInputError("campaign run: mastsway.campaign.fitting.fit_configuration is not "
                                  "available yet in this build") from None
     return fit_configuration
 

@@ -3,7 +3,7 @@
 The equations of motion ``M(q) q_ddot = f(t, q, q_dot, u)`` (kernel
 :func:`~mastsway.physics.kernel.assemble`, Kane's form) are linearised about
 the equilibrium that ``mastsway modes`` uses
-(:func:`mastsway.export.equilibrium.pre_pull_equilibrium`: clearance zero, pull
+(:func:`mastsway.simulation.modes.pre_pull_equilibrium`: clearance zero, pull
 off, locks released), with ``dq = q - q_eq``::
 
     M dq_ddot + C dq_dot + K dq = B_q u
@@ -46,7 +46,7 @@ import numpy as np
 from mastsway.errors import MastswayInputError, NoEquilibriumError
 from mastsway.model.parameters import Parameters
 from mastsway.model.system import MM, MastSystem
-from mastsway.export.equilibrium import Equilibrium, pre_pull_equilibrium
+from mastsway.simulation.modes import Equilibrium, pre_pull_equilibrium
 from mastsway.physics import kernel as K
 from mastsway.solvers.linear import linearize, marker_jacobian
 

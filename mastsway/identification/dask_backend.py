@@ -13,7 +13,7 @@ from __future__ import annotations
 from contextlib import ExitStack
 from typing import Iterator, Sequence
 
-from mastsway.campaign.distributed import dask_client, task_key
+from mastsway.identification.cluster import dask_client, task_key
 from mastsway.identification.batch import Evaluation, SimConfig, evaluate_chunk
 
 CHUNK = 32   #: candidates per Dask task (~0.2 s of work: task overhead stays small)

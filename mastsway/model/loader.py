@@ -12,7 +12,6 @@ import math
 import re
 import tomllib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 from mastsway.errors import MastswayInputError

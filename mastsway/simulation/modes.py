@@ -18,6 +18,28 @@ from mastsway.solvers.linear import generalized_eigen, linearize, marker_jacobia
 
 
 @dataclass
+class Equilibrium:
+    """The linearisation point of the sway test: system, the clearance-free configuration;
+    q (ndof,) SI coordinates; time: script time (s) just after the locks are released;
+    switches: the kernel switches then, pull off."""
+
+    system: MastSystem
+    q: np.ndarray
+    time: float
+    switches: np.ndarray
+
+
+def pre_pull_equilibrium(system: MastSystem, parameters: Parameters) -> Equilibrium:
+    """Clearance set to zero, the sway test's equilibrium before the pull re-solved, pull off."""
+    lin = system.without_clearance()
+    test = SwayTest(lin)
+    pre, _ = test.equilibria(parameters)
+    sw = test.switches
+    sw[lin.km.sw_pull] = 0.0
+    return Equilibrium(lin, pre[:lin.ndof], test.t_unlock, sw)
+
+
+@dataclass
 class ModesResult:
     """frequencies: (n,) Hz ascending; shapes: (n, ndof) coordinate amplitudes
     (rad for angles, mm for slides) scaled to a largest marker x amplitude of
@@ -44,18 +66,14 @@ class ModesResult:
 
 def natural_modes(system: MastSystem, parameters: Parameters) -> ModesResult:
     """Modes about the pre-pull equilibrium of the sway test, clearance zero."""
-    lin = system.without_clearance()
-    test = SwayTest(lin)
-    pre, _ = test.equilibria(parameters)
-    sw = test.switches
-    sw[lin.km.sw_pull] = 0.0
-    q = pre[:lin.ndof]
-    M, Kmat = linearize(lin, parameters, q, test.t_unlock, sw)
+    eq = pre_pull_equilibrium(system, parameters)
+    lin, q, sw = eq.system, eq.q, eq.switches
+    M, Kmat = linearize(lin, parameters, q, eq.time, sw)
     lam, vec = generalized_eigen(Kmat, M)
     if lam[0] <= 0:
         raise NoEquilibriumError(f"the equilibrium at height={system.height:g} mm, load={system.load:g} kg "
                                  f"is unstable (stiffness eigenvalue {lam[0]:.3g})")
-    jac = marker_jacobian(lin, q, test.t_unlock, sw)
+    jac = marker_jacobian(lin, q, eq.time, sw)
     marker_amp = jac @ vec / MM                   # mm per unit modal coordinate
     scale = np.abs(marker_amp).max(axis=0)
     scale[scale == 0] = 1.0

@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 
 from mastsway.errors import MastswayInputError
 
@@ -103,20 +101,3 @@ def parse_script(steps, source: str, model) -> list[Step]:
         raise MastswayInputError(f"{source}: script.steps = {steps!r}: no SIMULATE/DYNAMIC step, "
                                  f"so nothing moves")
     return parsed
-
-
-def load_scenario(path: str | Path, model) -> list[Step]:
-    """Steps of a scenario file: a TOML file with ``[script] steps = [...]``."""
-    source = str(path)
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except OSError as exc:
-        raise MastswayInputError(f"{source}: cannot read scenario file ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise MastswayInputError(f"{source}: malformed TOML: {exc}") from None
-    unknown = set(data) - {"script", "description"}
-    if unknown:
-        raise MastswayInputError(f"{source}: unknown section [{sorted(unknown)[0]}] (a scenario has [script])")
-    if "steps" not in data.get("script", {}):
-        raise MastswayInputError(f"{source}: missing field 'script.steps'")
-    return parse_script(data["script"]["steps"], source, model)

@@ -311,7 +311,7 @@ class TuneSession:
 
 def _characteristics(trace: Mapping[str, np.ndarray], held: dict | None = None) -> dict:
     """Per marker {"f": Hz, "zeta": -, "A": mm} (section 8.2); None where it cannot be found."""
-    from mastsway.identification.campaign import characteristics_json, trace_json
+    from mastsway.campaign.fitting import characteristics_json, trace_json
 
     raw = characteristics_json(trace_json(trace["time"], {k: v for k, v in trace.items()
                                                           if k != "time"}), held)
