@@ -135,7 +135,9 @@ class MastSystem:
         if base_pivot is not None:
             f_loc[0] = np.asarray(base_pivot, dtype=float) * MM
         off, breaks, coef, step5 = pack(profiles)
-        km = self.km._replace(f_loc=f_loc, pr_off=off, pr_breaks=breaks, pr_coef=coef, pr_step5=step5)
+        moves = any(np.any(p.coefs != 0.0) for p in profiles[K.MOT_BASE_X:K.MOT_BASE_PITCH + 1])
+        km = self.km._replace(f_loc=f_loc, pr_off=off, pr_breaks=breaks, pr_coef=coef, pr_step5=step5,
+                              base_moves=bool(moves))
         return dataclasses.replace(self, km=km, profiles=profiles)
 
 
@@ -313,7 +315,7 @@ def build_system(model: MastModel, height: float, load: float) -> MastSystem:
         pull_point=pull_point, pull_dir=direction / np.hypot(*direction),
         pull_mag=float(pull["magnitude"]), pull_prof=np.array([t0p, t1p]),
         sw_pull=n_rot, sw_main=n_rot + 1, sw_free_lift=n_rot + 2, sw_base=n_rot + 3, sw_chain0=n_rot + 4,
-        seg_lo=math.nan, seg_hi=math.nan,
+        seg_lo=math.nan, seg_hi=math.nan, base_moves=False,
     )
     return MastSystem(model, height, load, strokes, km, markers, chains, joint_names, free_slides,
                       frames, profiles, dict(d["solver"]))

@@ -73,6 +73,7 @@ KernelModel = namedtuple("KernelModel", [
     "pull_point", "pull_dir", "pull_mag", "pull_prof",               # pull
     "sw_pull", "sw_main", "sw_free_lift", "sw_base", "sw_chain0",    # switch layout (locks first)
     "seg_lo", "seg_hi",   # s: the integration segment, whose ends see its own pieces (NaN: none)
+    "base_moves",         # bool: some base profile is not identically zero (else rows 3-5 stay zero)
 ])
 
 
@@ -104,6 +105,8 @@ def motion_values_into(t, km, sw, out):
     out[:, :] = 0.0
     _motion_row(t, km, MOT_MAIN, sw[km.sw_main] > 0.5, out[SRC_MAIN])
     _motion_row(t, km, MOT_FREE_LIFT, sw[km.sw_free_lift] > 0.5, out[SRC_FREE_LIFT])
+    if not km.base_moves:               # a grounded reach carriage: rows stay zero
+        return
     on = sw[km.sw_base] > 0.5
     _motion_row(t, km, MOT_BASE_X, on, out[ROW_BASE_X])
     _motion_row(t, km, MOT_BASE_Z, on, out[ROW_BASE_Z])
@@ -112,6 +115,13 @@ def motion_values_into(t, km, sw, out):
 
 @nb.njit(cache=True, inline="always", _nrt=False)
 def _motion_row(t, km, m, on, row):
+    st = km.pr_step5
+    if st[m, 0] == 1.0:                 # one Adams STEP5: its own formula, no table look-up
+        row[0], row[1], row[2] = step5_rates(t, st[m, 1], st[m, 2], st[m, 3], st[m, 4])
+        if not on:
+            row[1] = 0.0
+            row[2] = 0.0
+        return
     tp = t
     if km.seg_lo == km.seg_lo:          # inside a segment [lo, hi]: its ends take the inner pieces
         eps = 1e-9 * (km.seg_hi - km.seg_lo)
@@ -195,7 +205,7 @@ def _slide(slides, src, fac):
     return fac * slides[src, 0], fac * slides[src, 1], fac * slides[src, 2]
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, inline="always", _nrt=False)
 def point_offset(km, f, x0, z0, cs):
     """Global offset (x, z) from frame f's reference to the material point (x0, z0)."""
     return _rot(cs, f, x0 - km.f_loc[f, 0], z0 - km.f_loc[f, 1])
