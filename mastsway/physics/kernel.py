@@ -37,7 +37,11 @@ equations of motion are the projected Newton-Euler equations (Kane's form)::
 
 with Q the joint torques (BISTOP, section 4.4), chain forces (eq. 3.5 in the
 SimXpert form of section 4.3) and the pull force.  Array sizes come from the
-model (``km``), so one compiled kernel serves every mast topology.
+model (``km``); the counts of angles, free slides, coordinates and frames are
+also the lengths of the tuples ``km.rot_tag`` .. ``km.frame_tag``, whose types
+carry them, so numba compiles (and caches) the kernels once per topology with
+the loop bounds as constants, and the hot functions are inlined into the
+right-hand side: as fast as a hand-written fixed-topology kernel.
 """
 from __future__ import annotations
 
@@ -61,6 +65,7 @@ TQ_FIXED, TQ_OVERLAP = 0, 1
 
 KernelModel = namedtuple("KernelModel", [
     "n_rot", "n_free", "ndof",                                       # coordinates
+    "rot_tag", "free_tag", "dof_tag", "frame_tag",   # tuples of those lengths: sizes as compile-time constants
     "f_parent", "f_loc", "f_rot",                                    # frames
     "f_psrc", "f_pfac", "f_csrc", "f_cfac",                          # frame slides
     "b_frame", "b_mass", "b_cm", "b_inertia",                        # bodies
@@ -87,12 +92,12 @@ def _rot(cs, f, x, z):
 
 def frame_arrays(km):
     """Work arrays for :func:`propagate`: o, phi, cs, v, w, a, al."""
-    nf = km.f_parent.shape[0]
+    nf = len(km.frame_tag)
     return (np.empty((nf, 2)), np.empty(nf), np.empty((nf, 2)), np.empty((nf, 2)),
             np.empty(nf), np.empty((nf, 2)), np.empty(nf))
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, inline="always", _nrt=False)
 def motion_values_into(t, km, sw, out):
     """Prescribed motions at time t into out (6 + n_free, 3): rows of [value, rate, accel].
 
@@ -135,12 +140,12 @@ def _motion_row(t, km, m, on, row):
 @nb.njit(cache=True)
 def motion_values(t, km, sw):
     """:func:`motion_values_into` into a new (6 + n_free, 3) array."""
-    out = np.empty((SRC_FREE0 + km.n_free, 3))
+    out = np.empty((SRC_FREE0 + len(km.free_tag), 3))
     motion_values_into(t, km, sw, out)
     return out
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, inline="always", _nrt=False)
 def propagate(q, qd, qdd, slides, km, o, phi, cs, v, w, a, al):
     """Frame poses, velocities and accelerations, base outwards.
 
@@ -151,8 +156,8 @@ def propagate(q, qd, qdd, slides, km, o, phi, cs, v, w, a, al):
     """
     f_loc, f_parent, f_rot = km.f_loc, km.f_parent, km.f_rot
     f_psrc, f_pfac, f_csrc, f_cfac = km.f_psrc, km.f_pfac, km.f_csrc, km.f_cfac
-    n_rot = km.n_rot
-    for k in range(km.n_free):
+    n_rot = len(km.rot_tag)
+    for k in range(len(km.free_tag)):
         slides[SRC_FREE0 + k, 0] = q[n_rot + k]
         slides[SRC_FREE0 + k, 1] = qd[n_rot + k]
         slides[SRC_FREE0 + k, 2] = qdd[n_rot + k]
@@ -168,7 +173,7 @@ def propagate(q, qd, qdd, slides, km, o, phi, cs, v, w, a, al):
     a[0, 0] = slides[ROW_BASE_X, 2]
     a[0, 1] = slides[ROW_BASE_Z, 2]
     al[0] = slides[ROW_BASE_PITCH, 2]
-    for f in range(1, f_parent.shape[0]):
+    for f in range(1, len(km.frame_tag)):
         p = f_parent[f]
         k = f_rot[f]
         th, thd, thdd = (q[k], qd[k], qdd[k]) if k >= 0 else (0.0, 0.0, 0.0)
@@ -211,7 +216,7 @@ def point_offset(km, f, x0, z0, cs):
     return _rot(cs, f, x0 - km.f_loc[f, 0], z0 - km.f_loc[f, 1])
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, inline="always", _nrt=False)
 def frame_jacobians(o, cs, slides, km, jv, jw):
     """Partial velocities of the frame references, jv (ndof, nf, 2) and jw (ndof, nf).
 
@@ -223,10 +228,10 @@ def frame_jacobians(o, cs, slides, km, jv, jw):
     """
     f_loc, f_parent, f_rot = km.f_loc, km.f_parent, km.f_rot
     f_psrc, f_pfac, f_csrc, f_cfac = km.f_psrc, km.f_pfac, km.f_csrc, km.f_cfac
-    n_rot = km.n_rot
+    n_rot = len(km.rot_tag)
     jv[:, :, :] = 0.0
     jw[:, :] = 0.0
-    for f in range(1, f_parent.shape[0]):
+    for f in range(1, len(km.frame_tag)):
         g = f
         while g > 0:
             p = f_parent[g]
@@ -253,17 +258,17 @@ def frame_jacobians(o, cs, slides, km, jv, jw):
 @nb.njit(cache=True)
 def frame_jacobians_by_propagation(q, slides, km, jv, jw):
     """The same partial velocities from unit-rate velocity propagation (a check)."""
-    nf = km.f_parent.shape[0]
+    nf = len(km.frame_tag)
     o = np.empty((nf, 2))
     phi = np.empty(nf)
     cs = np.empty((nf, 2))
     a = np.empty((nf, 2))
     al = np.empty(nf)
-    zero = np.zeros(km.ndof)
-    unit = np.zeros(km.ndof)
+    zero = np.zeros(len(km.dof_tag))
+    unit = np.zeros(len(km.dof_tag))
     sl = slides.copy()
     sl[1:SRC_FREE0, 1] = 0.0            # prescribed motions at rest
-    for k in range(km.ndof):
+    for k in range(len(km.dof_tag)):
         unit[:] = 0.0
         unit[k] = 1.0
         propagate(q, unit, zero, sl, km, o, phi, cs, jv[k], jw[k], a, al)
@@ -280,18 +285,18 @@ def make_workspace(km):
     """Scratch arrays for one evaluation of the equations (no allocation per call)."""
     n_pts = km.p_frame.shape[0]
     n_ch = km.ch_ea.shape[0]
-    nf = km.f_parent.shape[0]
-    n = km.ndof
-    return Workspace(np.zeros((SRC_FREE0 + km.n_free, 3)), np.empty((nf, 2)), np.empty(nf),
+    nf = len(km.frame_tag)
+    n = len(km.dof_tag)
+    return Workspace(np.zeros((SRC_FREE0 + len(km.free_tag), 3)), np.empty((nf, 2)), np.empty(nf),
                      np.empty((nf, 2)), np.empty((nf, 2)), np.empty(nf), np.empty((nf, 2)), np.empty(nf),
                      np.zeros(n), np.empty((n, nf, 2)), np.empty((n, nf)),
-                     np.empty((n, 2)), np.empty(km.n_rot), np.empty(km.n_rot), np.empty((n_pts, 2)),
+                     np.empty((n, 2)), np.empty(len(km.rot_tag)), np.empty(len(km.rot_tag)), np.empty((n_pts, 2)),
                      np.empty(n_ch), np.empty(n_ch), np.empty((n, n)), np.empty(n),
                      np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n),
                      np.empty(n, dtype=np.int64))
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, inline="always", _nrt=False)
 def theta_c_into(km, slides, out):
     """Clearance angle of every revolute joint into out (n_rot,), rad (eq. 3.2, 3.4).
 
@@ -301,7 +306,7 @@ def theta_c_into(km, slides, out):
     eq. 3.4's d_min + (h_max - h)/2 for h > h_f and d_max while retracted).
     Other joints: their fixed theta_c.
     """
-    for j in range(km.n_rot):
+    for j in range(len(km.rot_tag)):
         if km.tq_mode[j] == TQ_OVERLAP:
             out[j] = math.atan(km.alpha / (km.tq_dmax[j] - km.tq_fac[j] * slides[km.tq_src[j], 0]))
         else:
@@ -311,25 +316,25 @@ def theta_c_into(km, slides, out):
 @nb.njit(cache=True)
 def theta_c(km, slides):
     """:func:`theta_c_into` into a new (n_rot,) array."""
-    out = np.empty(km.n_rot)
+    out = np.empty(len(km.rot_tag))
     theta_c_into(km, slides, out)
     return out
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, inline="always", _nrt=False)
 def joint_torques_into(q, qd, km, par, tc, tau):
     """BISTOP torsion torques on the revolute joints into tau (n_rot,), N m (section 4.4).
 
     tc: clearance angles (rad); par = [kappa_1..R (N m/rad), c_1..R (N m s/rad)];
     a joint with its damping switched off (tq_cfac 0) is a spring only.
     """
-    n = km.n_rot
+    n = len(km.rot_tag)
     for j in range(n):
         tau[j] = bistop_scalar(q[j], qd[j], -tc[j], tc[j], par[j], km.tq_exp, km.tq_cfac[j] * par[n + j],
                                km.tq_chi[j])
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, inline="always", _nrt=False)
 def points_into(km, o, cs, pos):
     """Global (x, z) of every model point into pos (n_points, 2), m."""
     p_frame, p_xyz = km.p_frame, km.p_xyz
@@ -357,7 +362,7 @@ def point_series(Y, slides, km, rows):
     ws.slides[:, :] = slides
     out = np.empty((Y.shape[0], rows.shape[0], 2))
     for i in range(Y.shape[0]):
-        propagate(Y[i, :km.ndof], ws.zero, ws.zero, ws.slides, km, ws.o, ws.phi, ws.cs, ws.v, ws.w, ws.a, ws.al)
+        propagate(Y[i, :len(km.dof_tag)], ws.zero, ws.zero, ws.slides, km, ws.o, ws.phi, ws.cs, ws.v, ws.w, ws.a, ws.al)
         points_into(km, ws.o, ws.cs, ws.pos)
         for r in range(rows.shape[0]):
             out[i, r, 0] = ws.pos[rows[r], 0]
@@ -372,11 +377,11 @@ def output_series(time, states, switches, km, par):
     (n, n_chains) N, frame reference positions (n, nf, 2) m and angles (n, nf) rad
     (frame 0 is the reach carriage)."""
     n = time.shape[0]
-    nd = km.ndof
-    nf = km.f_parent.shape[0]
+    nd = len(km.dof_tag)
+    nf = len(km.frame_tag)
     ws = make_workspace(km)
     pos = np.empty((n, km.p_frame.shape[0], 2))
-    torques = np.empty((n, km.n_rot))
+    torques = np.empty((n, len(km.rot_tag)))
     tensions = np.empty((n, km.ch_ea.shape[0]))
     origins = np.empty((n, nf, 2))
     angles = np.empty((n, nf))
@@ -398,7 +403,7 @@ def output_series(time, states, switches, km, par):
     return pos, torques, tensions, origins, angles
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, inline="always", _nrt=False)
 def chain_lengths_into(pos, km, lengths):
     """Total 3-D length of each chain into lengths, m (segments keep their y offsets)."""
     p_xyz, s_a, s_b, s_chain = km.p_xyz, km.s_a, km.s_b, km.s_chain
@@ -419,7 +424,7 @@ def chain_lengths(pos, km):
     return lengths
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, inline="always", _nrt=False)
 def chain_tensions_into(lengths, km, sw, t):
     """Chain tension into t, N: EA * max(0, 1 - L0 / max(1 mm, L)) (section 4.3)."""
     ch_ea, ch_l0 = km.ch_ea, km.ch_l0
@@ -428,7 +433,7 @@ def chain_tensions_into(lengths, km, sw, t):
         t[c] = ch_ea[c] * ratio if (ratio > 0.0 and sw[km.sw_chain0 + c] > 0.5) else 0.0
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, inline="always", _nrt=False)
 def pull_force(t, km, sw):
     """Pull force magnitude at time t, N (STEP5 profile, section 4.6)."""
     if sw[km.sw_pull] < 0.5:
@@ -437,7 +442,7 @@ def pull_force(t, km, sw):
     return km.pull_mag * v
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, inline="always", _nrt=False)
 def assemble(t, q, qd, km, par, sw, ws):
     """Mass matrix ws.M (ndof, ndof) and right-hand side ws.rhs (ndof,) at (t, q, qd).
 
@@ -449,7 +454,7 @@ def assemble(t, q, qd, km, par, sw, ws):
     b_frame, b_mass, b_cm, b_inertia = km.b_frame, km.b_mass, km.b_cm, km.b_inertia
     p_frame, p_xyz, s_a, s_b, s_chain = km.p_frame, km.p_xyz, km.s_a, km.s_b, km.s_chain
     gx, gz = km.gravity[0], km.gravity[1]
-    nd = km.ndof
+    nd = len(km.dof_tag)
     motion_values_into(t, km, sw, slides)
     propagate(q, qd, ws.zero, slides, km, o, ws.phi, cs, ws.v, w, a, al)
     frame_jacobians(o, cs, slides, km, jv, jw)
@@ -479,7 +484,7 @@ def assemble(t, q, qd, km, par, sw, ws):
     tau = ws.tau
     theta_c_into(km, slides, ws.tc)
     joint_torques_into(q, qd, km, par, ws.tc, tau)
-    for j in range(km.n_rot):
+    for j in range(len(km.rot_tag)):
         rhs[j] += tau[j]
     # chains: tension along every segment
     points_into(km, o, cs, pos)
@@ -524,8 +529,8 @@ def _add_point_force(p_frame, i, fx, fz, pos, o, jv, jw, rhs):
 @nb.njit(cache=True)
 def free_mask(km, sw):
     """Which coordinates move: the angles unless locked, and every free slide."""
-    free = np.ones(km.ndof, dtype=np.bool_)
-    for j in range(km.n_rot):
+    free = np.ones(len(km.dof_tag), dtype=np.bool_)
+    for j in range(len(km.rot_tag)):
         free[j] = sw[j] < 0.5
     return free
 
@@ -534,11 +539,11 @@ def free_mask(km, sw):
 def _free_indices(km, sw, idx):
     """Fill idx with the free coordinates (angles unless locked, then the slides); return their count."""
     n = 0
-    for j in range(km.n_rot):
+    for j in range(len(km.rot_tag)):
         if sw[j] < 0.5:
             idx[n] = j
             n += 1
-    for k in range(km.n_rot, km.ndof):
+    for k in range(len(km.rot_tag), len(km.dof_tag)):
         idx[n] = k
         n += 1
     return n
@@ -569,7 +574,7 @@ def cholesky_solve_into(a, b, n, x):
         x[i] /= a[i, i]
 
 
-@nb.njit(cache=True, _nrt=False)
+@nb.njit(cache=True, inline="always", _nrt=False)
 def accelerations_into(t, q, qd, km, par, sw, ws):
     """q_ddot into ws.qdd from M q_ddot = rhs on the free coordinates (locked ones 0)."""
     assemble(t, q, qd, km, par, sw, ws)
@@ -590,10 +595,10 @@ def accelerations_into(t, q, qd, km, par, sw, ws):
 def state_derivative(t, y, km, par, sw, ws, out):
     """First-order form y = [q, qd]: out = [qd, q_ddot] (locked rows zero)."""
     qd, qdd = ws.qd, ws.qdd
-    nd = km.ndof
+    nd = len(km.dof_tag)
     for k in range(nd):
         qd[k] = y[nd + k]
-    for j in range(km.n_rot):
+    for j in range(len(km.rot_tag)):
         if sw[j] > 0.5:
             qd[j] = 0.0
     accelerations_into(t, y[:nd], qd, km, par, sw, ws)
@@ -636,7 +641,7 @@ def energy(t, y, km, par, sw):
     EA (L - L0 - L0 ln(L / L0)) for L > L0.
     """
     b_frame, b_mass, b_inertia, ch_ea, ch_l0, gravity = km.b_frame, km.b_mass, km.b_inertia, km.ch_ea, km.ch_l0, km.gravity
-    nd = km.ndof
+    nd = len(km.dof_tag)
     q = y[:nd]
     qd = y[nd:]
     ws = make_workspace(km)
@@ -654,7 +659,7 @@ def energy(t, y, km, par, sw):
         ln, l0 = ws.lengths[c], ch_l0[c]
         if ln > l0 and sw[km.sw_chain0 + c] > 0.5:
             potential += ch_ea[c] * (ln - l0 - l0 * math.log(ln / l0))
-    for j in range(km.n_rot):
+    for j in range(len(km.rot_tag)):
         pen = abs(q[j]) - ws.tc[j]
         if pen > 0.0:
             potential += par[j] * pen ** (km.tq_exp + 1.0) / (km.tq_exp + 1.0)
@@ -670,10 +675,10 @@ def base_reaction(t, y, km, par, sw):
     ``M = r_z F_x - r_x F_z``) M = sum_b [r_b x m_b (a_b - g)] + I_b alpha_b - M_pull.
     The power the base feeds in is ``F . v_0 + M pitch_rate``.
     """
-    nd = km.ndof
+    nd = len(km.dof_tag)
     ws = make_workspace(km)
     qd = y[nd:].copy()
-    for j in range(km.n_rot):
+    for j in range(len(km.rot_tag)):
         if sw[j] > 0.5:
             qd[j] = 0.0
     accelerations_into(t, y[:nd], qd, km, par, sw, ws)
