@@ -212,8 +212,8 @@ class Profile:
 
         A single Adams STEP5 has none (it is C2); neither has a constant or a C2 spline's
         interior."""
-        if self.step5_args is not None:
-            return np.zeros(0)
+        if self.step5_args is not None or not np.any(self.coefs[:-1]):
+            return np.zeros(0)          # one STEP5, or piecewise constant: no rate or acceleration
         x, c = self.breaks, self.coefs
         n = x.size - 1
         left = np.array([[np.polyval(np.polyder(np.poly1d(c[:, i]), k), x[i + 1] - x[i]) for k in (1, 2)]
