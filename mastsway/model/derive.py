@@ -28,6 +28,7 @@ Run ``python -m mastsway.model.derive`` to regenerate
 """
 from __future__ import annotations
 
+import copy
 import math
 import tomllib
 from importlib import resources
@@ -57,7 +58,7 @@ def _length(segments) -> float:
 def derive(base: dict, klass: str, rated: float, mass_ratio: float, stiffness_ratio: float,
            z: float, heights: list[float], name: str) -> dict:
     """The model data of a derived class (file units)."""
-    d = tomllib.loads(tomllib_dumps_roundtrip(base))
+    d = copy.deepcopy(base)
     d["mast"].update(name=name, description=f"Triplex HiLo {klass} (derived from the thesis mast)",
                      **{"class": klass}, rated_load=rated, heights=heights)
     for b, body in d["bodies"].items():
@@ -83,10 +84,6 @@ def derive(base: dict, klass: str, rated: float, mass_ratio: float, stiffness_ra
     for key in ("parameter_analysis", "parameter_spaces", "test_matrix"):
         d.pop(key, None)
     return d
-
-
-def tomllib_dumps_roundtrip(data: dict) -> str:
-    return dumps(data)
 
 
 def _value(v) -> str:
