@@ -40,8 +40,11 @@ SimXpert form of section 4.3) and the pull force.  Array sizes come from the
 model (``km``); the counts of angles, free slides, coordinates and frames are
 also the lengths of the tuples ``km.rot_tag`` .. ``km.frame_tag``, whose types
 carry them, so numba compiles (and caches) the kernels once per topology with
-the loop bounds as constants, and the hot functions are inlined into the
-right-hand side: as fast as a hand-written fixed-topology kernel.
+the loop bounds as constants.  The hot functions are inlined (numba IR) into
+:func:`assemble`, which is compiled once and called by the right-hand side,
+the statics and the outputs alike: inlining it into each of them too made the
+right-hand side 7-14 % faster but the first compilation of a topology twice as
+long (95 s against 52 s for the thesis mast on a 2-core machine).
 """
 from __future__ import annotations
 
@@ -442,10 +445,11 @@ def pull_force(t, km, sw):
     return km.pull_mag * v
 
 
-@nb.njit(cache=True, inline="always", _nrt=False)
+@nb.njit(cache=True, _nrt=False)
 def assemble(t, q, qd, km, par, sw, ws):
     """Mass matrix ws.M (ndof, ndof) and right-hand side ws.rhs (ndof,) at (t, q, qd).
 
+    Not inlined (see the module docstring): one compiled copy for every caller.
     Arrays are taken out of the tuples once: every attribute access inside a
     loop would cost numba a reference-count round trip.
     """
