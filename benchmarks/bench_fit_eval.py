@@ -2,9 +2,10 @@
 
     python benchmarks/bench_fit_eval.py [--loads 0,500,1000] [--repeat 15]
 
-For each load, as a fit does it: the fit tolerance is calibrated at the
-parameters (``SwayTest.calibrate``: the loosest rtol whose sway moves by at
-most ``[solver].fit_accuracy`` = 0.02 mm when cut tenfold), then one
+For each load, as a fit does it: the integrator and fit tolerance are
+calibrated at the parameters (``SwayTest.calibrate``: the integrator and
+loosest rtol whose sway is within ``[solver].fit_accuracy`` = 0.02 mm of an
+rtol 1e-8 integration at the fewest right-hand sides), then one
 evaluation is timed (median of ``--repeat``, one core) and its sway compared
 with an rtol 1e-8 integration (largest marker deviation, mm).  Parameters:
 Table 7.2 for 500 and 1000 kg; the table has no 0 kg entry, so 0 kg uses the
@@ -44,9 +45,9 @@ def evaluation(load: float, repeat: int) -> dict:
         test.run(params, 6.0)
         times.append(time.perf_counter() - t0)
     tight = SwayTest(system, rtol=1e-8).run(params, 6.0)
-    dev = max(float(np.max(np.abs(trace.deflection[m] - tight.deflection[m]))) for m in trace.deflection)
+    dev = trace.distance(tight)
     return {"load": load, "table_load": table_load, "rtol": rtol, "ms": statistics.median(times) * 1e3,
-            "steps": trace.meta["steps"], "deviation": dev}
+            "steps": trace.meta["steps"], "fev": trace.meta["fev"], "method": test.method, "deviation": dev}
 
 
 def main() -> None:
@@ -55,11 +56,12 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=15)
     args = ap.parse_args()
     print(f"one fit evaluation, h = {H / 1000:g} m (target <= 5 ms, sway within 0.02 mm of rtol 1e-8)")
-    print(f"{'load [kg]':>10}{'params':>14}{'fit rtol':>10}{'time [ms]':>11}{'steps':>8}{'accuracy [mm]':>15}")
+    print(f"{'load [kg]':>10}{'params':>14}{'method':>12}{'fit rtol':>10}{'time [ms]':>11}{'steps':>8}"
+          f"{'rhs':>8}{'accuracy [mm]':>15}")
     for load in (float(x) for x in args.loads.split(",")):
         r = evaluation(load, args.repeat)
-        print(f"{r['load']:>10g}{'7.2@' + format(r['table_load'], 'g') + ' kg':>14}{r['rtol']:>10.3g}"
-              f"{r['ms']:>11.2f}{r['steps']:>8d}{r['deviation']:>15.4f}")
+        print(f"{r['load']:>10g}{'7.2@' + format(r['table_load'], 'g') + ' kg':>14}{r['method']:>12}"
+              f"{r['rtol']:>10.3g}{r['ms']:>11.2f}{r['steps']:>8d}{r['fev']:>8d}{r['deviation']:>15.4f}")
 
 
 if __name__ == "__main__":

@@ -58,7 +58,7 @@ def accuracy(config: SimConfig, parameters: dict) -> float:
     p = to_parameters(parameters)
     fit = SwayTest(system).run(p, config.duration)
     tight = SwayTest(system, rtol=1e-8).run(p, config.duration)
-    return max(float(np.max(np.abs(fit.deflection[m] - tight.deflection[m]))) for m in fit.deflection)
+    return fit.distance(tight)
 
 
 def run_grid(config, space, chosen, objective, workers, progress, store_path: Path):

@@ -41,7 +41,7 @@ def main() -> None:
     full = median_time(lambda: Simulation(system, params).run(), args.repeat)
     a = Simulation(system, params).run().sway()
     b = Simulation(system, params, rtol=1e-8).run().sway()
-    dev = max(float(np.max(np.abs(a.deflection[m] - b.deflection[m]))) for m in a.deflection)
+    dev = a.distance(b)
     fit_eval = median_time(lambda: test.run(params, 6.0), args.repeat)
     steps = test.run(params, 6.0).meta["steps"]
     with tempfile.TemporaryDirectory() as tmp:

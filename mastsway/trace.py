@@ -47,6 +47,12 @@ class SwayTrace:
         return SwayTrace(self.time[sel], {k: v[sel] for k, v in self.deflection.items()},
                          self.source, dict(self.meta))
 
+    def distance(self, other: "SwayTrace") -> float:
+        """The largest deflection difference (mm) from ``other`` over the markers of both
+        (same sample times)."""
+        return max(float(np.max(np.abs(self.deflection[m] - other.deflection[m])))
+                   for m in self.deflection if m in other.deflection)
+
     def to_csv(self, path) -> None:
         """Write ``time,<marker>,...`` (s, mm) with a header row."""
         names = self.markers

@@ -331,3 +331,22 @@ def test_static_equilibrium_with_a_stiff_joint_inside_its_clearance(kappa3):
     assert np.abs(g).max() < 1e-8 * scale
     assert abs(q[2]) > tc[2]                             # in contact, beyond the clearance
     assert abs(q[2]) - tc[2] < 2e3 / (kappa3 * 1e-3)    # penetration ~ moment / kappa (N m, N m/rad)
+
+
+def test_static_from_a_slack_chain_start_is_no_equilibrium_not_a_crash():
+    """Newton started with the forks lifted off their chain (a coordinate nothing holds: the
+    tangent is singular) reports that there is no equilibrium from there (a
+    NoEquilibriumError, which the CLI and the fits report), not numpy's LinAlgError as it
+    did; from the raised state itself it finds the equilibrium."""
+    from mastsway.errors import NoEquilibriumError
+
+    system, parameters = mast(load=0.0, params="table-6.1")
+    test = SwayTest(system)
+    test.equilibria(parameters)
+    y, sw = test._raised
+    sim = Simulation(system, parameters, [])
+    sim.static(test.t_unlock, y, sw)                      # the raised state: an equilibrium
+    lifted = y.copy()
+    lifted[system.coordinate_names.index("s_j4")] += 0.01  # forks 10 mm up, chain slack
+    with pytest.raises(NoEquilibriumError, match="singular"):
+        sim.static(test.t_unlock, lifted, sw)

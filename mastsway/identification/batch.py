@@ -127,10 +127,11 @@ def to_parameters(values: Mapping[str, float] | Parameters) -> Parameters:
 
 
 def calibrated(config: SimConfig, parameters: Mapping[str, float] | Parameters) -> SimConfig:
-    """``config`` with ``[solver].fit_rtol`` set to the loosest tolerance (from the model's
-    ``fit_rtol`` down) whose sway at ``parameters`` is within ``[solver].fit_accuracy`` mm of a
-    ten times tighter run (:meth:`SwayTest.calibrate`).  Run once, in the process that starts
-    a search: the workers then all integrate at the same, written-down tolerance."""
+    """``config`` with ``[solver].fit_method`` and ``fit_rtol`` set to the integrator and the
+    loosest tolerance (from the model's ``fit_rtol`` down) whose sway at ``parameters`` is within
+    ``[solver].fit_accuracy`` mm of a ten times tighter run at the fewest right-hand sides
+    (:meth:`SwayTest.calibrate`).  Run once, in the process that starts a search: the workers
+    then all integrate with the same, written-down integrator and tolerance."""
     from mastsway.model.system import build_system
     from mastsway.simulation.sway_test import SwayTest
 
@@ -139,7 +140,7 @@ def calibrated(config: SimConfig, parameters: Mapping[str, float] | Parameters) 
     rtol = test.calibrate(to_parameters(parameters), model.data["solver"]["fit_accuracy"],
                           config.duration)
     return SimConfig(config.height, config.load, config.duration, config.model_file,
-                     (*config.sets, f"solver.fit_rtol={rtol!r}"))
+                     (*config.sets, f"solver.fit_method={test.method}", f"solver.fit_rtol={rtol!r}"))
 
 
 def candidate_key(fingerprint: str, parameters: Mapping[str, float]) -> str:

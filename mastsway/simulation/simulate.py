@@ -15,10 +15,13 @@ from mastsway.model.parameters import Parameters
 from mastsway.model.system import MastSystem
 from mastsway.physics import kernel as K
 from mastsway.simulation.script import Step, parse_script
-from mastsway.solvers.rosenbrock import integrate
-from mastsway.solvers.static import STATIC_TIPS_OVER, solve_static, stiffness
+from mastsway.solvers import bdf, rosenbrock
+from mastsway.solvers.static import STATIC_SINGULAR, STATIC_TIPS_OVER, solve_static, stiffness
 
 STATUS_TEXT = {1: "too many steps", 2: "step size too small", 3: "state not finite"}
+#: the integrators by name ([solver].fit_method): the Rosenbrock-W of order 3 (scripted runs, loaded
+#: masts) and the variable-order BDF (orders 1-5; light masts' fits, about twice as fast there)
+INTEGRATORS = {"rosenbrock": rosenbrock.integrate, "bdf": bdf.integrate}
 
 
 @dataclass
@@ -50,15 +53,17 @@ def initial_switches(system: MastSystem) -> np.ndarray:
 
 
 class Simulation:
-    """A mast configuration, its parameters and a script of steps."""
+    """A mast configuration, its parameters and a script of steps; ``method`` names the
+    integrator of the dynamic steps (:data:`INTEGRATORS`)."""
 
     def __init__(self, system: MastSystem, parameters: Parameters, steps: list[Step] | None = None,
-                 rtol: float | None = None):
+                 rtol: float | None = None, method: str = "rosenbrock"):
         self.system = system
         self.parameters = parameters
         self.steps = steps if steps is not None else parse_script(
             system.model.data["script"]["steps"], system.model.source, system.model)
         self.rtol = rtol if rtol is not None else system.solver["rtol"]
+        self.integrate = INTEGRATORS[method]
 
     def static(self, t: float, y: np.ndarray, sw: np.ndarray) -> np.ndarray:
         """SIMULATE/STATIC at time t from state y; returns the new state (qd = 0)."""
@@ -66,8 +71,10 @@ class Simulation:
         q, status, _, res = solve_static(t, y[:s.ndof].copy(), s.km, self.parameters.si(), sw,
                                          s.solver["static_tol"], 500)
         if status != 0:
-            why = ("the mast tips over: the joint stiffness cannot carry this load"
-                   if status == STATIC_TIPS_OVER else f"Newton did not converge (residual {res:.3g})")
+            why = {STATIC_TIPS_OVER: "the mast tips over: the joint stiffness cannot carry this load",
+                   STATIC_SINGULAR: "the tangent stiffness is singular where Newton started (a coordinate "
+                                    "nothing holds there, e.g. forks on a slack chain)"}.get(
+                       status, f"Newton did not converge (residual {res:.3g})")
             raise NoEquilibriumError(f"no static equilibrium at t={t:g} s for height={s.height:g} mm, "
                                      f"load={s.load:g} kg: {why}")
         self._check_stable(t, q, sw)
@@ -104,8 +111,8 @@ class Simulation:
             inside = (t_out > a) & (t_out < b)
             times = np.concatenate([[a], t_out[inside], [b]])
             km = s.km if edges.size == 2 else s.km._replace(seg_lo=a, seg_hi=b)
-            Ys, status, ns, nr, nf, h = integrate((km, par, sw, ws), y, a, times, self.rtol, s.atol, h0,
-                                                  s.solver["max_step"], 2_000_000)
+            Ys, status, ns, nr, nf, h = self.integrate((km, par, sw, ws), y, a, times, self.rtol, s.atol,
+                                                       h0, s.solver["max_step"], 2_000_000)
             if status != 0:
                 raise IntegrationError(f"integration failed at t={a:g} s, height={s.height:g} mm, "
                                        f"load={s.load:g} kg: {STATUS_TEXT.get(status, status)}")
@@ -113,7 +120,9 @@ class Simulation:
             Y[np.isclose(t_out, a, rtol=0.0, atol=1e-12)] = Ys[0]
             Y[np.isclose(t_out, b, rtol=0.0, atol=1e-12)] = Ys[-1]
             counts += (ns, nr, nf)
-            y, h0 = Ys[-1].copy(), h
+            # the Rosenbrock goes on with its last step; the BDF restarts at order 1, for which
+            # that step is too long
+            y, h0 = Ys[-1].copy(), (h if self.integrate is rosenbrock.integrate else 0.0)
         return t_out, Y, (int(counts[0]), int(counts[1]), int(counts[2]), h)
 
     def run(self) -> "SimulationResult":

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from mastsway.errors import MastswayInputError
+from mastsway.model.loader import FIT_METHODS
 from mastsway.model.parameters import Parameters
 from mastsway.model.system import MM, MastSystem
 from mastsway.physics import kernel as K
@@ -23,19 +24,24 @@ from mastsway.trace import SwayTrace
 
 
 STATICS_KEPT = 16   #: equilibria kept per SwayTest (keyed by kappa)
+REFERENCE_RTOL = 1e-8   #: tolerance of the reference sway :meth:`SwayTest.calibrate` measures against
 
 
 class SwayTest:
     """Shared raise of one configuration; :meth:`run` per parameter set.
 
-    Integrates with ``[solver].fit_rtol`` unless ``rtol`` is given.
+    Integrates with ``[solver].fit_rtol`` and ``[solver].fit_method`` (default
+    ``"rosenbrock"``) unless ``rtol`` or ``method`` are given; :meth:`calibrate`
+    picks both for a configuration.
     """
 
-    def __init__(self, system: MastSystem, steps: list[Step] | None = None, rtol: float | None = None):
+    def __init__(self, system: MastSystem, steps: list[Step] | None = None, rtol: float | None = None,
+                 method: str | None = None):
         self.system = system
         self.steps = steps if steps is not None else parse_script(
             system.model.data["script"]["steps"], system.model.source, system.model)
         self.rtol = rtol if rtol is not None else system.solver["fit_rtol"]
+        self.method = method or system.solver.get("fit_method", "rosenbrock")
         self._plan()
         self._raised = None
         self._statics: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}   # equilibria by kappa
@@ -102,28 +108,36 @@ class SwayTest:
         return pre.copy(), pulled.copy()
 
     def calibrate(self, parameters: Parameters, accuracy_mm: float, duration: float | None = None,
-                  rtol_min: float = 1e-7) -> float:
-        """Loosest tolerance whose sway is within ``accuracy_mm`` (mm) of a 10x tighter run.
+                  rtol_min: float = 1e-7, methods: tuple[str, ...] = FIT_METHODS) -> float:
+        """The integrator and tolerance of the cheapest sway within ``accuracy_mm`` (mm) of a
+        reference integration (the Rosenbrock at rtol :data:`REFERENCE_RTOL`).
 
-        Starts at the current ``rtol`` and tightens by sqrt(10) until the
-        marker traces of ``parameters`` (file units) move by no more than
-        ``accuracy_mm`` when the tolerance is cut tenfold.  The integration
-        error depends on the configuration: a light mast's faster modes and
-        its joints crossing their clearance every swing need tighter
-        tolerances than a loaded one.  Sets and returns ``self.rtol``.
+        For each integrator of ``methods``: starting at the current ``rtol``,
+        tighten by sqrt(10) until no marker trace of ``parameters`` (file
+        units) is further than ``accuracy_mm`` from the reference; keep the
+        integrator that takes the fewest right-hand sides at its tolerance.
+        The integration error depends on the configuration: a light mast's
+        faster modes and its joints crossing their clearance every swing need
+        tighter tolerances than a loaded one, and there the variable-order BDF
+        is about twice as cheap as the Rosenbrock.  Sets ``self.method`` and
+        ``self.rtol``; returns the rtol.
         """
-        def deviation(rtol: float) -> float:
-            self.rtol = rtol / 10
-            fine = self.run(parameters, duration)
-            self.rtol = rtol
-            coarse = self.run(parameters, duration)
-            return max(float(np.max(np.abs(coarse.deflection[m] - fine.deflection[m]))) for m in fine.deflection)
-
-        rtol = self.rtol
-        while rtol > rtol_min and deviation(rtol) > accuracy_mm:
-            rtol = float(rtol / np.sqrt(10.0))
-        self.rtol = rtol
-        return rtol
+        start = self.rtol
+        self.method, self.rtol = "rosenbrock", REFERENCE_RTOL
+        reference = self.run(parameters, duration)
+        best = None
+        for method in methods:
+            self.method, rtol = method, start
+            while True:
+                self.rtol = rtol
+                trace = self.run(parameters, duration)
+                if rtol <= rtol_min or trace.distance(reference) <= accuracy_mm:
+                    break
+                rtol = float(rtol / np.sqrt(10.0))
+            if best is None or trace.meta["fev"] < best[0]:
+                best = (trace.meta["fev"], method, rtol)
+        _, self.method, self.rtol = best
+        return self.rtol
 
     def run(self, parameters: Parameters, duration: float | None = None) -> SwayTrace:
         """Marker x deflections (mm) for ``duration`` s after release (default: the script's)."""
@@ -131,7 +145,7 @@ class SwayTest:
         pre, pulled = self.equilibria(parameters)
         _, sw = self._raised
         sw = sw.copy()
-        sim = Simulation(self.system, parameters, [], rtol=self.rtol)
+        sim = Simulation(self.system, parameters, [], rtol=self.rtol, method=self.method)
         ref = K.point_positions(pre[:self.system.ndof], K.motion_values(self.t_unlock, self.system.km, sw), self.system.km)
         sw[self.system.km.sw_pull] = 0.0
         t_out, Y, stats = sim.dynamic(self.t_release, pulled, sw, duration, self.dtout)
@@ -141,4 +155,5 @@ class SwayTest:
         return SwayTrace(t_out - self.t_release, {m: x[:, i] for i, m in enumerate(self.system.markers)},
                          source="simulation",
                          meta={"height": self.system.height, "load": self.system.load,
-                               "parameters": parameters.as_dict(), "steps": int(stats[0])})
+                               "parameters": parameters.as_dict(), "steps": int(stats[0]),
+                               "fev": int(stats[2]), "method": self.method})

@@ -16,8 +16,9 @@ import numba as nb
 import numpy as np
 
 from mastsway.physics.kernel import free_mask, motion_values, static_residual, theta_c
+from mastsway.solvers.rosenbrock import lu_factor, lu_solve
 
-STATIC_OK, STATIC_NO_CONVERGENCE, STATIC_TIPS_OVER = 0, 1, 2
+STATIC_OK, STATIC_NO_CONVERGENCE, STATIC_TIPS_OVER, STATIC_SINGULAR = 0, 1, 2, 3
 MAX_ANGLE = 0.3  # rad: beyond this the mast has fallen over, not swayed
 MAX_DANGLE = 0.02  # rad per Newton step
 MAX_DSLIDE = 0.1  # m per Newton step
@@ -70,7 +71,10 @@ def solve_static(t, q0, km, par, sw, tol, max_iter):
     """Equilibrium coordinates near q0 at time t.
 
     tol: residual tolerance relative to the weight moment of the mast
-    (sum m |g| * 1 m).  Returns (q, status, iterations, residual N or N m).
+    (sum m |g| * 1 m).  Returns (q, status, iterations, residual N or N m); status
+    STATIC_OK, STATIC_NO_CONVERGENCE, STATIC_TIPS_OVER (an angle beyond MAX_ANGLE) or
+    STATIC_SINGULAR (a Newton matrix without a pivot: a coordinate nothing holds there,
+    e.g. the forks on a slack chain).
     """
     free = free_mask(km, sw)
     n_rot = km.n_rot
@@ -101,7 +105,13 @@ def solve_static(t, q0, km, par, sw, tol, max_iter):
             j = idx[a]
             if j < n_rot and abs(q[j]) <= tc[j] * (1.0 + 1e-9):
                 Kf[a, a] += dead_zone_stiffness(q[j], g[j], tc[j], par[j])
-        dq = np.linalg.solve(Kf, gf)
+        piv = np.empty(n, dtype=np.int64)
+        lu_factor(Kf, piv)
+        for a in range(n):
+            if Kf[a, a] == 0.0 or not math.isfinite(Kf[a, a]):
+                return q, STATIC_SINGULAR, it, res
+        dq = gf.copy()
+        lu_solve(Kf, piv, dq)
         # trust region: a Newton step never moves an angle by more than
         # MAX_DANGLE or a slide by more than MAX_DSLIDE (keeps the chains on
         # the right side of their pulleys when starting far away)
