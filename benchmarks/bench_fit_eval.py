@@ -31,12 +31,12 @@ H = 11000.0
 TABLE_LOADS = (500.0, 1000.0)   # the loads Table 7.2 has at 11 m
 
 
-def evaluation(load: float, repeat: int) -> dict:
+def evaluation(load: float, repeat: int, method: str) -> dict:
     model = load_model()
     system = build_system(model, H, load)
     table_load = min(TABLE_LOADS, key=lambda m: abs(m - load))
     params = resolve_parameters(model, "table-7.2", H, table_load)
-    test = SwayTest(system)
+    test = SwayTest(system, method=method)
     rtol = test.calibrate(params, model.data["solver"]["fit_accuracy"], 6.0)
     trace = test.run(params, 6.0)
     times = []
@@ -54,12 +54,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--loads", default="0,500,1000", help="kg, comma-separated")
     ap.add_argument("--repeat", type=int, default=15)
+    ap.add_argument("--methods", default="rosenbrock,bdf,auto",
+                    help="integrators ([solver].fit_method), comma-separated")
     args = ap.parse_args()
     print(f"one fit evaluation, h = {H / 1000:g} m (target <= 5 ms, sway within 0.02 mm of rtol 1e-8)")
     print(f"{'load [kg]':>10}{'params':>14}{'method':>12}{'fit rtol':>10}{'time [ms]':>11}{'steps':>8}"
           f"{'rhs':>8}{'accuracy [mm]':>15}")
-    for load in (float(x) for x in args.loads.split(",")):
-        r = evaluation(load, args.repeat)
+    for load, method in ((float(x), m) for x in args.loads.split(",") for m in args.methods.split(",")):
+        r = evaluation(load, args.repeat, method)
         print(f"{r['load']:>10g}{'7.2@' + format(r['table_load'], 'g') + ' kg':>14}{r['method']:>12}"
               f"{r['rtol']:>10.3g}{r['ms']:>11.2f}{r['steps']:>8d}{r['fev']:>8d}{r['deviation']:>15.4f}")
 

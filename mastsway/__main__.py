@@ -1,4 +1,4 @@
-"""python -m mastsway"""
-from mastsway.cli import main
+"""python -m mastsway (through the launcher: a running command server takes the command)"""
+from mastsway.launcher import main
 
 main()

@@ -61,7 +61,7 @@ def configure() -> Path:
     numba.config.CACHE_DIR = str(folder)
     _state["dir"] = folder
     if _state["fresh"] and _state["announce"]:
-        print(f"mastsway: compiling kernels, once (about 20-40 s; cached in {folder})", file=sys.stderr)
+        print(f"mastsway: compiling kernels, once (about a minute for each type of mast; cached in {folder})", file=sys.stderr)
     return folder
 
 

@@ -148,3 +148,24 @@ def test_non_finite_right_hand_side_is_a_status_as_for_the_rosenbrock(mast_11m):
     status = bdf.integrate(*run)[1]
     assert status in (bdf.STATUS_NOT_FINITE, bdf.STATUS_STEP_TOO_SMALL)
     assert status == rosenbrock.integrate(*run)[1]
+
+
+@pytest.mark.parametrize("load, expected", [(0.0, "bdf"), (1000.0, "rosenbrock")])
+def test_calibration_picks_the_cheaper_integrator_and_meets_the_accuracy(load, expected):
+    """fit_method = "auto": a light mast's fit integrates with the BDF, a loaded one's with the
+    Rosenbrock, each at the loosest tolerance whose sway is within fit_accuracy of an rtol
+    1e-8 integration; the other integrator at its own calibrated tolerance costs more."""
+    from conftest import mast
+
+    system, parameters = mast(load=load, params="table-6.1")
+    accuracy = system.solver["fit_accuracy"]
+    test = SwayTest(system)
+    assert test.methods == ("rosenbrock", "bdf")
+    test.calibrate(parameters, accuracy, 6.0)
+    assert test.method == expected
+    chosen = test.run(parameters, 6.0)
+    reference = SwayTest(system, rtol=1e-8, method="rosenbrock").run(parameters, 6.0)
+    assert chosen.distance(reference) <= accuracy
+    other = SwayTest(system, method=({"bdf", "rosenbrock"} - {expected}).pop())
+    other.calibrate(parameters, accuracy, 6.0)
+    assert other.run(parameters, 6.0).meta["fev"] > chosen.meta["fev"]

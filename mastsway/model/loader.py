@@ -66,10 +66,12 @@ class MastModel:
         return node
 
 
-#: integrators a fit may use ([solver].fit_method; simulation.simulate.INTEGRATORS)
+#: integrators a fit may use ([solver].fit_method; simulation.simulate.INTEGRATORS), and "auto":
+#: calibration picks the cheaper one
 FIT_METHODS = ("rosenbrock", "bdf")
+FIT_METHOD_CHOICES = (*FIT_METHODS, "auto")
 #: optional [solver] fields and their values when a model file leaves them out
-SOLVER_DEFAULTS = {"fit_method": "rosenbrock"}
+SOLVER_DEFAULTS = {"fit_method": "auto"}
 
 
 def load_model(path: str | Path | None = None, sets: tuple[str, ...] | list[str] = (),
@@ -245,8 +247,8 @@ def validate(model: MastModel) -> None:
         c.number("criterion.window_s", 0.0, strict=True)
     for key in ("rtol", "fit_rtol", "fit_accuracy", "atol_angle", "atol_slide", "atol_rate", "max_step", "static_tol"):
         c.number(f"solver.{key}", 0.0, strict=True)
-    if c.get("solver.fit_method", required=False) not in (None, *FIT_METHODS):
-        c.fail("solver.fit_method", c.get("solver.fit_method"), f"must be one of {', '.join(FIT_METHODS)}")
+    if c.get("solver.fit_method", required=False) not in (None, *FIT_METHOD_CHOICES):
+        c.fail("solver.fit_method", c.get("solver.fit_method"), f"must be one of {', '.join(FIT_METHOD_CHOICES)}")
     for key, most in (("rtol", 1e-2), ("fit_rtol", 0.1), ("static_tol", 1e-6), ("max_step", 1.0)):
         if c.number(f"solver.{key}") > most:
             c.fail(f"solver.{key}", c.get(f"solver.{key}"),

@@ -30,9 +30,9 @@ REFERENCE_RTOL = 1e-8   #: tolerance of the reference sway :meth:`SwayTest.calib
 class SwayTest:
     """Shared raise of one configuration; :meth:`run` per parameter set.
 
-    Integrates with ``[solver].fit_rtol`` and ``[solver].fit_method`` (default
-    ``"rosenbrock"``) unless ``rtol`` or ``method`` are given; :meth:`calibrate`
-    picks both for a configuration.
+    Integrates with ``[solver].fit_rtol`` and ``[solver].fit_method`` (``"rosenbrock"``,
+    ``"bdf"``, or ``"auto"``, the default: the Rosenbrock until :meth:`calibrate`
+    picks the cheaper integrator) unless ``rtol`` or ``method`` are given.
     """
 
     def __init__(self, system: MastSystem, steps: list[Step] | None = None, rtol: float | None = None,
@@ -41,7 +41,9 @@ class SwayTest:
         self.steps = steps if steps is not None else parse_script(
             system.model.data["script"]["steps"], system.model.source, system.model)
         self.rtol = rtol if rtol is not None else system.solver["fit_rtol"]
-        self.method = method or system.solver.get("fit_method", "rosenbrock")
+        method = method or system.solver.get("fit_method", "auto")
+        self.methods = FIT_METHODS if method == "auto" else (method,)   # what calibrate may choose from
+        self.method = self.methods[0]
         self._plan()
         self._raised = None
         self._statics: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}   # equilibria by kappa
@@ -108,11 +110,12 @@ class SwayTest:
         return pre.copy(), pulled.copy()
 
     def calibrate(self, parameters: Parameters, accuracy_mm: float, duration: float | None = None,
-                  rtol_min: float = 1e-7, methods: tuple[str, ...] = FIT_METHODS) -> float:
+                  rtol_min: float = 1e-7) -> float:
         """The integrator and tolerance of the cheapest sway within ``accuracy_mm`` (mm) of a
         reference integration (the Rosenbrock at rtol :data:`REFERENCE_RTOL`).
 
-        For each integrator of ``methods``: starting at the current ``rtol``,
+        For each integrator it may use (``self.methods``: the configured one, or
+        both for ``fit_method = "auto"``): starting at the current ``rtol``,
         tighten by sqrt(10) until no marker trace of ``parameters`` (file
         units) is further than ``accuracy_mm`` from the reference; keep the
         integrator that takes the fewest right-hand sides at its tolerance.
@@ -123,10 +126,12 @@ class SwayTest:
         ``self.rtol``; returns the rtol.
         """
         start = self.rtol
+        if start <= rtol_min:              # nothing looser to try: keep the integrator and tolerance
+            return start
         self.method, self.rtol = "rosenbrock", REFERENCE_RTOL
         reference = self.run(parameters, duration)
         best = None
-        for method in methods:
+        for method in self.methods:
             self.method, rtol = method, start
             while True:
                 self.rtol = rtol

@@ -7,11 +7,8 @@ suits the stiff, velocity-dependent BISTOP damping of Table 7.2 (c up to
 2.06e11 N mm s/rad).  Being a *W*-method it keeps its order with an
 approximate Jacobian, so the finite-difference Jacobian (and df/dt) is
 reused over several steps and refreshed after a rejected step; this is what
-makes a step cost ~4 right-hand sides instead of ~14.  The steps do not land
-on the output times (60 Hz would cap them at 17 ms): outputs inside a step
-come from the cubic Hermite interpolant of its end points, third order like
-the method and free of extra right-hand sides (the end slope is the next
-step's first stage).
+makes a step cost ~4 right-hand sides instead of ~14.  Steps are shortened to
+land on every output time, so no interpolation error enters the output.
 
 The stages are written in Hairer & Wanner's transformed variables
 u = Gamma k (*Solving ODEs II*, section IV.7): A = alpha Gamma^-1,
@@ -120,18 +117,6 @@ def _jacobian(t, y, f0, args, scale, jac, dfdt, work, tmp):
             jac[i, j] = (work[i] - f0[i]) / d
 
 
-@nb.njit(cache=True, inline="always", _nrt=False)
-def hermite_into(theta, h, y0, f0, y1, f1, out):
-    """Cubic Hermite interpolant between two accepted points at fraction theta of the step h:
-    third order, like the method, and free (f1 is the next step's first stage)."""
-    t2 = theta * theta
-    t3 = t2 * theta
-    a0, a1 = 2.0 * t3 - 3.0 * t2 + 1.0, -2.0 * t3 + 3.0 * t2
-    b0, b1 = h * (t3 - 2.0 * t2 + theta), h * (t3 - t2)
-    for i in range(y0.shape[0]):
-        out[i] = a0 * y0[i] + a1 * y1[i] + b0 * f0[i] + b1 * f1[i]
-
-
 @nb.njit(cache=True)
 def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacobian=False,
               zero_jacobian=False):
@@ -141,8 +126,6 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacob
     absolute tolerances per component; h0 first step (s, <= 0 picks one);
     h_max largest step (s); max_steps; exact_jacobian: refresh J every step
     (for tests); zero_jacobian: use J = 0 (tests the W-property).
-    Outputs inside a step come from the cubic Hermite interpolant of its end
-    points (:func:`hermite_into`); only the last output time is stepped onto.
     Returns (Y (m, n), status, n_steps, n_rejected, n_fev, h_last).
     """
     n = y0.shape[0]
@@ -151,7 +134,6 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacob
     y = y0.copy()
     t = t0
     f0 = np.empty(n)
-    f1 = np.empty(n)
     fs = np.empty(n)
     dfdt = np.zeros(n)
     jac = np.zeros((n, n))
@@ -173,24 +155,23 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacob
     while k < m and t_out[k] <= t + 1e-14 * max(1.0, abs(t)):
         Y[k] = y
         k += 1
-    t_end = t_out[m - 1]
-    if k < m:
-        fun(t, y, args, f0)
-        n_fev += 1
     while k < m:
         if n_steps >= max_steps:
             status = STATUS_MAX_STEPS
             break
+        fun(t, y, args, f0)
+        n_fev += 1
         if (jac_age >= JAC_MAX_AGE or exact_jacobian) and not zero_jacobian:
             _jacobian(t, y, f0, args, scale, jac, dfdt, work, tmp)
             n_fev += n + 1
             jac_age = 0
         rejected = False
         while True:
+            t_target = t_out[k]
             last = False
             h_want = h
-            if t + h >= t_end - 1e-12 * max(1.0, abs(t_end)):
-                h = t_end - t
+            if t + h >= t_target - 1e-12 * max(1.0, abs(t_target)):
+                h = t_target - t
                 last = True
             if h < 1e-14 * max(1.0, abs(t)):
                 status = STATUS_STEP_TOO_SMALL
@@ -241,23 +222,13 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacob
                     fac = min(1.0, fac)          # no growth right after a rejection
                 h_acc = h
                 err_acc = max(1e-2, err)
-                t_new = t_end if last else t + h
-                fun(t_new, ynew, args, f1)       # the next step's first stage
-                n_fev += 1
-                while k < m and t_out[k] < t_new - 1e-12 * max(1.0, abs(t_new)):
-                    hermite_into((t_out[k] - t) / (t_new - t), t_new - t, y, f0, ynew, f1, Y[k])
-                    k += 1
-                while k < m and t_out[k] <= t_new + 1e-12 * max(1.0, abs(t_new)):
-                    Y[k] = ynew
-                    k += 1
-                t = t_new
+                t = t_target if last else t + h
                 y[:] = ynew
-                f0[:] = f1
                 n_steps += 1
                 jac_age += 1
                 h = min(h_max, h * fac)
                 if last and not rejected:
-                    h = min(h_max, max(h, h_want))   # a step cut short at the end keeps its size
+                    h = min(h_max, max(h, h_want))   # a step cut short for output keeps its size
                 break
             n_rej += 1
             rejected = True
@@ -269,4 +240,7 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacob
                 jac_age = 0
         if status != STATUS_OK:
             break
+        while k < m and t_out[k] <= t + 1e-12 * max(1.0, abs(t)):
+            Y[k] = y
+            k += 1
     return Y, status, n_steps, n_rej, n_fev, h

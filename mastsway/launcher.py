@@ -1,0 +1,103 @@
+"""The ``mastsway`` executable: hands the command to a running command server, or runs it here.
+
+Starting Python, numpy and numba and loading the cached kernels costs about a
+second before any work (numba alone: ~0.5 s for even a one-line cached
+kernel).  ``mastsway server start`` keeps one process with all of that loaded
+(:mod:`mastsway.cli.server`); while it runs, this launcher passes each command
+(arguments, working folder, environment and its own stdin/stdout/stderr) over
+a Unix socket, the server forks a child that runs it exactly as
+:func:`mastsway.cli.main` would, and the launcher exits with the child's exit
+code.  Without a server, or with ``MASTSWAY_SERVER=0``, the command runs in
+this process.  The socket's name carries a hash of the package's sources, so
+a server started before the code changed is never used.
+
+Only the standard library is imported here, so that handing over costs no
+more than starting Python.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import socket
+import sys
+import tempfile
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parent
+MAX_MESSAGE = 1 << 20       #: bytes of one request (arguments and environment)
+
+
+def server_key() -> str:
+    """16 hex digits over the package's sources, its data files and Python's version."""
+    h = hashlib.sha256(sys.version.encode())
+    for path in sorted(PACKAGE.rglob("*")):
+        if path.suffix in (".py", ".toml") and "__pycache__" not in path.parts:
+            h.update(path.relative_to(PACKAGE).as_posix().encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def server_dir() -> Path:
+    """Where servers put their sockets: ``$MASTSWAY_SERVER_DIR``, else the kernel cache root."""
+    if os.environ.get("MASTSWAY_SERVER_DIR"):
+        return Path(os.environ["MASTSWAY_SERVER_DIR"])
+    from mastsway.kernel_cache import cache_root
+
+    return cache_root()
+
+
+def socket_path(key: str | None = None) -> Path:
+    """The socket of the server for these sources (in the temp folder if the path is too long
+    for a Unix socket)."""
+    path = server_dir() / f"server-{key or server_key()}.sock"
+    if len(str(path)) > 100:
+        path = Path(tempfile.gettempdir()) / f"mastsway-{os.getuid()}-{path.name}"
+    return path
+
+
+def forward(argv: list[str]) -> int | None:
+    """Run ``mastsway argv`` on the server; its exit code, or None when no server answers."""
+    path = socket_path()
+    if not path.exists():
+        return None
+    conn = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    try:
+        conn.connect(str(path))
+    except OSError:
+        conn.close()
+        return None
+    request = json.dumps({"argv": argv, "cwd": os.getcwd(), "env": dict(os.environ)}).encode()
+    with conn:
+        try:
+            socket.send_fds(conn, [request], [0, 1, 2])
+        except OSError:                       # a closed standard stream: run here
+            return None
+        reply = conn.recv(4096)
+        if not reply:
+            return None                       # the server went away before forking: run here
+        pid = json.loads(reply)["pid"]
+        signal.signal(signal.SIGINT, lambda *_: os.kill(pid, signal.SIGINT))
+        signal.signal(signal.SIGTERM, lambda *_: os.kill(pid, signal.SIGTERM))
+        reply = conn.recv(4096)
+    if not reply:
+        print("mastsway: error: the command server's process ended without an exit code",
+              file=sys.stderr)
+        return 1
+    return int(json.loads(reply)["exit"])
+
+
+def main() -> None:
+    argv = sys.argv[1:]
+    if os.environ.get("MASTSWAY_SERVER", "1") != "0" and argv[:1] != ["server"]:
+        code = forward(argv)
+        if code is not None:
+            sys.exit(code)
+    from mastsway.cli import main as cli_main
+
+    cli_main(prog_name="mastsway")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
