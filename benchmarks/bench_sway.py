@@ -18,7 +18,6 @@ import tempfile
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
 
 from mastsway.model.loader import load_model  # noqa: E402
 from mastsway.model.parameters import resolve_parameters  # noqa: E402

@@ -29,15 +29,20 @@ def compiled_sources() -> list[Path]:
     return sorted(p for p in PACKAGE.rglob("*.py") if "numba" in p.read_text(encoding="utf-8"))
 
 
+def files_hash(paths, salt: str) -> str:
+    """16 hex digits of sha256 over ``salt`` and the package files ``paths`` (names and bytes)."""
+    h = hashlib.sha256(salt.encode())
+    for path in paths:
+        h.update(path.relative_to(PACKAGE).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def source_hash() -> str:
     """16 hex digits of sha256 over the compiled sources, numba's and Python's version."""
     import numba
 
-    h = hashlib.sha256(f"{numba.__version__} {sys.version}".encode())
-    for path in compiled_sources():
-        h.update(path.relative_to(PACKAGE).as_posix().encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
+    return files_hash(compiled_sources(), f"{numba.__version__} {sys.version}")
 
 
 def cache_root() -> Path:

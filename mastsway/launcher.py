@@ -16,7 +16,6 @@ more than starting Python.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import signal
@@ -31,12 +30,10 @@ MAX_MESSAGE = 1 << 20       #: bytes of one request (arguments and environment)
 
 def server_key() -> str:
     """16 hex digits over the package's sources, its data files and Python's version."""
-    h = hashlib.sha256(sys.version.encode())
-    for path in sorted(PACKAGE.rglob("*")):
-        if path.suffix in (".py", ".toml") and "__pycache__" not in path.parts:
-            h.update(path.relative_to(PACKAGE).as_posix().encode())
-            h.update(path.read_bytes())
-    return h.hexdigest()[:16]
+    from mastsway.kernel_cache import files_hash
+
+    return files_hash(sorted(p for p in PACKAGE.rglob("*") if p.suffix in (".py", ".toml")
+                             and "__pycache__" not in p.parts), sys.version)
 
 
 def server_dir() -> Path:
