@@ -21,38 +21,8 @@ import os
 import signal
 import socket
 import sys
-import tempfile
-from pathlib import Path
 
-PACKAGE = Path(__file__).resolve().parent
-MAX_MESSAGE = 1 << 20       #: bytes of one request (arguments and environment)
-
-
-def server_key() -> str:
-    """16 hex digits over the package's sources, its data files and Python's version."""
-    from mastsway.kernel_cache import files_hash
-
-    return files_hash(sorted(p for p in PACKAGE.rglob("*") if p.suffix in (".py", ".toml")
-                             and "__pycache__" not in p.parts), sys.version)
-
-
-def server_dir() -> Path:
-    """Where servers put their sockets: ``$MASTSWAY_SERVER_DIR``, else the kernel cache root."""
-    if os.environ.get("MASTSWAY_SERVER_DIR"):
-        return Path(os.environ["MASTSWAY_SERVER_DIR"])
-    from mastsway.kernel_cache import cache_root
-
-    return cache_root()
-
-
-def socket_path(key: str | None = None) -> Path:
-    """The socket of the server for these sources (in the temp folder if the path is too long
-    for a Unix socket)."""
-    path = server_dir() / f"server-{key or server_key()}.sock"
-    if len(str(path)) > 100:
-        path = Path(tempfile.gettempdir()) / f"mastsway-{os.getuid()}-{path.name}"
-    return path
-
+from mastsway.command_socket import socket_path
 
 def forward(argv: list[str]) -> int | None:
     """Run ``mastsway argv`` on the server; its exit code, or None when no server answers."""

@@ -2,7 +2,7 @@
 
 The server imports the whole command line, loads the compiled kernels of the
 built-in masts and the plotting and signal-processing libraries once, then
-waits on a Unix socket (:func:`mastsway.launcher.socket_path`).  Each request
+waits on a Unix socket (:func:`mastsway.command_socket.socket_path`).  Each request
 (from :func:`mastsway.launcher.forward`) carries the arguments, working
 folder, environment and the client's stdin/stdout/stderr; the server forks,
 and the child takes those over and runs the command as
@@ -24,7 +24,7 @@ import traceback
 
 import click
 
-from mastsway.launcher import MAX_MESSAGE, server_key, socket_path
+from mastsway.command_socket import MAX_MESSAGE, server_key, socket_path
 
 
 def warm_up(masts: list[str]) -> None:
