@@ -31,8 +31,11 @@ print(repr(float(stiffness(0.0, q, system.km, par, sw, 1e-6)[0, 0])))
 """
 
 
-def _probe(root: Path, cache: Path) -> tuple[str, float]:
-    env = {**os.environ, "PYTHONPATH": str(root), "MASTSWAY_CACHE_DIR": str(cache)}
+def _probe(root: Path, cache: Path | None) -> tuple[str, float]:
+    """(numba's cache folder, K[0,0]) from the package under ``root``; cache None: the session's."""
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    if cache is not None:
+        env["MASTSWAY_CACHE_DIR"] = str(cache)
     out = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True,
                          check=True, cwd=root).stdout.split()
     return out[0], float(out[1])
@@ -51,18 +54,19 @@ def test_cache_lives_outside_the_package_and_is_keyed_by_sources():
 
 @pytest.mark.slow
 def test_editing_a_copy_of_the_kernel_changes_the_solver_result(tmp_path):
-    """Edit physics/kernel.py of a copied package: the solver that inlines it must see the edit."""
+    """Edit physics/kernel.py of a copied package: the solver that calls it must see the edit.
+    (The unedited result comes from the installed package and the session's compiled kernels,
+    so that only the edited copy compiles.)"""
     root = tmp_path / "src"
     shutil.copytree(PACKAGE, root / "mastsway", ignore=shutil.ignore_patterns("__pycache__"))
-    cache = tmp_path / "cache"
-    folder1, k1 = _probe(root, cache)
+    folder1, k1 = _probe(PACKAGE.parent, None)
     kernel = root / "mastsway" / "physics" / "kernel.py"
     text = kernel.read_text()
     marker = "gx, gz = km.gravity[0], km.gravity[1]"
     assert marker in text
     kernel.write_text(text.replace(marker, "gx, gz = 1.5 * km.gravity[0], 1.5 * km.gravity[1]"))
-    folder2, k2 = _probe(root, cache)
-    assert folder2 != folder1
+    folder2, k2 = _probe(root, tmp_path / "cache")
+    assert Path(folder2).name != Path(folder1).name      # the edit changed the source hash
     # the gravity (geometric) stiffness part of K[0,0] grew by half: the result changed
     assert abs(k2 - k1) > 1e-6 * abs(k1)
     # and the unedited sources still find their own compiled code

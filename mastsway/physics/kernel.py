@@ -43,8 +43,8 @@ carry them, so numba compiles (and caches) the kernels once per topology with
 the loop bounds as constants.  The hot functions are inlined (numba IR) into
 :func:`assemble`, which is compiled once and called by the right-hand side,
 the statics and the outputs alike: inlining it into each of them too made the
-right-hand side 7-14 % faster but the first compilation of a topology twice as
-long (95 s against 52 s for the thesis mast on a 2-core machine).
+right-hand side 5-10 % faster but the first compilation of a topology twice as
+long (76 s against 38 s for the thesis mast's simulate on an idle 2-core machine).
 """
 from __future__ import annotations
 
