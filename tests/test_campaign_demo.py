@@ -81,6 +81,14 @@ def test_demo_fits_reach_the_noise_level_and_are_stored(demo):
         f_meas, _, a_meas = fit["characteristics"]["measured"]["mast_frame"]
         f_sim, _, a_sim = fit["characteristics"]["simulated"]["mast_frame"]
         assert f_sim == pytest.approx(f_meas, rel=0.01) and a_sim == pytest.approx(a_meas, rel=0.05)
+        # the stored simulated sway is as accurate as the fit: at its calibrated integrator, within
+        # fit_accuracy (0.02 mm) of a tight integration, light masts included
+        sim = fit["traces"]["simulated"]
+        tight = simulate_sway(r.height, r.load, r.parameters, float(sim["time"][-1]),
+                              (*campaign.sets, "solver.fit_rtol=1e-8", "solver.fit_method=rosenbrock"),
+                              None, campaign.base_parameters)
+        window = np.asarray(tight["time"]) <= 6.0 + 1e-9
+        assert np.abs(np.asarray(sim["mast_frame"])[window] - tight["mast_frame"][window]).max() < 0.025, r.key
 
 
 def loo_map_without(campaign, rows, out, form: str, left):
@@ -116,8 +124,9 @@ def test_report_states_the_leave_one_out_sway_error_and_it_is_right(demo, tmp_pa
     pmap = loo_map_without(campaign, rows, out, form, left)
     conf = next(c for c in campaign.configurations if c.key == left.key)
     meas = load_measurement(conf.measurement, conf.markers)
-    sim = simulate_sway(left.height, left.load, pmap.predict(left.height, left.load), 6.5, campaign.sets,
-                        None, campaign.base_parameters)
+    fit = json.loads((out / "fits" / f"{left.key}.json").read_text())     # simulated as its fit was
+    sim = simulate_sway(left.height, left.load, pmap.predict(left.height, left.load), 6.5,
+                        tuple(fit["sim_sets"]), None, campaign.base_parameters)
     sel = meas.time <= 6.0 + 1e-9
     err = np.interp(meas.time[sel], sim["time"], sim["mast_frame"]) - meas.deflection["mast_frame"][sel]
     assert float(stated.group(1)) == pytest.approx(float(np.sqrt(np.mean(err ** 2))), abs=1e-3)

@@ -93,8 +93,10 @@ def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> d
     config = problem.setup.config
     with EvaluationStore(store_path(campaign.path, key, out)) as store:
         result = problem.run(campaign.fit.method, store=store, workers=1)
+    # at the fit's own calibrated integrator and tolerance (config.sets), not the model's
+    # uncalibrated fit_rtol, which for a light mast is ~0.7 mm off
     sim = simulate_sway(conf.height, conf.load, result.parameters, float(measured.time[-1]),
-                        tuple(campaign.sets), model_file, campaign.base_parameters)
+                        tuple(config.sets), model_file, campaign.base_parameters)
     traces = {"measured": trace_json(measured.time, measured.deflection),
               "simulated": trace_json(sim["time"], {m: v for m, v in sim.items() if m != "time"})}
     held = measured.meta.get("deflection_before_release")

@@ -214,11 +214,14 @@ def sway_rms(measured: dict[str, np.ndarray], simulated: dict[str, np.ndarray], 
 
 
 def loo_sway_errors(campaign: Campaign, loo: LooSummary, rows: list[CampaignRow],
-                    measured: dict[str, dict[str, np.ndarray]]) -> dict[str, float | str]:
+                    measured: dict[str, dict[str, np.ndarray]],
+                    sim_sets: dict[str, list[str]] | None = None) -> dict[str, float | str]:
     """RMS sway error (mm, fit window, fit markers) of each left-out configuration simulated with the
     parameters the map built without it predicts (unmapped ones: median of the others), or why
     that simulation failed (a map may extrapolate to a mast with no equilibrium); ``measured``:
-    :func:`measured_traces`."""
+    :func:`measured_traces`; ``sim_sets``: each configuration's fit's ``--set`` strings, its
+    calibrated integrator and tolerance included (default: the campaign's sets)."""
+    sim_sets = sim_sets or {}
     by_hm = {(r.height, r.load): r for r in rows}
     tasks = {}
     for p in loo.predictions:
@@ -228,7 +231,8 @@ def loo_sway_errors(campaign: Campaign, loo: LooSummary, rows: list[CampaignRow]
         others = [q for q in points_of(rows) if (q.height, q.load) != (p.height, p.load)]
         values = {**fixed_values(others, campaign.maps.parameters), **p.predicted}
         duration = float(measured[row.key]["time"][-1])
-        tasks[row.key] = (p.height, p.load, values, duration, tuple(campaign.sets),
+        sets = sim_sets.get(row.key) or campaign.sets    # its fit's calibrated integrator settings
+        tasks[row.key] = (p.height, p.load, values, duration, tuple(sets),
                           None if campaign.model is None else str(campaign.model), campaign.base_parameters)
     errors: dict[str, float | str] = {}
     for key, args in tasks.items():   # a few 0.1 s simulations: cheaper here than on a cluster
@@ -274,6 +278,7 @@ def write_maps(campaign: Campaign, rows: list[CampaignRow], out: Path,
     (out / "maps").mkdir(exist_ok=True)
     keys = {(r.height, r.load): r.key for r in rows}
     measured = measured_traces(out, [r.key for r in rows])
+    sim_sets = {r.key: read_fit(out / "fits" / f"{r.key}.json").get("sim_sets") for r in rows}
     paths = {}
     with TaskRunner("serial") if runner is None else nullcontext(runner) as runner:
         for form in campaign.maps.forms:
@@ -287,7 +292,7 @@ def write_maps(campaign: Campaign, rows: list[CampaignRow], out: Path,
                 write_text(out / "maps" / f"{form}.fit.json", json.dumps(summary, indent=2) + "\n")
             if note:
                 note(f"{form} map: simulating the {len(loo.predictions)} leave-one-out predictions")
-            sway = loo_sway_errors(campaign, loo, rows, measured)
+            sway = loo_sway_errors(campaign, loo, rows, measured, sim_sets)
             write_text(out / "maps" / f"{form}.loo.json", json.dumps(
                 {"rms_log10_error": loo.rms_log_error(), "skipped": list(loo.skipped),
                  "sway_window_s": campaign.fit.window, "sway_markers": list(campaign.fit.markers),
