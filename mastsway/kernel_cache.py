@@ -8,7 +8,8 @@ old compiled code.  Its files inside an installed package also outlive
 in ``$MASTSWAY_CACHE_DIR`` or ``$XDG_CACHE_HOME/mastsway`` (default
 ``~/.cache/mastsway``), in a folder named by a hash of every compiled source
 of the package, of numba's and of Python's version: any change to any kernel
-source compiles everything afresh, and old folders are never reused.
+source compiles everything afresh, and old folders are never reused (one that
+no process has used for :data:`KEEP_DAYS` days is removed by :func:`prune`).
 
 :func:`configure` runs when :mod:`mastsway.physics` is imported, before any
 kernel is defined (every compiled module imports from it first).
@@ -65,9 +66,37 @@ def configure() -> Path:
         return folder
     numba.config.CACHE_DIR = str(folder)
     _state["dir"] = folder
+    try:
+        os.utime(folder)        # in use: its age counts from now
+    except OSError:
+        pass
+    prune(folder.parent, keep=folder)
     if _state["fresh"] and _state["announce"]:
         print(f"mastsway: compiling kernels, once (about a minute for each type of mast; cached in {folder})", file=sys.stderr)
     return folder
+
+
+KEEP_DAYS = 30   #: a kernel folder no process has used for this long is removed
+
+
+def prune(root: Path, keep: Path, days: float = KEEP_DAYS) -> list[Path]:
+    """Remove the ``numba-*`` folders under ``root`` (other than ``keep``) that no process has
+    used for ``days`` days: those of earlier sources or versions, 15-30 MB each.  Returns them;
+    a folder that cannot be removed is left."""
+    import shutil
+    import time
+
+    limit = time.time() - days * 86400.0
+    removed = []
+    try:
+        old = [p for p in root.glob("numba-*") if p != keep and p.is_dir() and p.stat().st_mtime < limit]
+    except OSError:
+        return removed
+    for path in old:
+        shutil.rmtree(path, ignore_errors=True)
+        if not path.exists():
+            removed.append(path)
+    return removed
 
 
 def announce_compilation() -> None:

@@ -71,3 +71,34 @@ def test_editing_a_copy_of_the_kernel_changes_the_solver_result(tmp_path):
     assert abs(k2 - k1) > 1e-6 * abs(k1)
     # and the unedited sources still find their own compiled code
     assert Path(folder1).is_dir() and Path(folder2).is_dir()
+
+
+def test_kernel_folders_unused_for_a_month_are_removed_and_no_others(tmp_path):
+    import time
+
+    current, recent, old = (tmp_path / f"numba-{n}" for n in ("cur", "recent", "old"))
+    other = tmp_path / "not-a-kernel-folder"
+    for folder in (current, recent, old, other):
+        folder.mkdir()
+        (folder / "f.nbi").write_bytes(b"x")
+    month_ago = time.time() - 40 * 86400
+    for folder in (current, old, other):
+        os.utime(folder, (month_ago, month_ago))
+    os.utime(recent, (time.time() - 10 * 86400,) * 2)
+    assert kernel_cache.prune(tmp_path, keep=current) == [old]
+    assert current.is_dir() and recent.is_dir() and other.is_dir() and not old.exists()
+
+
+def test_configure_marks_its_folder_used(tmp_path, monkeypatch):
+    import time
+
+    monkeypatch.setenv("MASTSWAY_CACHE_DIR", str(tmp_path))
+    import numba
+
+    before, state = numba.config.CACHE_DIR, dict(kernel_cache._state)
+    try:
+        folder = kernel_cache.configure()
+        assert folder.parent == tmp_path and time.time() - folder.stat().st_mtime < 60
+    finally:
+        numba.config.CACHE_DIR = before
+        kernel_cache._state.update(state)
