@@ -96,7 +96,7 @@ def test_joint_fit_recovers_coefficients_from_residuals():
 
     calls = []
 
-    def evaluate(batch):
+    def evaluate(batch, jacobian):
         calls.append(len(batch))
         out = []
         for p, values in batch:
@@ -119,7 +119,7 @@ def test_joint_fit_rejects_steps_into_failing_simulations():
     """A configuration whose 'simulation' fails beyond a limit: the fit stays where all succeed."""
     pts = grid(loads=(500.0, 1000.0))
 
-    def evaluate(batch):
+    def evaluate(batch, jacobian):
         out = []
         for p, values in batch:
             x = np.log10(values["kappa1"]) - np.log10(truth(p.height, p.load)["kappa1"])

@@ -57,18 +57,22 @@ class JointMember:
 
 
 def member_residuals(member: JointMember, values: dict[str, float], names: Sequence[str],
-                     central: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
+                     central: bool = False, jacobian: bool = True,
+                     r: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None] | None:
     """Residuals r (mm; r @ r = J_k, eq. 7.1) at ``values`` (all eight parameters, file units)
-    and dr/dlog10 p of ``names`` by forward (or ``central``) differences; None when a
+    and, if ``jacobian``, dr/dlog10 p of ``names`` by forward (or ``central``) differences
+    (else None); ``r``: the residuals at ``values`` when already known.  None when a
     simulation fails.  Forward differences suffice here: the Jacobian only steers the
     least squares, whose optimum the residuals alone define."""
     def residuals(v: dict[str, float]) -> np.ndarray | None:
         ev = evaluate_one(member.config, v)
         return member.objective.residuals(ev.trace) if ev.ok else None
 
-    r = residuals(values)
+    r = residuals(values) if r is None else r
     if r is None:
         return None
+    if not jacobian:
+        return r, None
     cols = []
     for n in names:
         plus = residuals({**values, n: values[n] * 10.0 ** LOG10_STEP})
@@ -83,8 +87,18 @@ def joint_fit_task(start: ParameterMap, members: tuple[JointMember, ...]) -> Joi
     """The joint fit of ``start``'s points, ``members[k]`` the recording of ``start.points[k]``,
     or why it cannot start (module level: a Dask task; one process evaluates the configurations
     in turn)."""
-    def evaluate(batch):
-        return [member_residuals(m, values, start.names) for m, (_, values) in zip(members, batch)]
+    last: dict[str, tuple[dict, np.ndarray]] = {}   # member key -> (values, residuals) last computed
+
+    def evaluate(batch, jacobian: bool):
+        out = []
+        for m, (_, values) in zip(members, batch):
+            known = last.get(m.key)
+            res = member_residuals(m, values, start.names, jacobian=jacobian,
+                                   r=known[1] if known is not None and known[0] == values else None)
+            if res is not None:
+                last[m.key] = (values, res[0])
+            out.append(res)
+        return out
 
     try:
         return fit_joint(start, evaluate)

@@ -241,10 +241,12 @@ def fixed_values(points: Sequence[FittedPoint], names: Sequence[str]) -> dict[st
             if n not in names and all(n in p.values for p in points)}
 
 
-#: ``evaluate([(point, parameters), ...]) -> [(r, dr/dlog10 p) or None, ...]``: per configuration the
-#: residuals r (mm, sum of squares = J of eq. 7.1) at all eight parameters (file units) and their
-#: Jacobian with respect to log10 of the mapped parameters (columns in map order); None if it failed.
-Evaluate = Callable[[Sequence[tuple[FittedPoint, dict[str, float]]]], list[tuple[np.ndarray, np.ndarray] | None]]
+#: ``evaluate([(point, parameters), ...], jacobian) -> [(r, dr/dlog10 p) or None, ...]``: per
+#: configuration the residuals r (mm, sum of squares = J of eq. 7.1) at all eight parameters (file
+#: units) and, if ``jacobian``, their Jacobian with respect to log10 of the mapped parameters
+#: (columns in map order; None when not asked for); None if the simulation failed.
+Evaluate = Callable[[Sequence[tuple[FittedPoint, dict[str, float]]], bool],
+                    list[tuple[np.ndarray, np.ndarray | None] | None]]
 FAILED_RESIDUAL = 1.0e3   #: mm, residual of a configuration whose simulation failed (rejects the step)
 #: log10, the joint fit's first trust region (0.05: 12 % in the parameters).  An unscaled one spans
 #: the coefficients' size (~10 decades): a first Gauss-Newton step then jumps into another valley,
@@ -304,10 +306,14 @@ def fit_joint(start: ParameterMap, evaluate: Evaluate, max_nfev: int = 40,
         return [(p, {**start.fixed, **{n: float(10.0 ** logs[k, j]) for j, n in enumerate(names)}})
                 for k, p in enumerate(points)]
 
-    def evaluated(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def evaluated(x: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """(residuals, their Jacobian in the coefficients or None if not asked for yet) at x:
+        the least squares asks for the Jacobian only at the steps it accepts, so a rejected
+        trial costs one simulation per configuration instead of 1 + len(names)."""
         key = x.tobytes()
-        if key not in cache:
-            outs = evaluate(parameters(x))
+        hit = cache.get(key)
+        if hit is None or (jacobian and hit[1] is None):
+            outs = evaluate(parameters(x), jacobian)
             if not lengths:
                 failed = [p for p, o in zip(points, outs) if o is None]
                 if failed:
@@ -318,21 +324,22 @@ def fit_joint(start: ParameterMap, evaluate: Evaluate, max_nfev: int = 40,
             for k, (o, n_k) in enumerate(zip(outs, lengths)):
                 r, jl = (np.full(n_k, FAILED_RESIDUAL), np.zeros((n_k, len(names)))) if o is None else o
                 rs.append(r)
-                jacs.append((jl[:, :, None] * a[k][None, None, :]).reshape(n_k, -1))
+                jacs.append(None if jl is None else (jl[:, :, None] * a[k][None, None, :]).reshape(n_k, -1))
             while len(cache) > 1:      # keep the last accepted point and the trial
                 cache.pop(next(iter(cache)))
-            cache[key] = (np.concatenate(rs), np.vstack(jacs))
+            cache[key] = (np.concatenate(rs), None if any(j is None for j in jacs) else np.vstack(jacs))
         return cache[key]
 
     c0 = np.concatenate([start.coefficients[n] for n in names])
-    r0 = evaluated(c0)[0]
+    r0 = evaluated(c0, False)[0]
     # unknowns: the change of the coefficients, scaled so that the first trust region moves the
     # parameters by about JOINT_FIRST_STEP decades (the least squares widens it as steps succeed)
-    sol = least_squares(lambda d: evaluated(c0 + d)[0], np.zeros_like(c0), jac=lambda d: evaluated(c0 + d)[1],
+    sol = least_squares(lambda d: evaluated(c0 + d, False)[0], np.zeros_like(c0),
+                        jac=lambda d: evaluated(c0 + d, True)[1],
                         method="trf", x_scale=JOINT_FIRST_STEP, max_nfev=max_nfev, ftol=ftol, xtol=xtol)
     coef = (c0 + sol.x).reshape(len(names), n_terms)
     per = np.cumsum([0, *lengths])
-    r = evaluated(c0 + sol.x)[0]
+    r = evaluated(c0 + sol.x, False)[0]
     fitted = ParameterMap("polynomial", names, points, start.fixed, start.degree,
                           {n: [float(v) for v in coef[k]] for k, n in enumerate(names)}, "joint")
     return JointFit(fitted, float(r0 @ r0), float(r @ r),
