@@ -61,8 +61,14 @@ def test_after_stop_commands_run_in_their_own_process(served):
     assert "not running" in _mastsway(["server", "status"], env, folder).stdout
 
 
-def test_an_unknown_mast_to_warm_is_refused_before_anything_starts(tmp_path):
+@pytest.mark.parametrize("args, fragment", [
+    (["--warm", "quadruplex"], "--warm quadruplex"),
+    (["--idle", "nan"], "--idle nan"),
+    (["--idle", "-1"], "--idle -1"),
+    (["--timeout", "inf"], "--timeout inf"),
+])
+def test_bad_start_options_are_refused_before_anything_starts(tmp_path, args, fragment):
     env = {**os.environ, "MASTSWAY_SERVER_DIR": str(tmp_path / "srv")}
-    r = _mastsway(["server", "start", "--warm", "quadruplex"], env, tmp_path)
-    assert r.returncode == 2 and "--warm quadruplex" in r.stderr and r.stderr.count("\n") == 1
-    assert not (tmp_path / "srv").exists()
+    r = _mastsway(["server", "start", *args], env, tmp_path)
+    assert r.returncode == 2 and fragment in r.stderr and r.stderr.count("\n") == 1
+    assert "Traceback" not in r.stderr and not (tmp_path / "srv").exists()

@@ -194,11 +194,12 @@ def points_of(rows: list[CampaignRow]) -> list[FittedPoint]:
     return [FittedPoint(r.height, r.load, r.parameters, r.intervals) for r in rows]
 
 
-def measured_traces(out: Path, keys) -> dict[str, dict[str, np.ndarray]]:
-    """``{key: {"time": s, marker: mm}}``: the measured sway stored with each fit of ``keys`` (if any)."""
+def measured_traces(fits: dict[str, dict]) -> dict[str, dict[str, np.ndarray]]:
+    """``{key: {"time": s, marker: mm}}``: the measured sway stored with each fit of ``fits``
+    (key -> :func:`read_fit`), where it has one."""
     traces = {}
-    for key in keys:
-        tr = read_fit(out / "fits" / f"{key}.json").get("traces", {}).get("measured")
+    for key, fit in fits.items():
+        tr = fit.get("traces", {}).get("measured")
         if tr:
             traces[key] = {k: np.asarray(v, float) for k, v in tr.items()}
     return traces
@@ -277,8 +278,9 @@ def write_maps(campaign: Campaign, rows: list[CampaignRow], out: Path,
     in this process)."""
     (out / "maps").mkdir(exist_ok=True)
     keys = {(r.height, r.load): r.key for r in rows}
-    measured = measured_traces(out, [r.key for r in rows])
-    sim_sets = {r.key: read_fit(out / "fits" / f"{r.key}.json").get("sim_sets") for r in rows}
+    fits = {r.key: read_fit(out / "fits" / f"{r.key}.json") for r in rows}
+    measured = measured_traces(fits)
+    sim_sets = {key: fit.get("sim_sets") for key, fit in fits.items()}
     paths = {}
     with TaskRunner("serial") if runner is None else nullcontext(runner) as runner:
         for form in campaign.maps.forms:

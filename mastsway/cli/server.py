@@ -14,6 +14,7 @@ or when its sources change (a new socket name: it is simply no longer used).
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import socket
@@ -176,6 +177,10 @@ def start(idle, timeout, warm):
 
     from mastsway.model.library import mast_names
 
+    for option, value in (("--idle", idle), ("--timeout", timeout)):
+        if not (math.isfinite(value) and value > 0):
+            raise MastswayInputError(f"{option} {value:g}: must be a finite number > 0 (minutes for --idle, "
+                                     f"seconds for --timeout)")
     unknown = [m for m in warm if m not in mast_names()]
     if unknown:
         raise MastswayInputError(f"--warm {unknown[0]}: no such built-in mast (known: {', '.join(mast_names())})")

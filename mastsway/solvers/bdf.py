@@ -38,7 +38,7 @@ import numpy as np
 
 from mastsway.physics.kernel import state_derivative_args as fun
 from mastsway.solvers.rosenbrock import (STATUS_MAX_STEPS, STATUS_NOT_FINITE, STATUS_OK,
-                                         STATUS_STEP_TOO_SMALL, lu_factor, lu_solve)
+                                         STATUS_STEP_TOO_SMALL, jacobian_y_into, lu_factor, lu_solve)
 
 __all__ = ["integrate", "with_rhs", "STATUS_OK", "STATUS_MAX_STEPS", "STATUS_STEP_TOO_SMALL",
            "STATUS_NOT_FINITE", "MAX_ORDER"]
@@ -217,14 +217,7 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, fixed_order
         h_abs = min(h_max, 1e-3, span)
 
     # Jacobian at the start (n evaluations; f0 = f(t0, y0) is known)
-    for j in range(n):
-        inc = 1.49e-8 * max(abs(y0[j]), jscale[j])
-        for i in range(n):
-            work[i] = y0[i]
-        work[j] += inc
-        fun(t0, work, args, f)
-        for i in range(n):
-            jac[i, j] = (f[i] - f0[i]) / inc
+    jacobian_y_into(t0, y0, f0, args, jscale, jac, f, work)
     n_fev += n
 
     for i in range(n):
@@ -325,14 +318,7 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, fixed_order
                     break
                 # a stale Jacobian may be why: refresh it at the predicted point and retry
                 fun(t_new, y_pred, args, f0)
-                for j in range(n):
-                    inc = 1.49e-8 * max(abs(y_pred[j]), jscale[j])
-                    for i in range(n):
-                        work[i] = y_pred[i]
-                    work[j] += inc
-                    fun(t_new, work, args, f)
-                    for i in range(n):
-                        jac[i, j] = (f[i] - f0[i]) / inc
+                jacobian_y_into(t_new, y_pred, f0, args, jscale, jac, f, work)
                 n_fev += n + 1
                 jac_current = True
                 lu_valid = False
@@ -413,13 +399,19 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, fixed_order
     return Y, status, n_steps, n_rej, n_fev, h_abs
 
 
-def with_rhs(rhs):
-    """:func:`integrate` with another compiled right-hand side ``rhs(t, y, args, out)``
-    (tests: a linear system with a known solution).  Compiled on the first call, not cached."""
-    py = integrate.py_func
-    g = dict(py.__globals__)
-    g["fun"] = rhs
+def _rebound(dispatcher, names: dict):
+    """A fresh (uncached) compilation of ``dispatcher``'s function with the globals ``names``
+    replaced."""
+    py = dispatcher.py_func
+    g = {**py.__globals__, **names}
     f = types.FunctionType(py.__code__, g, py.__name__, py.__defaults__)
     f.__module__ = py.__module__
     f.__qualname__ = py.__qualname__ + "_with_rhs"
     return nb.njit(f)
+
+
+def with_rhs(rhs):
+    """:func:`integrate` with another compiled right-hand side ``rhs(t, y, args, out)``
+    (tests: a linear system with a known solution), its Jacobian too.  Compiled on the first
+    call, not cached."""
+    return _rebound(integrate, {"fun": rhs, "jacobian_y_into": _rebound(jacobian_y_into, {"fun": rhs})})

@@ -100,13 +100,10 @@ def lu_solve(lu, piv, b):
 
 
 @nb.njit(cache=True, _nrt=False)
-def _jacobian(t, y, f0, args, scale, jac, dfdt, work, tmp):
-    """Forward-difference df/dy into jac and df/dt into dfdt (f0 = f(t, y))."""
+def jacobian_y_into(t, y, f0, args, scale, jac, work, tmp):
+    """Forward-difference df/dy into jac (f0 = f(t, y)): n right-hand sides, each component
+    stepped by 1.49e-8 max(|y_j|, scale_j); work and tmp are scratch (n,)."""
     n = y.shape[0]
-    dt = 1.49e-8 * max(1.0, abs(t))
-    fun(t + dt, y, args, work)
-    for i in range(n):
-        dfdt[i] = (work[i] - f0[i]) / dt
     for j in range(n):
         d = 1.49e-8 * max(abs(y[j]), scale[j])
         for i in range(n):
@@ -115,6 +112,17 @@ def _jacobian(t, y, f0, args, scale, jac, dfdt, work, tmp):
         fun(t, tmp, args, work)
         for i in range(n):
             jac[i, j] = (work[i] - f0[i]) / d
+
+
+@nb.njit(cache=True, _nrt=False)
+def _jacobian(t, y, f0, args, scale, jac, dfdt, work, tmp):
+    """Forward-difference df/dy into jac and df/dt into dfdt (f0 = f(t, y))."""
+    n = y.shape[0]
+    dt = 1.49e-8 * max(1.0, abs(t))
+    fun(t + dt, y, args, work)
+    for i in range(n):
+        dfdt[i] = (work[i] - f0[i]) / dt
+    jacobian_y_into(t, y, f0, args, scale, jac, work, tmp)
 
 
 @nb.njit(cache=True)
