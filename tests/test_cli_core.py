@@ -123,6 +123,8 @@ def test_simulate_full_tensions_and_torques_carry_the_weight(tmp_path):
     (["--height", "11000", "--load", "1000", "--model", "/nonexistent.toml"], "/nonexistent.toml: cannot read"),
     (["--height", "11000", "--load", "20000", "--set", "kappa1=1e7", "--set", "kappa2=1e7"],
      "no static equilibrium"),
+    (["--height", "11000", "--load", "inf"], "--load inf: not a finite number"),
+    (["--height", "11000", "--load", "1e30"], "no static equilibrium"),
 ])
 def test_bad_input_one_line_exit_2(args, fragment):
     proc = run("static", *args, check=False)

@@ -265,7 +265,9 @@ def _motion_profiles(d: dict, strokes: Strokes) -> list[Profile]:
 
 def build_system(model: MastModel, height: float, load: float) -> MastSystem:
     """Compile ``model`` for fork height ``height`` (mm) and load ``load`` (kg)."""
-    if not math.isfinite(load) or load < 0:
+    if not math.isfinite(load):
+        raise MastswayInputError(f"--load {load:g}: not a finite number")
+    if load < 0:
         raise MastswayInputError(f"--load {load:g}: must be >= 0 kg")
     if not math.isfinite(height):
         raise MastswayInputError(f"--height {height:g}: not a finite number")

@@ -73,7 +73,8 @@ class Simulation:
         if status != 0:
             why = {STATIC_TIPS_OVER: "the mast tips over: the joint stiffness cannot carry this load",
                    STATIC_SINGULAR: "the tangent stiffness is singular where Newton started (a coordinate "
-                                    "nothing holds there, e.g. forks on a slack chain)"}.get(
+                                    "nothing holds there, such as forks on a slack chain, or a load "
+                                    "far beyond what the joints and chains are made for)"}.get(
                        status, f"Newton did not converge (residual {res:.3g})")
             raise NoEquilibriumError(f"no static equilibrium at t={t:g} s for height={s.height:g} mm, "
                                      f"load={s.load:g} kg: {why}")
