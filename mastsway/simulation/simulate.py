@@ -22,6 +22,9 @@ STATUS_TEXT = {1: "too many steps", 2: "step size too small", 3: "state not fini
 #: the integrators by name ([solver].fit_method): the Rosenbrock-W of order 3 (scripted runs, loaded
 #: masts) and the variable-order BDF (orders 1-5; light masts' fits, about twice as fast there)
 INTEGRATORS = {"rosenbrock": rosenbrock.integrate, "bdf": bdf.integrate}
+#: those that go on with the last step of the segment before (the BDF restarts at order 1, for
+#: which that step is too long)
+KEEPS_LAST_STEP = {"rosenbrock"}
 
 
 @dataclass
@@ -64,6 +67,7 @@ class Simulation:
             system.model.data["script"]["steps"], system.model.source, system.model)
         self.rtol = rtol if rtol is not None else system.solver["rtol"]
         self.integrate = INTEGRATORS[method]
+        self.keeps_last_step = method in KEEPS_LAST_STEP
 
     def static(self, t: float, y: np.ndarray, sw: np.ndarray) -> np.ndarray:
         """SIMULATE/STATIC at time t from state y; returns the new state (qd = 0)."""
@@ -121,9 +125,7 @@ class Simulation:
             Y[np.isclose(t_out, a, rtol=0.0, atol=1e-12)] = Ys[0]
             Y[np.isclose(t_out, b, rtol=0.0, atol=1e-12)] = Ys[-1]
             counts += (ns, nr, nf)
-            # the Rosenbrock goes on with its last step; the BDF restarts at order 1, for which
-            # that step is too long
-            y, h0 = Ys[-1].copy(), (h if self.integrate is rosenbrock.integrate else 0.0)
+            y, h0 = Ys[-1].copy(), (h if self.keeps_last_step else 0.0)
         return t_out, Y, (int(counts[0]), int(counts[1]), int(counts[2]), h)
 
     def run(self) -> "SimulationResult":
