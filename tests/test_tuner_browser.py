@@ -24,6 +24,7 @@ CHROMIUM = "/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else shutil
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium not installed "
                                                          "(Debian: apt-get install chromium)")
 FAR = {"kappa1": 3.6e9, "kappa2": 2.3e9, "kappa3": 3e8, "c3": 2e7}   # far from the truth
+SLOW_WINDOW = 9.0                                                    # s
 SETTLED = "window.tuner && tuner.simCount > 0 && !tuner.inFlight && !tuner.pending"
 
 
@@ -157,12 +158,16 @@ def test_out_of_bounds_typed_value_gives_a_message_on_the_page_and_terminal(brow
     page.close()
 
 
-def test_two_tabs_and_a_refine_cancelled_half_way(browser, folder, tmp_path):
-    """A slower integration (fit_rtol 1e-5, ~30 ms per simulation) so the refine from
-    far away runs for seconds: tab B sees tab A's refine, simulates during it, and
-    cancels it; the store stays whole and the app goes on."""
+def test_two_tabs_and_a_refine_cancelled_half_way(browser, tmp_path):
+    """A slow refine: a 9 s window and the Rosenbrock at rtol 1e-8 (~60 ms per
+    simulation, a refine from far away of ~130 simulations runs for about ten
+    seconds), so tab B sees tab A's refine, simulates during it, and cancels it; the
+    store stays whole and the app goes on."""
+    write_measurement(tmp_path, window=SLOW_WINDOW)
     out = tmp_path / "slow"
-    with tune_server(tune_args(folder, "--set", "solver.fit_rtol=1e-5", "--out", str(out))) as s:
+    args = tune_args(tmp_path, "--set", "solver.fit_rtol=1e-8", "--set", "solver.fit_method=rosenbrock",
+                     "--out", str(out), window=SLOW_WINDOW)
+    with tune_server(args) as s:
         a, b = open_page(browser, s.url), open_page(browser, s.url)
         for name, value in FAR.items():
             type_value(a, name, value)

@@ -28,9 +28,10 @@ c3 = "1e7..4e9"
 """
 
 
-def write_measurement(folder: Path) -> Path:
-    """A noisy simulated sway trace (sway CSV: time s since release, mm) and space.toml."""
-    config = SimConfig(H, M, WINDOW + 0.2, None, ())
+def write_measurement(folder: Path, window: float = WINDOW) -> Path:
+    """A noisy simulated sway trace ``window`` + 0.2 s long (sway CSV: time s since
+    release, mm) and space.toml."""
+    config = SimConfig(H, M, window + 0.2, None, ())
     base = resolve_parameters(config.model(), "table-7.2", H, M).as_dict()
     sim = evaluate_one(config, {**base, **TRUTH}).trace
     rng = np.random.default_rng(5)
@@ -40,11 +41,11 @@ def write_measurement(folder: Path) -> Path:
     return folder / "meas.csv"
 
 
-def tune_args(folder: Path, *extra: str) -> list[str]:
+def tune_args(folder: Path, *extra: str, window: float = WINDOW) -> list[str]:
     """`mastsway tune` options for the measurement of :func:`write_measurement`."""
     return [str(folder / "meas.csv"), "--sway-csv", "--height", str(H), "--load", str(M),
             "--params", "table-7.2", "--space", str(folder / "space.toml"),
-            "--window", str(WINDOW), "--markers", MARKERS, *extra]
+            "--window", str(window), "--markers", MARKERS, *extra]
 
 
 class TuneServer:
