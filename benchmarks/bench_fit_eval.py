@@ -1,6 +1,7 @@
 """Benchmark one fit evaluation (static equilibria + 6 s free sway) per load, 11 m.
 
-    python benchmarks/bench_fit_eval.py [--loads 0,500,1000] [--repeat 15]
+    python benchmarks/bench_fit_eval.py [--loads 0,500,1000] [--repeat 15] [--methods rosenbrock,bdf]
+                                        [--set solver.fit_max_step=0.02]
 
 For each load, as a fit does it: the integrator and fit tolerance are
 calibrated at the parameters (``SwayTest.calibrate``: the integrator and
@@ -10,6 +11,7 @@ evaluation is timed (median of ``--repeat``, one core) and its sway compared
 with an rtol 1e-8 integration (largest marker deviation, mm).  Parameters:
 Table 7.2 for 500 and 1000 kg; the table has no 0 kg entry, so 0 kg uses the
 500 kg values.  Issue 12's target is <= 5 ms at <= 0.02 mm for every load.
+RODAS4 (on request): ``--methods rodas --set solver.fit_max_step=0.02``.
 """
 from __future__ import annotations
 
@@ -30,8 +32,8 @@ H = 11000.0
 TABLE_LOADS = (500.0, 1000.0)   # the loads Table 7.2 has at 11 m
 
 
-def evaluation(load: float, repeat: int, method: str) -> dict:
-    model = load_model()
+def evaluation(load: float, repeat: int, method: str, sets=()) -> dict:
+    model = load_model(None, sets)
     system = build_system(model, H, load)
     table_load = min(TABLE_LOADS, key=lambda m: abs(m - load))
     params = resolve_parameters(model, "table-7.2", H, table_load)
@@ -43,7 +45,7 @@ def evaluation(load: float, repeat: int, method: str) -> dict:
         t0 = time.perf_counter()
         test.run(params, 6.0)
         times.append(time.perf_counter() - t0)
-    tight = SwayTest(system, rtol=1e-8).run(params, 6.0)
+    tight = SwayTest(system, rtol=1e-8, method="rosenbrock").run(params, 6.0)
     dev = trace.distance(tight)
     return {"load": load, "table_load": table_load, "rtol": rtol, "ms": statistics.median(times) * 1e3,
             "steps": trace.meta["steps"], "fev": trace.meta["fev"], "method": test.method, "deviation": dev}
@@ -55,12 +57,14 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--methods", default="rosenbrock,bdf,auto",
                     help="integrators ([solver].fit_method), comma-separated")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                    help="model override, e.g. solver.fit_max_step=0.02 (RODAS4's longer steps)")
     args = ap.parse_args()
     print(f"one fit evaluation, h = {H / 1000:g} m (target <= 5 ms, sway within 0.02 mm of rtol 1e-8)")
     print(f"{'load [kg]':>10}{'params':>14}{'method':>12}{'fit rtol':>10}{'time [ms]':>11}{'steps':>8}"
           f"{'rhs':>8}{'accuracy [mm]':>15}")
     for load, method in ((float(x), m) for x in args.loads.split(",") for m in args.methods.split(",")):
-        r = evaluation(load, args.repeat, method)
+        r = evaluation(load, args.repeat, method, args.sets)
         print(f"{r['load']:>10g}{'7.2@' + format(r['table_load'], 'g') + ' kg':>14}{r['method']:>12}"
               f"{r['rtol']:>10.3g}{r['ms']:>11.2f}{r['steps']:>8d}{r['fev']:>8d}{r['deviation']:>15.4f}")
 

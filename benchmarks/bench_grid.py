@@ -1,19 +1,21 @@
 """Benchmark the grid search of Table 7.1, 11 m / 1000 kg (Theta1 u Theta2, 6820 candidates).
 
-    python benchmarks/bench_grid.py [--limit N] [--workers 2] [--set solver.fit_rtol=1e-4] [--store FILE]
+    python benchmarks/bench_grid.py [--limit N] [--workers 2] [--set solver.fit_rtol=1e-4] [--store FILE] [--sample 12]
                                     [--resume]
 
 Times the exhaustive grid (the thesis' method, section 7.1) as ``mastsway fit
---method grid`` runs it: the fit tolerance calibrated at the space's centre,
-batch evaluation with a persistent worker pool, each result stored in SQLite
-as it arrives, J of eq. 7.1 (mast frame, 6 s) against a measurement.  The
-measurement is the simulation at the Table 7.2 parameters (the cost does not
-depend on it).  Prints the wall time and rate, the accuracy the candidates are
-computed to (the centre's sway against an rtol 1e-8 integration, mm) and the
-size of the store (``evaluations.sqlite`` of the run).  ``--limit N`` evaluates
-N candidates spread evenly over the grid and extrapolates to all of them.  A
-fresh temporary store is used unless ``--store`` names one (then stored
-candidates are not timed again: the run reports how many were computed).
+--method grid`` runs it: the fit integrator and tolerance calibrated at the
+space's centre, batch evaluation with a persistent worker pool, each result
+stored in SQLite as it arrives, J of eq. 7.1 (mast frame, 6 s) against a
+measurement.  The measurement is the simulation at the Table 7.2 parameters
+(the cost does not depend on it).  Prints the wall time and rate, the accuracy
+the candidates are computed to (the sway against an rtol 1e-8 integration, mm:
+at the centre, where the calibration holds, and at ``--sample`` candidates
+spread over the grid) and the size of the store (``evaluations.sqlite`` of the
+run).  ``--limit N`` evaluates N candidates spread evenly over the grid and
+extrapolates to all of them.  A fresh temporary store is used unless
+``--store`` names one (then stored candidates are not timed again: the run
+reports how many were computed).
 ``--resume``: afterwards, time the same grid once more into a new store that
 already holds its first half (a run killed halfway, started again), and print
 its rate of computed candidates beside the fresh run's (issue 9).
@@ -50,14 +52,14 @@ def store_size(path: Path) -> int:
 
 
 def accuracy(config: SimConfig, parameters: dict) -> float:
-    """Largest marker deviation (mm) of the sway at ``config``'s fit tolerance from an
-    rtol 1e-8 integration."""
+    """Largest marker deviation (mm) of the sway at ``config``'s fit integrator and tolerance
+    from an rtol 1e-8 integration."""
     from mastsway.identification.batch import to_parameters
 
     system = build_system(config.model(), config.height, config.load)
     p = to_parameters(parameters)
     fit = SwayTest(system).run(p, config.duration)
-    tight = SwayTest(system, rtol=1e-8).run(p, config.duration)
+    tight = SwayTest(system, rtol=1e-8, method="rosenbrock").run(p, config.duration)
     return fit.distance(tight)
 
 
@@ -81,6 +83,7 @@ def main() -> None:
     ap.add_argument("--store", default=None, help="SQLite store (default: a fresh temporary one)")
     ap.add_argument("--resume", action="store_true", help="also time a resumed run (first half stored)")
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument("--sample", type=int, default=12, help="candidates whose accuracy is measured")
     args = ap.parse_args()
 
     criterion = Criterion.from_options("mast_frame", 6.0)
@@ -92,16 +95,20 @@ def main() -> None:
     config = calibrated(config, space.centre())
     t_cal = time.perf_counter() - t0
     fit_rtol = config.model().data["solver"]["fit_rtol"]
+    fit_method = config.model().data["solver"]["fit_method"]
     n_all = space.count()
     stride = max(1, math.ceil(n_all / args.limit)) if args.limit else 1
     chosen = list(itertools.islice(space.candidates(), 0, None, stride))[:args.limit or None]
     truth = resolve_parameters(model, "table-7.2", H, M).as_dict()
     objective = criterion.bind(evaluate_one(config, truth).trace)
     print(f"Table 7.1, {H / 1000:g} m / {M:g} kg: {n_all} candidates; timing {len(chosen)} "
-          f"(every {stride}th), {args.workers} workers, fit_rtol {fit_rtol:g} (calibrated in "
+          f"(every {stride}th), {args.workers} workers, {fit_method} at fit_rtol {fit_rtol:g} (calibrated in "
           f"{t_cal:.2f} s), window {criterion.window:g} s")
     dev = accuracy(config, space.centre())
-    print(f"accuracy: the centre's sway within {dev:.4f} mm of an rtol 1e-8 integration (fits: <= 0.02 mm)")
+    spread = [accuracy(config, p) for p in chosen[::max(1, len(chosen) // args.sample)][:args.sample]]
+    print(f"accuracy against an rtol 1e-8 integration (fits: <= 0.02 mm): the centre's sway (where it "
+          f"is calibrated) {dev:.4f} mm; of {len(spread)} candidates spread over the grid: median "
+          f"{np.median(spread):.4f} mm, largest {max(spread):.4f} mm")
 
     with tempfile.TemporaryDirectory() as tmp:
         store_path = Path(args.store) if args.store else Path(tmp) / "bench.sqlite"

@@ -166,6 +166,25 @@ def test_calibration_picks_the_cheaper_integrator_and_meets_the_accuracy(load, e
     chosen = test.run(parameters, 6.0)
     reference = SwayTest(system, rtol=1e-8, method="rosenbrock").run(parameters, 6.0)
     assert chosen.distance(reference) <= accuracy
-    other = SwayTest(system, method=({"bdf", "rosenbrock"} - {expected}).pop())
-    other.calibrate(parameters, accuracy, 6.0)
-    assert other.run(parameters, 6.0).meta["fev"] > chosen.meta["fev"]
+    for method in set(test.methods) - {expected}:
+        other = SwayTest(system, method=method)
+        other.calibrate(parameters, accuracy, 6.0)
+        assert other.run(parameters, 6.0).meta["fev"] > chosen.meta["fev"], method
+
+
+def test_rodas_on_request_with_longer_steps_is_cheaper_on_a_loaded_mast():
+    """fit_method = "rodas", fit_max_step = 20 ms: calibrated, RODAS4 meets the accuracy
+    with fewer right-hand sides than the Rosenbrock at its calibration (README, Speed)."""
+    from conftest import mast
+
+    system, parameters = mast(load=1000.0, params="table-6.1", sets=("solver.fit_max_step=0.02",))
+    accuracy = system.solver["fit_accuracy"]
+    rodas = SwayTest(system, method="rodas")
+    assert rodas.methods == ("rodas",) and rodas.max_step == 0.02
+    rodas.calibrate(parameters, accuracy, 6.0)
+    chosen = rodas.run(parameters, 6.0)
+    reference = SwayTest(system, rtol=1e-8, method="rosenbrock").run(parameters, 6.0)
+    assert chosen.distance(reference) <= accuracy
+    ros = SwayTest(mast(load=1000.0, params="table-6.1")[0], method="rosenbrock")   # its 10 ms steps
+    ros.calibrate(parameters, accuracy, 6.0)
+    assert ros.run(parameters, 6.0).meta["fev"] > 1.2 * chosen.meta["fev"]

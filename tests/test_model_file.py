@@ -43,7 +43,8 @@ def test_set_overrides_fields_and_parameters():
     (["bodies.middle_guide.mass=-3"], "bodies.middle_guide.mass = -3.0: must be > 0"),
     (["kappa2=-1e9"], "kappa2=-1e+09: must be >= 0"),
     (["lift.h_f=20000"], "lift.h_f = 20000.0"),
-    (["solver.fit_method=rk45"], "solver.fit_method = 'rk45': must be one of rosenbrock, bdf, auto"),
+    (["solver.fit_method=rk45"], "solver.fit_method = 'rk45': must be one of rosenbrock, rodas, bdf, auto"),
+    (["solver.fit_max_step=0"], "solver.fit_max_step = 0"),
 ])
 def test_bad_overrides_name_field_and_value(sets, fragment):
     with pytest.raises(MastswayInputError) as err:

@@ -158,8 +158,10 @@ def test_halving_tolerance_moves_trace_less_than_0_1_percent(which, height, load
         assert np.max(np.abs(a.deflection[m] - b.deflection[m])) < 1e-3 * peak
 
 
-def test_integrator_agrees_with_scipy_radau(mast_11m):
-    """An independent stiff solver on the same equations gives the same sway."""
+@pytest.mark.parametrize("method", ["rosenbrock", "rodas"])
+def test_integrator_agrees_with_scipy_radau(mast_11m, method):
+    """An independent stiff solver on the same equations gives the same sway (RODAS4: its
+    outputs are interpolated, not stepped onto)."""
     system, parameters = mast_11m
     test = SwayTest(system)
     _, pulled = test.equilibria(parameters)
@@ -175,7 +177,8 @@ def test_integrator_agrees_with_scipy_radau(mast_11m):
         return out.copy()
     ref = scipy.integrate.solve_ivp(f, (t0, t_eval[-1]), pulled, method="Radau", t_eval=t_eval,
                                     rtol=1e-10, atol=1e-12)
-    Y, *_ = Simulation(system, parameters, [], rtol=1e-6).dynamic(t0, pulled, sw, 1.5, 1 / 60)[1:]
+    Y, *_ = Simulation(system, parameters, [], rtol=1e-6, method=method).dynamic(t0, pulled, sw, 1.5,
+                                                                                1 / 60)[1:]
     assert np.max(np.abs(Y[:, :4] - ref.y.T[:, :4])) < 1e-4 * np.max(np.abs(pulled[:4]))
 
 
@@ -193,6 +196,33 @@ def test_rosenbrock_w_is_third_order_with_any_jacobian(zero_jacobian):
     errs = [np.abs(integrate(args, y0, test.t_unlock, t_out, 1e6, loose, h, h, 10**7, True,
                              zero_jacobian)[0][-1] - ref).max() for h in (0.004, 0.002)]
     assert 6 < errs[0] / errs[1] < 10
+
+
+def _fixed_step_errors(integrate, t_out, steps, rows=slice(None), **kw):
+    """Largest state error at t_out[rows] of fixed steps h (exact Jacobian every step)
+    against a tight run of the same integrator, for each h of ``steps``."""
+    system, parameters = mast(UNDAMPED)
+    test, y0, sw = _free_sway_start(system, parameters, [0.002, -0.003, 0.004, 0.001, 0.0])
+    args = (system.km, parameters.si(), sw, K.make_workspace(system.km))
+    t_out = test.t_unlock + np.asarray(t_out)
+    loose = np.full(10, 1e6)
+    ref = integrate(args, y0, test.t_unlock, t_out, 1e-11, np.full(10, 1e-14), 0.0, 1e-4, 10**7, True)[0]
+    return [np.abs(integrate(args, y0, test.t_unlock, t_out, 1e6, loose, h, h, 10**7, True, **kw)[0]
+                   - ref)[rows].max() for h in steps]
+
+
+def test_rodas_is_fourth_order_and_its_dense_output_third():
+    """RODAS4 with fixed steps h, h/2: at a step the error falls ~16 times (order 4); at
+    outputs between steps, interpolated, it falls as fast (the order-3 dense output has a
+    local error of order h^4) -- a linear or cubic-Hermite interpolation would give 4 or
+    less there."""
+    from mastsway.solvers.rosenbrock import integrate_rodas
+
+    at_steps = _fixed_step_errors(integrate_rodas, [0.5], (0.01, 0.005))
+    assert 12 < at_steps[0] / at_steps[1] < 20
+    between = _fixed_step_errors(integrate_rodas, [0.0137, 0.1013, 0.2571, 0.3339, 0.4463, 0.5],
+                                 (0.01, 0.005), rows=slice(0, -1))     # not the last: stepped onto
+    assert 10 < between[0] / between[1] < 20
 
 
 def test_hilo_raise_kinematics(mast_11m):

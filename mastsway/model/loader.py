@@ -66,10 +66,12 @@ class MastModel:
         return node
 
 
-#: integrators a fit may use ([solver].fit_method; simulation.simulate.INTEGRATORS), and "auto":
+#: integrators "auto" chooses from for a fit ([solver].fit_method; simulation.simulate.INTEGRATORS):
 #: calibration picks the cheaper one
 FIT_METHODS = ("rosenbrock", "bdf")
-FIT_METHOD_CHOICES = (*FIT_METHODS, "auto")
+#: and RODAS4, on request only: with steps longer than the Rosenbrock's (``fit_max_step``) it is
+#: cheaper on loaded masts, but biases the demo campaign's fits (see the README)
+FIT_METHOD_CHOICES = ("rosenbrock", "rodas", "bdf", "auto")
 #: optional [solver] fields and their values when a model file leaves them out
 SOLVER_DEFAULTS = {"fit_method": "auto"}
 
@@ -99,6 +101,8 @@ def load_model(path: str | Path | None = None, sets: tuple[str, ...] | list[str]
     if isinstance(data.get("solver"), dict):
         for key, value in SOLVER_DEFAULTS.items():
             data["solver"].setdefault(key, value)
+        if _is_number(data["solver"].get("max_step")):     # fits step as far unless told otherwise
+            data["solver"].setdefault("fit_max_step", data["solver"]["max_step"])
     model = MastModel(data, source, {})
     for item in sets:
         apply_set(model, item)
@@ -247,6 +251,8 @@ def validate(model: MastModel) -> None:
         c.number("criterion.window_s", 0.0, strict=True)
     for key in ("rtol", "fit_rtol", "fit_accuracy", "atol_angle", "atol_slide", "atol_rate", "max_step", "static_tol"):
         c.number(f"solver.{key}", 0.0, strict=True)
+    if c.get("solver.fit_max_step", required=False) is not None:
+        c.number("solver.fit_max_step", 0.0, strict=True, maximum=1.0)
     if c.get("solver.fit_method", required=False) not in (None, *FIT_METHOD_CHOICES):
         c.fail("solver.fit_method", c.get("solver.fit_method"), f"must be one of {', '.join(FIT_METHOD_CHOICES)}")
     for key, most in (("rtol", 1e-2), ("fit_rtol", 0.1), ("static_tol", 1e-6), ("max_step", 1.0)):

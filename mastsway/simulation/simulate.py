@@ -20,11 +20,12 @@ from mastsway.solvers.static import STATIC_SINGULAR, STATIC_TIPS_OVER, solve_sta
 
 STATUS_TEXT = {1: "too many steps", 2: "step size too small", 3: "state not finite"}
 #: the integrators by name ([solver].fit_method): the Rosenbrock-W of order 3 (scripted runs, loaded
-#: masts) and the variable-order BDF (orders 1-5; light masts' fits, about twice as fast there)
-INTEGRATORS = {"rosenbrock": rosenbrock.integrate, "bdf": bdf.integrate}
+#: masts), RODAS4 with dense output (on request) and the variable-order BDF (orders 1-5; light
+#: masts' fits, about twice as fast there)
+INTEGRATORS = {"rosenbrock": rosenbrock.integrate, "rodas": rosenbrock.integrate_rodas, "bdf": bdf.integrate}
 #: those that go on with the last step of the segment before (the BDF restarts at order 1, for
 #: which that step is too long)
-KEEPS_LAST_STEP = {"rosenbrock"}
+KEEPS_LAST_STEP = {"rosenbrock", "rodas"}
 
 
 @dataclass
@@ -57,15 +58,17 @@ def initial_switches(system: MastSystem) -> np.ndarray:
 
 class Simulation:
     """A mast configuration, its parameters and a script of steps; ``method`` names the
-    integrator of the dynamic steps (:data:`INTEGRATORS`)."""
+    integrator of the dynamic steps (:data:`INTEGRATORS`), ``max_step`` its largest step (s;
+    default ``[solver].max_step``)."""
 
     def __init__(self, system: MastSystem, parameters: Parameters, steps: list[Step] | None = None,
-                 rtol: float | None = None, method: str = "rosenbrock"):
+                 rtol: float | None = None, method: str = "rosenbrock", max_step: float | None = None):
         self.system = system
         self.parameters = parameters
         self.steps = steps if steps is not None else parse_script(
             system.model.data["script"]["steps"], system.model.source, system.model)
         self.rtol = rtol if rtol is not None else system.solver["rtol"]
+        self.max_step = max_step if max_step is not None else system.solver["max_step"]   # s
         self.integrate = INTEGRATORS[method]
         self.keeps_last_step = method in KEEPS_LAST_STEP
 
@@ -117,7 +120,7 @@ class Simulation:
             times = np.concatenate([[a], t_out[inside], [b]])
             km = s.km if edges.size == 2 else s.km._replace(seg_lo=a, seg_hi=b)
             Ys, status, ns, nr, nf, h = self.integrate((km, par, sw, ws), y, a, times, self.rtol, s.atol,
-                                                       h0, s.solver["max_step"], 2_000_000)
+                                                       h0, self.max_step, 2_000_000)
             if status != 0:
                 raise IntegrationError(f"integration failed at t={a:g} s, height={s.height:g} mm, "
                                        f"load={s.load:g} kg: {STATUS_TEXT.get(status, status)}")

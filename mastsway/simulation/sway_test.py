@@ -31,8 +31,9 @@ class SwayTest:
     """Shared raise of one configuration; :meth:`run` per parameter set.
 
     Integrates with ``[solver].fit_rtol`` and ``[solver].fit_method`` (``"rosenbrock"``,
-    ``"bdf"``, or ``"auto"``, the default: the Rosenbrock until :meth:`calibrate`
-    picks the cheaper integrator) unless ``rtol`` or ``method`` are given.
+    ``"rodas"``, ``"bdf"``, or ``"auto"``, the default: the Rosenbrock until :meth:`calibrate`
+    picks the cheaper of the Rosenbrock and the BDF) unless ``rtol`` or ``method`` are given,
+    with steps of at most ``[solver].fit_max_step`` s (default ``max_step``).
     """
 
     def __init__(self, system: MastSystem, steps: list[Step] | None = None, rtol: float | None = None,
@@ -44,6 +45,7 @@ class SwayTest:
         method = method or system.solver.get("fit_method", "auto")
         self.methods = FIT_METHODS if method == "auto" else (method,)   # what calibrate may choose from
         self.method = self.methods[0]
+        self.max_step = system.solver.get("fit_max_step", system.solver["max_step"])   # s
         self._plan()
         self._raised = None
         self._statics: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}   # equilibria by kappa
@@ -150,7 +152,8 @@ class SwayTest:
         pre, pulled = self.equilibria(parameters)
         _, sw = self._raised
         sw = sw.copy()
-        sim = Simulation(self.system, parameters, [], rtol=self.rtol, method=self.method)
+        sim = Simulation(self.system, parameters, [], rtol=self.rtol, method=self.method,
+                         max_step=self.max_step)
         ref = K.point_positions(pre[:self.system.ndof], K.motion_values(self.t_unlock, self.system.km, sw), self.system.km)
         sw[self.system.km.sw_pull] = 0.0
         t_out, Y, stats = sim.dynamic(self.t_release, pulled, sw, duration, self.dtout)
