@@ -11,10 +11,12 @@ from mastsway.campaign.tasks import simulate_sway
 from mastsway.errors import MastswayInputError
 from dask_cluster import DASK, dask_processes, free_port, isolated, kill_a_busy_worker, workers_alive
 
-# enough work (16 tasks of a 6 s sway at rtol 1e-5, ~0.2 s each) that a worker is still busy when the
-# first results come back, also when the kernels were compiled by the workers themselves just before
-TASKS = {f"k{i}": (11000.0, 1000.0, {"kappa1": 3.5e9 + 1e8 * i, "c3": 1e9}, 6.0, ("solver.rtol=1e-5",),
-                   None, "table-7.2") for i in range(16)}
+# enough work (48 tasks of a 6 s sway with the Rosenbrock at fit_rtol 1e-7, ~40 ms each: the sway
+# integrates at fit_rtol, not rtol) that a worker is still busy when the first results come back,
+# also when the kernels were compiled by the workers themselves just before
+TASKS = {f"k{i}": (11000.0, 1000.0, {"kappa1": 3.5e9 + 2e7 * i, "c3": 1e9}, 6.0,
+                   ("solver.fit_rtol=1e-7", "solver.fit_method=rosenbrock"), None, "table-7.2")
+         for i in range(48)}
 
 
 @isolated  # its own interpreter: distributed's event-loop state is per process
