@@ -51,16 +51,15 @@ def store_size(path: Path) -> int:
     return sum(p.stat().st_size for p in (path, Path(f"{path}-wal"), Path(f"{path}-shm")) if p.exists())
 
 
-def accuracy(config: SimConfig, parameters: dict) -> float:
+def accuracy(config: SimConfig, points: list[dict]) -> list[float]:
     """Largest marker deviation (mm) of the sway at ``config``'s fit integrator and tolerance
-    from an rtol 1e-8 integration."""
+    from an rtol 1e-8 integration, for each parameter set of ``points``."""
     from mastsway.identification.batch import to_parameters
 
     system = build_system(config.model(), config.height, config.load)
-    p = to_parameters(parameters)
-    fit = SwayTest(system).run(p, config.duration)
-    tight = SwayTest(system, rtol=1e-8, method="rosenbrock").run(p, config.duration)
-    return fit.distance(tight)
+    fit, tight = SwayTest(system), SwayTest(system, rtol=1e-8, method="rosenbrock")
+    return [fit.run(p, config.duration).distance(tight.run(p, config.duration))
+            for p in map(to_parameters, points)]
 
 
 def run_grid(config, space, chosen, objective, workers, progress, store_path: Path):
@@ -104,8 +103,7 @@ def main() -> None:
     print(f"Table 7.1, {H / 1000:g} m / {M:g} kg: {n_all} candidates; timing {len(chosen)} "
           f"(every {stride}th), {args.workers} workers, {fit_method} at fit_rtol {fit_rtol:g} (calibrated in "
           f"{t_cal:.2f} s), window {criterion.window:g} s")
-    dev = accuracy(config, space.centre())
-    spread = [accuracy(config, p) for p in chosen[::max(1, len(chosen) // args.sample)][:args.sample]]
+    dev, *spread = accuracy(config, [space.centre(), *chosen[::max(1, len(chosen) // args.sample)][:args.sample]])
     print(f"accuracy against an rtol 1e-8 integration (fits: <= 0.02 mm): the centre's sway (where it "
           f"is calibrated) {dev:.4f} mm; of {len(spread)} candidates spread over the grid: median "
           f"{np.median(spread):.4f} mm, largest {max(spread):.4f} mm")

@@ -27,6 +27,19 @@ def _free_sway_start(system, parameters, kick):
     return test, y0, sw
 
 
+def _fixed_step_errors(integrate, t_out, steps, rows=slice(None), **kw):
+    """Largest state error at t_out[rows] of fixed steps h (exact Jacobian every step)
+    against a tight run of the same integrator, for each h of ``steps``."""
+    system, parameters = mast(UNDAMPED)
+    test, y0, sw = _free_sway_start(system, parameters, [0.002, -0.003, 0.004, 0.001, 0.0])
+    args = (system.km, parameters.si(), sw, K.make_workspace(system.km))
+    t_out = test.t_unlock + np.asarray(t_out)
+    loose = np.full(10, 1e6)
+    ref = integrate(args, y0, test.t_unlock, t_out, 1e-11, np.full(10, 1e-14), 0.0, 1e-4, 10**7, True)[0]
+    return [np.abs(integrate(args, y0, test.t_unlock, t_out, 1e6, loose, h, h, 10**7, True, **kw)[0]
+                   - ref)[rows].max() for h in steps]
+
+
 def test_body_accelerations_match_second_differences_of_positions(mast_11m, rng):
     """The propagated accelerations (moving pivots, Coriolis, prescribed slides) equal
     the second time derivative of the position-level kinematics."""
@@ -186,29 +199,10 @@ def test_integrator_agrees_with_scipy_radau(mast_11m, method):
 def test_rosenbrock_w_is_third_order_with_any_jacobian(zero_jacobian):
     """Fixed steps h, h/2: the error falls ~8 times, also with J = 0 (the W-property
     that lets the integrator reuse a lagged Jacobian)."""
-    system, parameters = mast(UNDAMPED)
-    test, y0, sw = _free_sway_start(system, parameters, [0.002, -0.003, 0.004, 0.001, 0.0])
     from mastsway.solvers.rosenbrock import integrate
-    args = (system.km, parameters.si(), sw, K.make_workspace(system.km))
-    t_out = np.array([test.t_unlock, test.t_unlock + 0.5])
-    loose = np.full(10, 1e6)
-    ref = integrate(args, y0, test.t_unlock, t_out, 1e-11, np.full(10, 1e-14), 0.0, 1e-4, 10**7, True)[0][-1]
-    errs = [np.abs(integrate(args, y0, test.t_unlock, t_out, 1e6, loose, h, h, 10**7, True,
-                             zero_jacobian)[0][-1] - ref).max() for h in (0.004, 0.002)]
+
+    errs = _fixed_step_errors(integrate, [0.0, 0.5], (0.004, 0.002), rows=-1, zero_jacobian=zero_jacobian)
     assert 6 < errs[0] / errs[1] < 10
-
-
-def _fixed_step_errors(integrate, t_out, steps, rows=slice(None), **kw):
-    """Largest state error at t_out[rows] of fixed steps h (exact Jacobian every step)
-    against a tight run of the same integrator, for each h of ``steps``."""
-    system, parameters = mast(UNDAMPED)
-    test, y0, sw = _free_sway_start(system, parameters, [0.002, -0.003, 0.004, 0.001, 0.0])
-    args = (system.km, parameters.si(), sw, K.make_workspace(system.km))
-    t_out = test.t_unlock + np.asarray(t_out)
-    loose = np.full(10, 1e6)
-    ref = integrate(args, y0, test.t_unlock, t_out, 1e-11, np.full(10, 1e-14), 0.0, 1e-4, 10**7, True)[0]
-    return [np.abs(integrate(args, y0, test.t_unlock, t_out, 1e6, loose, h, h, 10**7, True, **kw)[0]
-                   - ref)[rows].max() for h in steps]
 
 
 def test_rodas_is_fourth_order_and_its_dense_output_third():

@@ -129,7 +129,7 @@ def to_parameters(values: Mapping[str, float] | Parameters) -> Parameters:
 def calibrated(config: SimConfig, parameters: Mapping[str, float] | Parameters) -> SimConfig:
     """``config`` with ``[solver].fit_method`` and ``fit_rtol`` set to the integrator and the
     loosest tolerance (from the model's ``fit_rtol`` down) whose sway at ``parameters`` is within
-    ``[solver].fit_accuracy`` mm of a ten times tighter run at the fewest right-hand sides
+    ``[solver].fit_accuracy`` mm of an rtol 1e-8 integration, at the fewest right-hand sides
     (:meth:`SwayTest.calibrate`).  Run once, in the process that starts a search: the workers
     then all integrate with the same, written-down integrator and tolerance."""
     from mastsway.model.system import build_system

@@ -42,10 +42,10 @@ class SwayTest:
         self.steps = steps if steps is not None else parse_script(
             system.model.data["script"]["steps"], system.model.source, system.model)
         self.rtol = rtol if rtol is not None else system.solver["fit_rtol"]
-        method = method or system.solver.get("fit_method", "auto")
+        method = method or system.solver["fit_method"]
         self.methods = FIT_METHODS if method == "auto" else (method,)   # what calibrate may choose from
         self.method = self.methods[0]
-        self.max_step = system.solver.get("fit_max_step", system.solver["max_step"])   # s
+        self.max_step = system.solver["fit_max_step"]   # s
         self._plan()
         self._raised = None
         self._statics: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}   # equilibria by kappa

@@ -72,7 +72,7 @@ M_T = _B @ _GINV                           # solution weights in u
 E_T = (_B - _BHAT) @ _GINV                 # error weights in u
 C_NODE = _ALPHA.sum(axis=1)                # stage times
 G_NODE = _GAMMA.sum(axis=1)                # df/dt weights
-NO_DENSE = np.zeros((2, 4))                # ROS34PW2: no dense output
+NO_DENSE = np.zeros((2, 0))                # ROS34PW2: no dense output (steps land on outputs)
 ORDER = 3
 
 # RODAS4 as rodas.f gives it, already transformed: a_ij, c_ij, gamma, the stage times c_i
@@ -196,7 +196,7 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacob
     (for tests); zero_jacobian: use J = 0 (tests the W-property).
     Returns (Y (m, n), status, n_steps, n_rejected, n_fev, h_last).
     """
-    return _integrate(A_T, C_T, M_T, E_T, C_NODE, G_NODE, NO_DENSE, GAM, ORDER, False,
+    return _integrate(A_T, C_T, M_T, E_T, C_NODE, G_NODE, NO_DENSE, GAM, ORDER,
                       args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacobian, zero_jacobian)
 
 
@@ -205,7 +205,7 @@ def integrate_rodas(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact
     """:func:`integrate` with RODAS4 and its dense output: steps do not land on the
     outputs (but for the last), which are interpolated (order 3)."""
     return _integrate(RODAS_A, RODAS_C, RODAS_M, RODAS_E, RODAS_NODE, RODAS_G, RODAS_DENSE, RODAS_GAM,
-                      RODAS_ORDER, True, args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps,
+                      RODAS_ORDER, args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps,
                       exact_jacobian, False)
 
 
@@ -233,13 +233,15 @@ def _dense_into(y, ynew, u, dense, t, h, t_out, k, t_new, Y, c3, c4):
 
 
 @nb.njit(cache=True)
-def _integrate(a_t, c_t, m_t, e_t, c_node, g_node, dense, gam, order, interpolate,
+def _integrate(a_t, c_t, m_t, e_t, c_node, g_node, dense, gam, order,
                args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacobian, zero_jacobian):
     """The step loop of both methods, from their tables (transformed variables, see the
-    module docstring); ``interpolate``: dense output instead of landing on every output."""
+    module docstring); a method with dense-output rows (``dense`` (2, stages)) interpolates
+    the outputs, one without (2, 0) lands on every output."""
     n = y0.shape[0]
     m = t_out.shape[0]
     nstage = a_t.shape[0]
+    interpolate = dense.shape[1] > 0
     Y = np.full((m, n), np.nan)
     y = y0.copy()
     t = t0
