@@ -10,6 +10,11 @@ in ``$MASTSWAY_CACHE_DIR`` or ``$XDG_CACHE_HOME/mastsway`` (default
 of the package, of numba's and of Python's version: any change to any kernel
 source compiles everything afresh, and old folders are never reused (one that
 no process has used for :data:`KEEP_DAYS` days is removed by :func:`prune`).
+Inside that folder a kernel is filed by its module's name
+(:class:`PackageCacheLocator`), not, as numba files it, by a hash of the
+folder the source lies in: the package installed by ``pip install .`` and the
+same sources checked out for ``pip install -e .`` (the README's two commands)
+share their compiled kernels instead of compiling them twice.
 
 :func:`configure` runs when :mod:`mastsway.physics` is imported, before any
 kernel is defined (every compiled module imports from it first).
@@ -55,8 +60,11 @@ def cache_root() -> Path:
 
 
 def configure() -> Path:
-    """Point numba's cache at ``cache_root()/numba-<hash>``; returns that folder."""
+    """Point numba's cache at ``cache_root()/numba-<hash>``, its kernels filed by module
+    (:class:`PackageCacheLocator`); returns that folder."""
     import numba
+
+    numba.config.CACHE_LOCATOR_CLASSES = f"{__name__}.PackageCacheLocator,UserProvidedCacheLocator"
 
     folder = cache_root() / f"numba-{source_hash()}"
     try:
@@ -74,6 +82,41 @@ def configure() -> Path:
     if _state["fresh"] and _state["announce"]:
         print(f"mastsway: compiling kernels, once (about a minute for each type of mast; cached in {folder})", file=sys.stderr)
     return folder
+
+
+def _package_locator():
+    """numba's locator of a user-given cache folder, filing this package's kernels by module."""
+    from numba.core import config
+    from numba.core.caching import UserProvidedCacheLocator
+
+    class PackageCacheLocator(UserProvidedCacheLocator):
+        """Files a kernel of this package under ``CACHE_DIR/<its module's package path>``
+        (e.g. ``mastsway/physics``) wherever the package is installed.  Safe because the
+        folder is keyed by the hash of every compiled source, and numba still checks each
+        index against the hash of its own source file; other files are left to numba's
+        locators (``None``)."""
+
+        def __init__(self, py_func, py_file):
+            super().__init__(py_func, py_file)
+            package = py_func.__module__.rpartition(".")[0]
+            self._cache_path = os.path.join(config.CACHE_DIR, *package.split("."))
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if not getattr(py_func, "__module__", "").startswith(PACKAGE.name + "."):
+                return None
+            return super().from_function(py_func, py_file)
+
+    return PackageCacheLocator
+
+
+def __getattr__(name: str):
+    # numba imports the locator by name (numba.config.CACHE_LOCATOR_CLASSES) when a kernel
+    # is defined; built on first use so that importing this module does not import numba
+    if name == "PackageCacheLocator":
+        globals()[name] = _package_locator()
+        return globals()[name]
+    raise AttributeError(name)
 
 
 KEEP_DAYS = 30   #: a kernel folder no process has used for this long is removed

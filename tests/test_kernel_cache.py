@@ -102,3 +102,35 @@ def test_configure_marks_its_folder_used(tmp_path, monkeypatch):
     finally:
         numba.config.CACHE_DIR = before
         kernel_cache._state.update(state)
+
+
+# one small kernel, compiled or loaded: prints whether numba found it in the cache
+RELOCATED = """
+import numpy as np
+from mastsway.solvers.rosenbrock import lu_factor
+a = np.array([[4.0, 1.0], [1.0, 3.0]])
+lu_factor(a, np.empty(2, dtype=np.int64))
+print(sum(lu_factor.stats.cache_hits.values()), sum(lu_factor.stats.cache_misses.values()))
+"""
+
+
+def test_a_copy_of_the_package_elsewhere_loads_the_kernels_another_copy_compiled(tmp_path):
+    """The README's two installs (``pip install .`` into site-packages, then ``pip install -e .``
+    of the checkout) hold the same sources at two paths: the second must load what the first
+    compiled, and an edited source must still compile afresh."""
+    cache = tmp_path / "cache"
+    roots = [tmp_path / "site-packages", tmp_path / "checkout" / "src"]
+    for root in roots:
+        shutil.copytree(PACKAGE, root / "mastsway", ignore=shutil.ignore_patterns("__pycache__"))
+
+    def run(root):
+        env = {**os.environ, "PYTHONPATH": str(root), "MASTSWAY_CACHE_DIR": str(cache)}
+        out = subprocess.run([sys.executable, "-c", RELOCATED], env=env, capture_output=True, text=True,
+                             check=True, cwd=tmp_path).stdout.split()
+        return int(out[0]), int(out[1])
+
+    assert run(roots[0]) == (0, 1)            # compiled
+    assert run(roots[1]) == (1, 0)            # the other path loads it
+    solver = roots[1] / "mastsway" / "solvers" / "rosenbrock.py"
+    solver.write_text(solver.read_text() + "\n# edited\n")
+    assert run(roots[1]) == (0, 1)            # changed sources compile again
