@@ -304,8 +304,7 @@ def build_system(model: MastModel, height: float, load: float) -> MastSystem:
     off, breaks, coef, step5 = pack(profiles)
     km = K.KernelModel(
         n_rot=n_rot, n_free=n_free, ndof=n_rot + n_free,
-        rot_tag=(0,) * n_rot, free_tag=(0,) * n_free, dof_tag=(0,) * (n_rot + n_free),
-        frame_tag=(0,) * (len(joints) + 1),
+        n_frames=len(joints) + 1,
         **_frame_arrays(d, joints, frames, free_slides), **_bodies(d, frames, load),
         gravity=np.array([d["gravity"]["vector"][0], d["gravity"]["vector"][2]]) * MM,
         p_frame=np.array([p[0] for p in points], dtype=np.int64),

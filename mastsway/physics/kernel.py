@@ -37,14 +37,17 @@ equations of motion are the projected Newton-Euler equations (Kane's form)::
 
 with Q the joint torques (BISTOP, section 4.4), chain forces (eq. 3.5 in the
 SimXpert form of section 4.3) and the pull force.  Array sizes come from the
-model (``km``); the counts of angles, free slides, coordinates and frames are
-also the lengths of the tuples ``km.rot_tag`` .. ``km.frame_tag``, whose types
-carry them, so numba compiles (and caches) the kernels once per topology with
-the loop bounds as constants.  The hot functions are inlined (numba IR) into
-:func:`assemble`, which is compiled once and called by the right-hand side,
-the statics and the outputs alike: inlining it into each of them too made the
-right-hand side 5-10 % faster but the first compilation of a topology twice as
-long (76 s against 38 s for the thesis mast's simulate on an idle 2-core machine).
+model (``km``): the counts of angles, free slides, coordinates and frames are
+plain integers read at run time, so every mast (any frame tree) shares one
+compiled kernel, which numba caches.  (Until issue 12 they were the lengths of
+tuples whose types carried them as compile-time constants: each topology
+compiled its own kernels, ~40 s each on a 2-core machine, and the fully
+unrolled loops made the BDF's evaluation ~1.5x slower, the Rosenbrock's ~5 %.)
+The hot functions are inlined (numba IR) into :func:`assemble`, which is
+compiled once and called by the right-hand side, the statics and the outputs
+alike: inlining it into each of them too made the right-hand side 5-10 %
+faster but the first compilation twice as long (76 s against 38 s for the
+thesis mast's simulate on an idle 2-core machine).
 """
 from __future__ import annotations
 
@@ -67,8 +70,7 @@ MOT_MAIN, MOT_FREE_LIFT, MOT_BASE_X, MOT_BASE_Z, MOT_BASE_PITCH = 0, 1, 2, 3, 4
 TQ_FIXED, TQ_OVERLAP = 0, 1
 
 KernelModel = namedtuple("KernelModel", [
-    "n_rot", "n_free", "ndof",                                       # coordinates
-    "rot_tag", "free_tag", "dof_tag", "frame_tag",   # tuples of those lengths: sizes as compile-time constants
+    "n_rot", "n_free", "ndof", "n_frames",                           # counts (runtime values)
     "f_parent", "f_loc", "f_rot",                                    # frames
     "f_psrc", "f_pfac", "f_csrc", "f_cfac",                          # frame slides
     "b_frame", "b_mass", "b_cm", "b_inertia",                        # bodies
@@ -95,7 +97,7 @@ def _rot(cs, f, x, z):
 
 def frame_arrays(km):
     """Work arrays for :func:`propagate`: o, phi, cs, v, w, a, al."""
-    nf = len(km.frame_tag)
+    nf = km.n_frames
     return (np.empty((nf, 2)), np.empty(nf), np.empty((nf, 2)), np.empty((nf, 2)),
             np.empty(nf), np.empty((nf, 2)), np.empty(nf))
 
@@ -143,7 +145,7 @@ def _motion_row(t, km, m, on, row):
 @nb.njit(cache=True)
 def motion_values(t, km, sw):
     """:func:`motion_values_into` into a new (6 + n_free, 3) array."""
-    out = np.empty((SRC_FREE0 + len(km.free_tag), 3))
+    out = np.empty((SRC_FREE0 + km.n_free, 3))
     motion_values_into(t, km, sw, out)
     return out
 
@@ -159,8 +161,8 @@ def propagate(q, qd, qdd, slides, km, o, phi, cs, v, w, a, al):
     """
     f_loc, f_parent, f_rot = km.f_loc, km.f_parent, km.f_rot
     f_psrc, f_pfac, f_csrc, f_cfac = km.f_psrc, km.f_pfac, km.f_csrc, km.f_cfac
-    n_rot = len(km.rot_tag)
-    for k in range(len(km.free_tag)):
+    n_rot = km.n_rot
+    for k in range(km.n_free):
         slides[SRC_FREE0 + k, 0] = q[n_rot + k]
         slides[SRC_FREE0 + k, 1] = qd[n_rot + k]
         slides[SRC_FREE0 + k, 2] = qdd[n_rot + k]
@@ -176,7 +178,7 @@ def propagate(q, qd, qdd, slides, km, o, phi, cs, v, w, a, al):
     a[0, 0] = slides[ROW_BASE_X, 2]
     a[0, 1] = slides[ROW_BASE_Z, 2]
     al[0] = slides[ROW_BASE_PITCH, 2]
-    for f in range(1, len(km.frame_tag)):
+    for f in range(1, km.n_frames):
         p = f_parent[f]
         k = f_rot[f]
         th, thd, thdd = (q[k], qd[k], qdd[k]) if k >= 0 else (0.0, 0.0, 0.0)
@@ -231,10 +233,10 @@ def frame_jacobians(o, cs, slides, km, jv, jw):
     """
     f_loc, f_parent, f_rot = km.f_loc, km.f_parent, km.f_rot
     f_psrc, f_pfac, f_csrc, f_cfac = km.f_psrc, km.f_pfac, km.f_csrc, km.f_cfac
-    n_rot = len(km.rot_tag)
+    n_rot = km.n_rot
     jv[:, :, :] = 0.0
     jw[:, :] = 0.0
-    for f in range(1, len(km.frame_tag)):
+    for f in range(1, km.n_frames):
         g = f
         while g > 0:
             p = f_parent[g]
@@ -261,17 +263,17 @@ def frame_jacobians(o, cs, slides, km, jv, jw):
 @nb.njit(cache=True)
 def frame_jacobians_by_propagation(q, slides, km, jv, jw):
     """The same partial velocities from unit-rate velocity propagation (a check)."""
-    nf = len(km.frame_tag)
+    nf = km.n_frames
     o = np.empty((nf, 2))
     phi = np.empty(nf)
     cs = np.empty((nf, 2))
     a = np.empty((nf, 2))
     al = np.empty(nf)
-    zero = np.zeros(len(km.dof_tag))
-    unit = np.zeros(len(km.dof_tag))
+    zero = np.zeros(km.ndof)
+    unit = np.zeros(km.ndof)
     sl = slides.copy()
     sl[1:SRC_FREE0, 1] = 0.0            # prescribed motions at rest
-    for k in range(len(km.dof_tag)):
+    for k in range(km.ndof):
         unit[:] = 0.0
         unit[k] = 1.0
         propagate(q, unit, zero, sl, km, o, phi, cs, jv[k], jw[k], a, al)
@@ -288,12 +290,12 @@ def make_workspace(km):
     """Scratch arrays for one evaluation of the equations (no allocation per call)."""
     n_pts = km.p_frame.shape[0]
     n_ch = km.ch_ea.shape[0]
-    nf = len(km.frame_tag)
-    n = len(km.dof_tag)
-    return Workspace(np.zeros((SRC_FREE0 + len(km.free_tag), 3)), np.empty((nf, 2)), np.empty(nf),
+    nf = km.n_frames
+    n = km.ndof
+    return Workspace(np.zeros((SRC_FREE0 + km.n_free, 3)), np.empty((nf, 2)), np.empty(nf),
                      np.empty((nf, 2)), np.empty((nf, 2)), np.empty(nf), np.empty((nf, 2)), np.empty(nf),
                      np.zeros(n), np.empty((n, nf, 2)), np.empty((n, nf)),
-                     np.empty((n, 2)), np.empty(len(km.rot_tag)), np.empty(len(km.rot_tag)), np.empty((n_pts, 2)),
+                     np.empty((n, 2)), np.empty(km.n_rot), np.empty(km.n_rot), np.empty((n_pts, 2)),
                      np.empty(n_ch), np.empty(n_ch), np.empty((n, n)), np.empty(n),
                      np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n),
                      np.empty(n, dtype=np.int64))
@@ -309,7 +311,7 @@ def theta_c_into(km, slides, out):
     eq. 3.4's d_min + (h_max - h)/2 for h > h_f and d_max while retracted).
     Other joints: their fixed theta_c.
     """
-    for j in range(len(km.rot_tag)):
+    for j in range(km.n_rot):
         if km.tq_mode[j] == TQ_OVERLAP:
             out[j] = math.atan(km.alpha / (km.tq_dmax[j] - km.tq_fac[j] * slides[km.tq_src[j], 0]))
         else:
@@ -319,7 +321,7 @@ def theta_c_into(km, slides, out):
 @nb.njit(cache=True)
 def theta_c(km, slides):
     """:func:`theta_c_into` into a new (n_rot,) array."""
-    out = np.empty(len(km.rot_tag))
+    out = np.empty(km.n_rot)
     theta_c_into(km, slides, out)
     return out
 
@@ -331,7 +333,7 @@ def joint_torques_into(q, qd, km, par, tc, tau):
     tc: clearance angles (rad); par = [kappa_1..R (N m/rad), c_1..R (N m s/rad)];
     a joint with its damping switched off (tq_cfac 0) is a spring only.
     """
-    n = len(km.rot_tag)
+    n = km.n_rot
     for j in range(n):
         tau[j] = bistop_scalar(q[j], qd[j], -tc[j], tc[j], par[j], km.tq_exp, km.tq_cfac[j] * par[n + j],
                                km.tq_chi[j])
@@ -365,7 +367,7 @@ def point_series(Y, slides, km, rows):
     ws.slides[:, :] = slides
     out = np.empty((Y.shape[0], rows.shape[0], 2))
     for i in range(Y.shape[0]):
-        propagate(Y[i, :len(km.dof_tag)], ws.zero, ws.zero, ws.slides, km, ws.o, ws.phi, ws.cs, ws.v, ws.w, ws.a, ws.al)
+        propagate(Y[i, :km.ndof], ws.zero, ws.zero, ws.slides, km, ws.o, ws.phi, ws.cs, ws.v, ws.w, ws.a, ws.al)
         points_into(km, ws.o, ws.cs, ws.pos)
         for r in range(rows.shape[0]):
             out[i, r, 0] = ws.pos[rows[r], 0]
@@ -380,11 +382,11 @@ def output_series(time, states, switches, km, par):
     (n, n_chains) N, frame reference positions (n, nf, 2) m and angles (n, nf) rad
     (frame 0 is the reach carriage)."""
     n = time.shape[0]
-    nd = len(km.dof_tag)
-    nf = len(km.frame_tag)
+    nd = km.ndof
+    nf = km.n_frames
     ws = make_workspace(km)
     pos = np.empty((n, km.p_frame.shape[0], 2))
-    torques = np.empty((n, len(km.rot_tag)))
+    torques = np.empty((n, km.n_rot))
     tensions = np.empty((n, km.ch_ea.shape[0]))
     origins = np.empty((n, nf, 2))
     angles = np.empty((n, nf))
@@ -458,7 +460,7 @@ def assemble(t, q, qd, km, par, sw, ws):
     b_frame, b_mass, b_cm, b_inertia = km.b_frame, km.b_mass, km.b_cm, km.b_inertia
     p_frame, p_xyz, s_a, s_b, s_chain = km.p_frame, km.p_xyz, km.s_a, km.s_b, km.s_chain
     gx, gz = km.gravity[0], km.gravity[1]
-    nd = len(km.dof_tag)
+    nd = km.ndof
     motion_values_into(t, km, sw, slides)
     propagate(q, qd, ws.zero, slides, km, o, ws.phi, cs, ws.v, w, a, al)
     frame_jacobians(o, cs, slides, km, jv, jw)
@@ -488,7 +490,7 @@ def assemble(t, q, qd, km, par, sw, ws):
     tau = ws.tau
     theta_c_into(km, slides, ws.tc)
     joint_torques_into(q, qd, km, par, ws.tc, tau)
-    for j in range(len(km.rot_tag)):
+    for j in range(km.n_rot):
         rhs[j] += tau[j]
     # chains: tension along every segment
     points_into(km, o, cs, pos)
@@ -533,8 +535,8 @@ def _add_point_force(p_frame, i, fx, fz, pos, o, jv, jw, rhs):
 @nb.njit(cache=True)
 def free_mask(km, sw):
     """Which coordinates move: the angles unless locked, and every free slide."""
-    free = np.ones(len(km.dof_tag), dtype=np.bool_)
-    for j in range(len(km.rot_tag)):
+    free = np.ones(km.ndof, dtype=np.bool_)
+    for j in range(km.n_rot):
         free[j] = sw[j] < 0.5
     return free
 
@@ -543,11 +545,11 @@ def free_mask(km, sw):
 def _free_indices(km, sw, idx):
     """Fill idx with the free coordinates (angles unless locked, then the slides); return their count."""
     n = 0
-    for j in range(len(km.rot_tag)):
+    for j in range(km.n_rot):
         if sw[j] < 0.5:
             idx[n] = j
             n += 1
-    for k in range(len(km.rot_tag), len(km.dof_tag)):
+    for k in range(km.n_rot, km.ndof):
         idx[n] = k
         n += 1
     return n
@@ -599,10 +601,10 @@ def accelerations_into(t, q, qd, km, par, sw, ws):
 def state_derivative(t, y, km, par, sw, ws, out):
     """First-order form y = [q, qd]: out = [qd, q_ddot] (locked rows zero)."""
     qd, qdd = ws.qd, ws.qdd
-    nd = len(km.dof_tag)
+    nd = km.ndof
     for k in range(nd):
         qd[k] = y[nd + k]
-    for j in range(len(km.rot_tag)):
+    for j in range(km.n_rot):
         if sw[j] > 0.5:
             qd[j] = 0.0
     accelerations_into(t, y[:nd], qd, km, par, sw, ws)
@@ -645,7 +647,7 @@ def energy(t, y, km, par, sw):
     EA (L - L0 - L0 ln(L / L0)) for L > L0.
     """
     b_frame, b_mass, b_inertia, ch_ea, ch_l0, gravity = km.b_frame, km.b_mass, km.b_inertia, km.ch_ea, km.ch_l0, km.gravity
-    nd = len(km.dof_tag)
+    nd = km.ndof
     q = y[:nd]
     qd = y[nd:]
     ws = make_workspace(km)
@@ -663,7 +665,7 @@ def energy(t, y, km, par, sw):
         ln, l0 = ws.lengths[c], ch_l0[c]
         if ln > l0 and sw[km.sw_chain0 + c] > 0.5:
             potential += ch_ea[c] * (ln - l0 - l0 * math.log(ln / l0))
-    for j in range(len(km.rot_tag)):
+    for j in range(km.n_rot):
         pen = abs(q[j]) - ws.tc[j]
         if pen > 0.0:
             potential += par[j] * pen ** (km.tq_exp + 1.0) / (km.tq_exp + 1.0)
@@ -679,10 +681,10 @@ def base_reaction(t, y, km, par, sw):
     ``M = r_z F_x - r_x F_z``) M = sum_b [r_b x m_b (a_b - g)] + I_b alpha_b - M_pull.
     The power the base feeds in is ``F . v_0 + M pitch_rate``.
     """
-    nd = len(km.dof_tag)
+    nd = km.ndof
     ws = make_workspace(km)
     qd = y[nd:].copy()
-    for j in range(len(km.rot_tag)):
+    for j in range(km.n_rot):
         if sw[j] > 0.5:
             qd[j] = 0.0
     accelerations_into(t, y[:nd], qd, km, par, sw, ws)
