@@ -80,7 +80,7 @@ def configure() -> Path:
         pass
     prune(folder.parent, keep=folder)
     if _state["fresh"] and _state["announce"]:
-        print(f"mastsway: compiling kernels, once (about a minute for each type of mast; cached in {folder})", file=sys.stderr)
+        print(f"mastsway: compiling kernels, once (about a minute, for every mast; cached in {folder})", file=sys.stderr)
     return folder
 
 
