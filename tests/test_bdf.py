@@ -118,8 +118,8 @@ def test_agrees_with_scipy_radau_on_the_free_sway(mast_11m):
     args, pulled, t_eval = _free_sway(system, parameters, 1.5)
     out = np.empty(pulled.size)
 
-    def f(t, y):
-        K.state_derivative_args(t, y, args, out)
+    def f(t, y):   # Radau passes column views too: a contiguous copy keeps the kernel's one compiled layout
+        K.state_derivative_args(t, np.ascontiguousarray(y), args, out)
         return out.copy()
     ref = scipy.integrate.solve_ivp(f, (t_eval[0], t_eval[-1]), pulled, method="Radau", t_eval=t_eval,
                                     rtol=1e-10, atol=1e-12)

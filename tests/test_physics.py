@@ -185,8 +185,8 @@ def test_integrator_agrees_with_scipy_radau(mast_11m, method):
     out = np.empty(10)
     args = (system.km, parameters.si(), sw, K.make_workspace(system.km))
 
-    def f(t, y):
-        K.state_derivative_args(t, y, args, out)
+    def f(t, y):   # Radau passes column views too: a contiguous copy keeps the kernel's one compiled layout
+        K.state_derivative_args(t, np.ascontiguousarray(y), args, out)
         return out.copy()
     ref = scipy.integrate.solve_ivp(f, (t0, t_eval[-1]), pulled, method="Radau", t_eval=t_eval,
                                     rtol=1e-10, atol=1e-12)

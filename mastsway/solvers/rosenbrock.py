@@ -195,9 +195,14 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacob
     h_max largest step (s); max_steps; exact_jacobian: refresh J every step
     (for tests); zero_jacobian: use J = 0 (tests the W-property).
     Returns (Y (m, n), status, n_steps, n_rejected, n_fev, h_last).
+
+    The order and the flags reach the step loop as run-time values (``int(...)``,
+    ``bool(...)``): an omitted flag or a global is a compile-time constant to numba,
+    and each constant would compile the step loop again (~10 s on 2 cores), for
+    RODAS4 and for the tests that set a flag.
     """
-    return _integrate(A_T, C_T, M_T, E_T, C_NODE, G_NODE, NO_DENSE, GAM, ORDER,
-                      args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacobian, zero_jacobian)
+    return _integrate(A_T, C_T, M_T, E_T, C_NODE, G_NODE, NO_DENSE, GAM, int(ORDER), args, y0, t0, t_out,
+                      rtol, atol, h0, h_max, max_steps, bool(exact_jacobian), bool(zero_jacobian))
 
 
 @nb.njit(cache=True)
@@ -205,8 +210,8 @@ def integrate_rodas(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact
     """:func:`integrate` with RODAS4 and its dense output: steps do not land on the
     outputs (but for the last), which are interpolated (order 3)."""
     return _integrate(RODAS_A, RODAS_C, RODAS_M, RODAS_E, RODAS_NODE, RODAS_G, RODAS_DENSE, RODAS_GAM,
-                      RODAS_ORDER, args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps,
-                      exact_jacobian, False)
+                      int(RODAS_ORDER), args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps,
+                      bool(exact_jacobian), bool(False))
 
 
 @nb.njit(cache=True, _nrt=False)
