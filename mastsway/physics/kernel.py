@@ -44,10 +44,12 @@ tuples whose types carried them as compile-time constants: each topology
 compiled its own kernels, ~40 s each on a 2-core machine, and the fully
 unrolled loops made the BDF's evaluation ~1.5x slower, the Rosenbrock's ~5 %.)
 The hot functions are inlined (numba IR) into :func:`assemble`, which is
-compiled once and called by the right-hand side, the statics and the outputs
-alike: inlining it into each of them too made the right-hand side 5-10 %
-faster but the first compilation twice as long (76 s against 38 s for the
-thesis mast's simulate on an idle 2-core machine).
+compiled once and called by the statics, the outputs and the checks; the
+right-hand side :func:`state_derivative` has its own inlined copy
+(:func:`assemble_inlined`): numba passes the model and workspace tuples into a
+call field by field, and saving that makes the integration ~10 % faster for
+one more compiled copy (~7 s, once for every mast).  Inlining it into every
+caller would compile four more copies for no gain where it matters.
 """
 from __future__ import annotations
 
@@ -447,13 +449,13 @@ def pull_force(t, km, sw):
     return km.pull_mag * v
 
 
-@nb.njit(cache=True, _nrt=False)
-def assemble(t, q, qd, km, par, sw, ws):
+def _assemble(t, q, qd, km, par, sw, ws):
     """Mass matrix ws.M (ndof, ndof) and right-hand side ws.rhs (ndof,) at (t, q, qd).
 
-    Not inlined (see the module docstring): one compiled copy for every caller.
-    Arrays are taken out of the tuples once: every attribute access inside a
-    loop would cost numba a reference-count round trip.
+    Compiled twice (see the module docstring): :func:`assemble`, one copy called by
+    the statics, the outputs and the checks, and :func:`assemble_inlined`, inlined
+    into the right-hand side.  Arrays are taken out of the tuples once: every
+    attribute access inside a loop would cost numba a reference-count round trip.
     """
     o, cs, w, a, al, jv, jw, jb = ws.o, ws.cs, ws.w, ws.a, ws.al, ws.jv, ws.jw, ws.jb
     M, rhs, pos, slides, tension = ws.M, ws.rhs, ws.pos, ws.slides, ws.tension
@@ -512,6 +514,13 @@ def assemble(t, q, qd, km, par, sw, ws):
     fp = pull_force(t, km, sw)
     if fp != 0.0:
         _add_point_force(p_frame, km.pull_point, fp * km.pull_dir[0], fp * km.pull_dir[1], pos, o, jv, jw, rhs)
+
+
+#: :func:`_assemble` compiled once and called by every caller but the right-hand side
+assemble = nb.njit(cache=True, _nrt=False)(_assemble)
+#: :func:`_assemble` inlined (numba IR) into :func:`state_derivative`: passing the model and
+#: workspace tuples (48 and 24 fields, flattened) into a call costs ~10 % of the integration
+assemble_inlined = nb.njit(cache=True, inline="always", _nrt=False)(_assemble)
 
 
 @nb.njit(cache=True)
@@ -581,9 +590,9 @@ def cholesky_solve_into(a, b, n, x):
 
 
 @nb.njit(cache=True, inline="always", _nrt=False)
-def accelerations_into(t, q, qd, km, par, sw, ws):
-    """q_ddot into ws.qdd from M q_ddot = rhs on the free coordinates (locked ones 0)."""
-    assemble(t, q, qd, km, par, sw, ws)
+def accelerations_into(km, sw, ws):
+    """q_ddot into ws.qdd from M q_ddot = rhs on the free coordinates (locked ones 0), with
+    ws.M and ws.rhs assembled."""
     M, rhs, Mf, bf, idx, qdd = ws.M, ws.rhs, ws.Mf, ws.bf, ws.idx, ws.qdd
     n = _free_indices(km, sw, idx)
     for i in range(n):
@@ -607,7 +616,8 @@ def state_derivative(t, y, km, par, sw, ws, out):
     for j in range(km.n_rot):
         if sw[j] > 0.5:
             qd[j] = 0.0
-    accelerations_into(t, y[:nd], qd, km, par, sw, ws)
+    assemble_inlined(t, y[:nd], qd, km, par, sw, ws)
+    accelerations_into(km, sw, ws)
     for k in range(nd):
         out[k] = qd[k]
         out[nd + k] = qdd[k]
@@ -687,7 +697,8 @@ def base_reaction(t, y, km, par, sw):
     for j in range(km.n_rot):
         if sw[j] > 0.5:
             qd[j] = 0.0
-    accelerations_into(t, y[:nd], qd, km, par, sw, ws)
+    assemble(t, y[:nd], qd, km, par, sw, ws)
+    accelerations_into(km, sw, ws)
     propagate(y[:nd], qd, ws.qdd, ws.slides, km, ws.o, ws.phi, ws.cs, ws.v, ws.w, ws.a, ws.al)
     points_into(km, ws.o, ws.cs, ws.pos)
     gx, gz = km.gravity[0], km.gravity[1]
