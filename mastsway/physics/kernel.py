@@ -48,7 +48,7 @@ compiled once and called by the statics, the outputs and the checks; the
 right-hand side :func:`state_derivative` has its own inlined copy
 (:func:`assemble_inlined`): numba passes the model and workspace tuples into a
 call field by field, and saving that makes the integration ~10 % faster for
-one more compiled copy (~7 s, once for every mast).  Inlining it into every
+one more compiled copy (~15 s on 2 cores, once for every mast).  Inlining it into every
 caller would compile four more copies for no gain where it matters.
 """
 from __future__ import annotations
