@@ -41,6 +41,21 @@ def mast(sets=(), height=11000.0, load=1000.0, params="table-7.2"):
     return build_system(model, height, load), resolve_parameters(model, params, height, load)
 
 
+def scipy_rhs(args):
+    """The mast's state equation y' = f(t, y) for scipy's integrators, with args = (km, par,
+    sw, workspace) as the compiled integrators get them.  Radau also passes column views:
+    a contiguous copy keeps the kernel's one compiled array layout (a view would compile
+    the right-hand side again)."""
+    from mastsway.physics import kernel as K
+
+    out = np.empty(2 * args[0].ndof)
+
+    def f(t, y):
+        K.state_derivative_args(t, np.ascontiguousarray(y), args, out)
+        return out.copy()
+    return f
+
+
 @pytest.fixture(scope="session")
 def mast_11m():
     return mast()

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import scipy.integrate
 import scipy.linalg
+from conftest import scipy_rhs
 
 from mastsway.physics import kernel as K
 from mastsway.simulation.sway_test import SwayTest
@@ -116,12 +117,7 @@ def test_agrees_with_scipy_radau_on_the_free_sway(mast_11m):
     test_integrator_agrees_with_scipy_radau for the Rosenbrock)."""
     system, parameters = mast_11m
     args, pulled, t_eval = _free_sway(system, parameters, 1.5)
-    out = np.empty(pulled.size)
-
-    def f(t, y):   # Radau passes column views too: a contiguous copy keeps the kernel's one compiled layout
-        K.state_derivative_args(t, np.ascontiguousarray(y), args, out)
-        return out.copy()
-    ref = scipy.integrate.solve_ivp(f, (t_eval[0], t_eval[-1]), pulled, method="Radau", t_eval=t_eval,
+    ref = scipy.integrate.solve_ivp(scipy_rhs(args), (t_eval[0], t_eval[-1]), pulled, method="Radau", t_eval=t_eval,
                                     rtol=1e-10, atol=1e-12)
     Y, status, *_ = bdf.integrate(args, pulled, t_eval[0], t_eval, 1e-6, system.atol, 0.0,
                                   system.solver["max_step"], 10**6)

@@ -4,7 +4,7 @@ import pytest
 import scipy.integrate
 import scipy.optimize
 
-from conftest import mast
+from conftest import mast, scipy_rhs
 from mastsway.model.system import MM, clearance_angle, roller_overlap
 from mastsway.physics import kernel as K
 from mastsway.simulation.simulate import Simulation, initial_switches
@@ -182,13 +182,8 @@ def test_integrator_agrees_with_scipy_radau(mast_11m, method):
     sw[system.km.sw_pull] = 0.0
     t0 = test.t_release
     t_eval = t0 + np.linspace(0, 1.5, 91)
-    out = np.empty(10)
     args = (system.km, parameters.si(), sw, K.make_workspace(system.km))
-
-    def f(t, y):   # Radau passes column views too: a contiguous copy keeps the kernel's one compiled layout
-        K.state_derivative_args(t, np.ascontiguousarray(y), args, out)
-        return out.copy()
-    ref = scipy.integrate.solve_ivp(f, (t0, t_eval[-1]), pulled, method="Radau", t_eval=t_eval,
+    ref = scipy.integrate.solve_ivp(scipy_rhs(args), (t0, t_eval[-1]), pulled, method="Radau", t_eval=t_eval,
                                     rtol=1e-10, atol=1e-12)
     Y, *_ = Simulation(system, parameters, [], rtol=1e-6, method=method).dynamic(t0, pulled, sw, 1.5,
                                                                                 1 / 60)[1:]

@@ -191,9 +191,9 @@ def _frames(d: dict) -> tuple[dict, list]:
 
 
 def _frame_arrays(d: dict, joints: list, frames: dict, free_slides: list) -> dict:
-    """f_parent, f_loc, f_rot, slide sources and factors (kernel.py explains them)."""
+    """n_frames, f_parent, f_loc, f_rot, slide sources and factors (kernel.py explains them)."""
     n = len(joints) + 1
-    arr = {"f_parent": np.full(n, -1, dtype=np.int64), "f_loc": np.zeros((n, 2)),
+    arr = {"n_frames": n, "f_parent": np.full(n, -1, dtype=np.int64), "f_loc": np.zeros((n, 2)),
            "f_rot": np.full(n, -1, dtype=np.int64), "f_psrc": np.zeros(n, dtype=np.int64),
            "f_pfac": np.zeros(n), "f_csrc": np.zeros(n, dtype=np.int64), "f_cfac": np.zeros(n)}
     rot = 0
@@ -304,7 +304,6 @@ def build_system(model: MastModel, height: float, load: float) -> MastSystem:
     off, breaks, coef, step5 = pack(profiles)
     km = K.KernelModel(
         n_rot=n_rot, n_free=n_free, ndof=n_rot + n_free,
-        n_frames=len(joints) + 1,
         **_frame_arrays(d, joints, frames, free_slides), **_bodies(d, frames, load),
         gravity=np.array([d["gravity"]["vector"][0], d["gravity"]["vector"][2]]) * MM,
         p_frame=np.array([p[0] for p in points], dtype=np.int64),

@@ -47,9 +47,9 @@ The hot functions are inlined (numba IR) into :func:`assemble`, which is
 compiled once and called by the statics, the outputs and the checks; the
 right-hand side :func:`state_derivative` has its own inlined copy
 (:func:`assemble_inlined`): numba passes the model and workspace tuples into a
-call field by field, and saving that makes the integration ~10 % faster for
-one more compiled copy (~15 s on 2 cores, once for every mast).  Inlining it into every
-caller would compile four more copies for no gain where it matters.
+call field by field, and saving that makes the integration ~9 % faster for
+one more compiled copy (~15 s on 2 cores, once for every mast).  Inlining it
+into every caller would compile four more copies for no gain where it matters.
 """
 from __future__ import annotations
 
@@ -516,10 +516,9 @@ def _assemble(t, q, qd, km, par, sw, ws):
         _add_point_force(p_frame, km.pull_point, fp * km.pull_dir[0], fp * km.pull_dir[1], pos, o, jv, jw, rhs)
 
 
-#: :func:`_assemble` compiled once and called by every caller but the right-hand side
+#: :func:`_assemble` compiled once, called by every caller but the right-hand side
 assemble = nb.njit(cache=True, _nrt=False)(_assemble)
-#: :func:`_assemble` inlined (numba IR) into :func:`state_derivative`: passing the model and
-#: workspace tuples (48 and 24 fields, flattened) into a call costs ~10 % of the integration
+#: :func:`_assemble` inlined (numba IR) into :func:`state_derivative` (module docstring)
 assemble_inlined = nb.njit(cache=True, inline="always", _nrt=False)(_assemble)
 
 

@@ -208,7 +208,8 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacob
 @nb.njit(cache=True)
 def integrate_rodas(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacobian=False):
     """:func:`integrate` with RODAS4 and its dense output: steps do not land on the
-    outputs (but for the last), which are interpolated (order 3)."""
+    outputs (but for the last), which are interpolated (order 3).  The order and the
+    flags go in as run-time values, as there: one compiled step loop serves both."""
     return _integrate(RODAS_A, RODAS_C, RODAS_M, RODAS_E, RODAS_NODE, RODAS_G, RODAS_DENSE, RODAS_GAM,
                       int(RODAS_ORDER), args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps,
                       bool(exact_jacobian), bool(False))
