@@ -12,8 +12,8 @@ measurement.  The measurement is the simulation at the Table 7.2 parameters
 the candidates are computed to (the sway against an rtol 1e-8 integration, mm:
 at the centre, where the calibration holds, and at ``--sample`` candidates
 spread over the grid), the work per candidate there (right-hand sides: compare
-these, not the seconds, between runs on a busy machine) and the size of the store (``evaluations.sqlite`` of the
-run).  ``--limit N`` evaluates N candidates spread evenly over the grid and
+these, not the seconds, between runs on a busy machine) and the size of the
+store (``evaluations.sqlite`` of the run).  ``--limit N`` evaluates N candidates spread evenly over the grid and
 extrapolates to all of them.  A fresh temporary store is used unless
 ``--store`` names one (then stored candidates are not timed again: the run
 reports how many were computed).
@@ -52,7 +52,7 @@ def store_size(path: Path) -> int:
     return sum(p.stat().st_size for p in (path, Path(f"{path}-wal"), Path(f"{path}-shm")) if p.exists())
 
 
-def accuracy(config: SimConfig, points: list[dict]) -> list[tuple[float, int]]:
+def accuracy_and_work(config: SimConfig, points: list[dict]) -> list[tuple[float, int]]:
     """For each parameter set of ``points``: the largest marker deviation (mm) of the sway at
     ``config``'s fit integrator and tolerance from an rtol 1e-8 integration, and the
     right-hand sides that sway took (the work, which unlike the time does not depend on
@@ -109,13 +109,14 @@ def main() -> None:
     print(f"Table 7.1, {H / 1000:g} m / {M:g} kg: {n_all} candidates; timing {len(chosen)} "
           f"(every {stride}th), {args.workers} workers, {fit_method} at fit_rtol {fit_rtol:g} (calibrated in "
           f"{t_cal:.2f} s), window {criterion.window:g} s")
-    (dev, fev), *sample = accuracy(config, [space.centre(), *chosen[::max(1, len(chosen) // args.sample)][:args.sample]])
-    spread = [d for d, _ in sample]
+    (dev, fev), *sample = accuracy_and_work(
+        config, [space.centre(), *chosen[::max(1, len(chosen) // args.sample)][:args.sample]])
+    spread, work = zip(*sample)
     print(f"accuracy against an rtol 1e-8 integration (fits: <= 0.02 mm): the centre's sway (where it "
           f"is calibrated) {dev:.4f} mm; of {len(spread)} candidates spread over the grid: median "
           f"{np.median(spread):.4f} mm, largest {max(spread):.4f} mm")
     print(f"work per candidate (right-hand sides of the free sway): the centre {fev}, median of the "
-          f"{len(sample)} {int(np.median([f for _, f in sample]))}")
+          f"{len(work)} {int(np.median(work))}")
 
     with tempfile.TemporaryDirectory() as tmp:
         store_path = Path(args.store) if args.store else Path(tmp) / "bench.sqlite"
