@@ -137,7 +137,7 @@ def test_save_writes_a_parameter_set(browser, server, folder):
     saved = read_parameter_set(path)
     for name, value in page.evaluate("tuner.values").items():
         assert saved.values[name] == value
-    assert "saved" in server.terminal
+    assert server.shows("saved"), server.terminal
     page.close()
 
 

@@ -4,6 +4,7 @@ import re
 import subprocess
 import sys
 import threading
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -63,6 +64,14 @@ class TuneServer:
     @property
     def terminal(self) -> str:
         return "\n".join(self.lines)
+
+    def shows(self, text: str, timeout: float = 10.0) -> bool:
+        """Whether ``text`` reaches the terminal within ``timeout`` s: a line the server logs
+        as it answers a request may arrive after the page has the answer."""
+        end = time.monotonic() + timeout
+        while text not in self.terminal and time.monotonic() < end:
+            time.sleep(0.05)
+        return text in self.terminal
 
 
 @contextmanager
