@@ -134,3 +134,24 @@ def test_a_copy_of_the_package_elsewhere_loads_the_kernels_another_copy_compiled
     solver = roots[1] / "mastsway" / "solvers" / "rosenbrock.py"
     solver.write_text(solver.read_text() + "\n# edited\n")
     assert run(roots[1]) == (0, 1)            # changed sources compile again
+
+
+PROFILE = """
+from mastsway.physics.profiles import Profile, profile_eval
+Profile.trapezoid(0.0, 1.0, 0.5, 1.0).evaluate([0.25, 0.5])
+print(sum(profile_eval.stats.cache_hits.values()), sum(profile_eval.stats.cache_misses.values()))
+"""
+
+
+def test_a_kernel_python_calls_is_loaded_from_the_cache_by_the_next_process():
+    """A profile evaluated from Python (the scenarios' motions) compiles its kernel at most
+    once: the next process loads it.  A NaN default argument had made numba type the call
+    ``omitted(default=nan)``, which never equals itself, so every process compiled it again
+    (~0.5 s) and added one more copy to the cache's index."""
+    def run():
+        out = subprocess.run([sys.executable, "-c", PROFILE], capture_output=True, text=True,
+                             check=True).stdout.split()
+        return int(out[0]), int(out[1])
+
+    run()                                     # compiled here unless an earlier process did
+    assert run() == (1, 0)                    # loaded, not compiled

@@ -204,7 +204,7 @@ class Profile:
         step = self.kernel_step5
         coef = self.coefs.T.copy()
         for i, ti in enumerate(t):
-            profile_eval(self.breaks, coef, step, 0, self.breaks.size, ti, out[i])
+            profile_eval(self.breaks, coef, step, 0, self.breaks.size, ti, out[i], np.nan)
         return out[:, 0], out[:, 1], out[:, 2]
 
     def jumps(self, rel: float = 1e-12) -> np.ndarray:
@@ -250,7 +250,7 @@ def pack(profiles: list[Profile]) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
 
 
 @nb.njit(cache=True, _nrt=False)
-def profile_eval(breaks, coef, step, lo, hi, t, out, t_piece=np.nan):
+def profile_eval(breaks, coef, step, lo, hi, t, out, t_piece):
     """(value, rate, accel) at t of the profile stored in breaks[lo:hi], coef[lo:hi-1] into out (3,).
 
     step: its [kind, t0, h0, t1, h1] row; kind 1 is one Adams STEP5, evaluated by
@@ -259,6 +259,8 @@ def profile_eval(breaks, coef, step, lo, hi, t, out, t_piece=np.nan):
     t_piece: the piece is the one holding t_piece, evaluated at t (an integration
     segment ending at a break where the rate or acceleration jumps passes a time
     just inside itself, so its last stage sees its own piece); NaN: the one holding t.
+    (No default: numba would type an omitted NaN as ``omitted(default=nan)``, which never
+    equals itself, so no process would find the compiled copy in the cache.)
     """
     if step[0] == 1.0:
         out[0], out[1], out[2] = step5_rates(t, step[1], step[2], step[3], step[4])
