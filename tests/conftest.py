@@ -1,4 +1,9 @@
 """Shared fixtures: the built-in mast in the thesis' main configuration."""
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -33,6 +38,29 @@ def pytest_configure(config):
     why = missing_testdata()
     if why and testdata_required():
         raise pytest.UsageError(f"{why}; {REQUIRE_ENV}=1 requires it")
+    if not hasattr(config, "workerinput") and (getattr(config.option, "numprocesses", None) or 0) >= 2:
+        warm_kernels()
+
+
+WARM_KERNELS = Path(__file__).with_name("warm_kernels.py")
+
+
+def warm_kernels() -> None:
+    """Before the xdist workers start: compile (or load) the kernels the suite uses, the two
+    parts of ``warm_kernels.py`` in two processes at once (see there why).  A part that
+    fails only costs its head start: the tests that need its kernels compile them."""
+    if not WARM_KERNELS.exists():          # a partial copy of tests/ (test_test_setup)
+        return
+    start = time.perf_counter()
+    parts = [subprocess.Popen([sys.executable, str(WARM_KERNELS), part], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True) for part in ("fits", "checks")]
+    for part in parts:
+        _, err = part.communicate()
+        if part.returncode:
+            print(f"warm_kernels.py {part.args[-1]} failed: {(err.strip().splitlines() or ['?'])[-1]}",
+                  file=sys.stderr)
+    print(f"kernels compiled or loaded in {time.perf_counter() - start:.0f} s (tests/warm_kernels.py)",
+          file=sys.stderr)
 
 
 def mast(sets=(), height=11000.0, load=1000.0, params="table-7.2"):
