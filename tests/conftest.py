@@ -38,17 +38,26 @@ def pytest_configure(config):
     why = missing_testdata()
     if why and testdata_required():
         raise pytest.UsageError(f"{why}; {REQUIRE_ENV}=1 requires it")
-    if not hasattr(config, "workerinput") and (getattr(config.option, "numprocesses", None) or 0) >= 2:
+    if (not hasattr(config, "workerinput") and (getattr(config.option, "numprocesses", None) or 0) >= 2
+            and _whole_suite(config)):
         warm_kernels()
+
+
+def _whole_suite(config) -> bool:
+    """Whether pytest was given no test paths (the README's command), so that it runs every
+    test: a chosen few need not wait for every kernel to compile."""
+    source = getattr(config, "args_source", None)       # pytest >= 7.2
+    return source is None or source.name != "ARGS"
 
 
 WARM_KERNELS = Path(__file__).with_name("warm_kernels.py")
 
 
 def warm_kernels() -> None:
-    """Before the xdist workers start: compile (or load) the kernels the suite uses, the two
-    parts of ``warm_kernels.py`` in two processes at once (see there why).  A part that
-    fails only costs its head start: the tests that need its kernels compile them."""
+    """Before the xdist workers start (``-n 2``, the whole suite): compile (or load) the kernels
+    the suite uses, the two parts of ``warm_kernels.py`` in two processes at once (see there
+    why).  A part that fails only costs its head start: the tests that need its kernels
+    compile them."""
     if not WARM_KERNELS.exists():          # a partial copy of tests/ (test_test_setup)
         return
     start = time.perf_counter()
