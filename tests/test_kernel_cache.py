@@ -104,6 +104,14 @@ def test_configure_marks_its_folder_used(tmp_path, monkeypatch):
         kernel_cache._state.update(state)
 
 
+def _hits_and_misses(script: str, env: dict | None = None, cwd: Path | None = None) -> tuple[int, int]:
+    """(cache hits, cache misses) that ``script`` prints, run in a fresh interpreter with ``env``
+    added to the environment."""
+    out = subprocess.run([sys.executable, "-c", script], env={**os.environ, **(env or {})},
+                         capture_output=True, text=True, check=True, cwd=cwd).stdout.split()
+    return int(out[0]), int(out[1])
+
+
 # one small kernel, compiled or loaded: prints whether numba found it in the cache
 RELOCATED = """
 import numpy as np
@@ -124,10 +132,8 @@ def test_a_copy_of_the_package_elsewhere_loads_the_kernels_another_copy_compiled
         shutil.copytree(PACKAGE, root / "mastsway", ignore=shutil.ignore_patterns("__pycache__"))
 
     def run(root):
-        env = {**os.environ, "PYTHONPATH": str(root), "MASTSWAY_CACHE_DIR": str(cache)}
-        out = subprocess.run([sys.executable, "-c", RELOCATED], env=env, capture_output=True, text=True,
-                             check=True, cwd=tmp_path).stdout.split()
-        return int(out[0]), int(out[1])
+        return _hits_and_misses(RELOCATED, {"PYTHONPATH": str(root), "MASTSWAY_CACHE_DIR": str(cache)},
+                                tmp_path)
 
     assert run(roots[0]) == (0, 1)            # compiled
     assert run(roots[1]) == (1, 0)            # the other path loads it
@@ -148,10 +154,5 @@ def test_a_kernel_python_calls_is_loaded_from_the_cache_by_the_next_process():
     once: the next process loads it.  A NaN default argument had made numba type the call
     ``omitted(default=nan)``, which never equals itself, so every process compiled it again
     (~0.5 s) and added one more copy to the cache's index."""
-    def run():
-        out = subprocess.run([sys.executable, "-c", PROFILE], capture_output=True, text=True,
-                             check=True).stdout.split()
-        return int(out[0]), int(out[1])
-
-    run()                                     # compiled here unless an earlier process did
-    assert run() == (1, 0)                    # loaded, not compiled
+    _hits_and_misses(PROFILE)                 # compiled here unless an earlier process did
+    assert _hits_and_misses(PROFILE) == (1, 0)    # loaded, not compiled

@@ -5,14 +5,14 @@
 With ``-n 2`` and a cold kernel cache (CI: only the main job's kernels are
 compiled), each xdist worker and every subprocess a test starts (CLI runs,
 Dask workers, the tuner's server) compiled whatever it needed first, often
-the same kernel at the same time in several processes: a cold suite took
-~140 s longer than a warm one on 2 cores.  ``conftest.py`` therefore runs the
+the same kernel at the same time in several processes.  ``conftest.py`` therefore runs the
 two parts below in two processes at once (each compiles different kernels)
 and starts the workers when both are done; with a warm cache the two
 processes only load the kernels (a few seconds).  Each workload calls the
 kernels as the package and the tests do, so that numba compiles the
 signatures they use; one it misses is compiled by the test that needs it, as
-before.
+before.  Measured (2026-12-21, 2 cores, a fresh cache and the main job first, runs
+in the order before/after/after/before): 343, 313, 336, 338 s, about 5 % saved.
 """
 from __future__ import annotations
 
@@ -20,23 +20,16 @@ import sys
 
 import numpy as np
 
-from mastsway.model.loader import load_model
-from mastsway.model.parameters import resolve_parameters
-from mastsway.model.system import build_system
+from conftest import mast
 from mastsway.physics import kernel as K
 from mastsway.simulation.simulate import Simulation
 from mastsway.simulation.sway_test import SwayTest
 
 
-def _mast(sets=()):
-    model = load_model(None, list(sets))
-    return build_system(model, 11000.0, 1000.0), resolve_parameters(model, "table-7.2", 11000.0, 1000.0)
-
-
 def fits() -> None:
     """The fit evaluations of every integrator (BDF, RODAS4, ROS34PW2 and the sway's
     marker series), as the campaign, fit and tuner tests run them."""
-    system, parameters = _mast()
+    system, parameters = mast()
     for method in ("bdf", "rodas", "rosenbrock"):
         SwayTest(system, method=method).run(parameters, 0.2)
 
@@ -47,7 +40,7 @@ def checks() -> None:
     from mastsway.physics.profiles import Profile
     from mastsway.solvers.rosenbrock import integrate, integrate_rodas
 
-    system, parameters = _mast()
+    system, parameters = mast()
     Simulation(system, parameters).run()
     km, par = system.km, parameters.si()
     test = SwayTest(system)
