@@ -286,6 +286,36 @@ def test_roller_overlap_and_clearance_angle(mast_11m):
         assert tc[0] == 0.0 and tc[3] == 0.0
 
 
+def test_landing_steps_share_each_output_interval_evenly(mast_11m):
+    """The Rosenbrock ends a step on every output time, so with outputs at 60 Hz and max_step
+    10 ms it takes two steps per interval whatever it is allowed: equal ones (8.3 ms), which
+    keep one LU factorisation and are no less accurate than 10 ms followed by 6.7 ms (here 5 %
+    closer to the exact sway; the worst of 12 Table 7.1 candidates 16 %)."""
+    from mastsway.simulation.simulate import landing_step
+    from mastsway.solvers.rosenbrock import integrate
+
+    assert landing_step(0.01, 1 / 60) == pytest.approx(1 / 120, rel=1e-15)
+    assert landing_step(1 / 120, 1 / 60) == pytest.approx(1 / 120, rel=1e-15)  # a share stays a share
+    assert landing_step(0.02, 1 / 60) == pytest.approx(1 / 60, rel=1e-15)
+    assert landing_step(0.005, 1 / 60) == pytest.approx(1 / 240, rel=1e-15)
+    system, parameters = mast_11m
+    test = SwayTest(system)
+    _, pulled = test.equilibria(parameters)
+    sw = test.switches
+    sw[system.km.sw_pull] = 0.0
+    t0 = test.t_release
+    steps, rejected, _, h_last = Simulation(system, parameters, [], rtol=0.1, max_step=0.01).dynamic(
+        t0, pulled, sw, 3.0, 1 / 60)[2]
+    assert h_last == pytest.approx(1 / 120, rel=1e-12) and rejected == 0
+    assert 360 <= steps <= 363            # two per interval, and the first one's start from 1 ms
+    args = (system.km, parameters.si(), sw, K.make_workspace(system.km))
+    t_out = t0 + np.linspace(0.0, 6.0, 361)
+    exact = integrate(args, pulled, t0, t_out, 1e-9, system.atol, 0.0, 0.01, 10**7)[0]
+    uneven, even = (np.abs(integrate(args, pulled, t0, t_out, 0.1, system.atol, 0.0, h, 10**7)[0]
+                           - exact)[:, :4].max() for h in (0.01, 1 / 120))
+    assert even < uneven
+
+
 def test_fast_sway_test_equals_full_script(mast_11m):
     system, parameters = mast_11m
     full = Simulation(system, parameters, None).run().sway()

@@ -6,6 +6,7 @@ one step to the next, like an Adams script.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +27,18 @@ INTEGRATORS = {"rosenbrock": rosenbrock.integrate, "rodas": rosenbrock.integrate
 #: those that go on with the last step of the segment before (the BDF restarts at order 1, for
 #: which that step is too long)
 KEEPS_LAST_STEP = {"rosenbrock", "rodas"}
+#: those whose steps end on every output time (no dense output): their largest step is an even
+#: share of the output interval (:func:`landing_step`)
+LANDS_ON_OUTPUTS = {"rosenbrock"}
+
+
+def landing_step(max_step: float, interval: float) -> float:
+    """The largest step (s) of at most ``max_step`` (s) that divides the output ``interval`` (s)
+    evenly.  An integrator whose steps end on every output time takes ceil(interval / max_step)
+    steps per interval whatever it is allowed; equal ones are more accurate than full steps
+    followed by a sliver (10 + 6.7 ms for outputs at 60 Hz and ``max_step`` 10 ms), and while
+    the step stays the same the Rosenbrock keeps its LU factors."""
+    return interval / math.ceil(interval / max_step - 1e-9)
 
 
 @dataclass
@@ -71,6 +84,7 @@ class Simulation:
         self.max_step = max_step if max_step is not None else system.solver["max_step"]   # s
         self.integrate = INTEGRATORS[method]
         self.keeps_last_step = method in KEEPS_LAST_STEP
+        self.lands_on_outputs = method in LANDS_ON_OUTPUTS
 
     def static(self, t: float, y: np.ndarray, sw: np.ndarray) -> np.ndarray:
         """SIMULATE/STATIC at time t from state y; returns the new state (qd = 0)."""
@@ -108,6 +122,7 @@ class Simulation:
         s = self.system
         n = max(1, int(round(duration / dtout)))
         t_out = t + np.linspace(0.0, duration, n + 1)
+        h_max = landing_step(self.max_step, duration / n) if self.lands_on_outputs else self.max_step
         # integrate segment by segment between the times where a prescribed motion's rate or
         # acceleration jumps (a trapezoid command): each segment sees its own pieces, also at
         # its ends, so no step straddles a jump
@@ -120,7 +135,7 @@ class Simulation:
             times = np.concatenate([[a], t_out[inside], [b]])
             km = s.km if edges.size == 2 else s.km._replace(seg_lo=a, seg_hi=b)
             Ys, status, ns, nr, nf, h = self.integrate((km, par, sw, ws), y, a, times, self.rtol, s.atol,
-                                                       h0, self.max_step, 2_000_000)
+                                                       h0, h_max, 2_000_000)
             if status != 0:
                 raise IntegrationError(f"integration failed at t={a:g} s, height={s.height:g} mm, "
                                        f"load={s.load:g} kg: {STATUS_TEXT.get(status, status)}")

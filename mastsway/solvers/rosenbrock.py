@@ -298,7 +298,7 @@ def _integrate(a_t, c_t, m_t, e_t, c_node, g_node, dense, gam, order,
             if h < 1e-14 * max(1.0, abs(t)):
                 status = STATUS_STEP_TOO_SMALL
                 break
-            if h != h_lu:
+            if abs(h - h_lu) > 1e-12 * h:    # (a step cut to land on an output by rounding keeps them)
                 for i in range(n):
                     for j in range(n):
                         lu[i, j] = -jac[i, j]
