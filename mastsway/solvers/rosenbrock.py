@@ -112,7 +112,8 @@ RODAS_DENSE = np.array([[10.12623508344586, -7.487995877610167, -34.800918615557
                          -6.594389125716872, 0.0]])
 RODAS_ORDER = 4
 
-JAC_MAX_AGE = 20                           # accepted steps before the Jacobian is refreshed
+JAC_MAX_AGE = 40                           # accepted steps before ROS34PW2's Jacobian is refreshed
+RODAS_JAC_MAX_AGE = 20                     # RODAS4's (no W-method: a stale J costs its stages accuracy)
 JAC_STALE_AGE = 3                          # a rejected step refreshes a Jacobian at least this old
 
 STATUS_OK, STATUS_MAX_STEPS, STATUS_STEP_TOO_SMALL, STATUS_NOT_FINITE = 0, 1, 2, 3
@@ -201,8 +202,9 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacob
     and each constant would compile the step loop again (~10 s on 2 cores), for
     RODAS4 and for the tests that set a flag.
     """
-    return _integrate(A_T, C_T, M_T, E_T, C_NODE, G_NODE, NO_DENSE, GAM, int(ORDER), args, y0, t0, t_out,
-                      rtol, atol, h0, h_max, max_steps, bool(exact_jacobian), bool(zero_jacobian))
+    return _integrate(A_T, C_T, M_T, E_T, C_NODE, G_NODE, NO_DENSE, GAM, int(ORDER), int(JAC_MAX_AGE), args,
+                      y0, t0, t_out, rtol, atol, h0, h_max, max_steps, bool(exact_jacobian),
+                      bool(zero_jacobian))
 
 
 @nb.njit(cache=True)
@@ -211,8 +213,8 @@ def integrate_rodas(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact
     outputs (but for the last), which are interpolated (order 3).  The order and the
     flags go in as run-time values, as there: one compiled step loop serves both."""
     return _integrate(RODAS_A, RODAS_C, RODAS_M, RODAS_E, RODAS_NODE, RODAS_G, RODAS_DENSE, RODAS_GAM,
-                      int(RODAS_ORDER), args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps,
-                      bool(exact_jacobian), bool(False))
+                      int(RODAS_ORDER), int(RODAS_JAC_MAX_AGE), args, y0, t0, t_out, rtol, atol, h0, h_max,
+                      max_steps, bool(exact_jacobian), bool(False))
 
 
 @nb.njit(cache=True, _nrt=False)
@@ -239,11 +241,12 @@ def _dense_into(y, ynew, u, dense, t, h, t_out, k, t_new, Y, c3, c4):
 
 
 @nb.njit(cache=True)
-def _integrate(a_t, c_t, m_t, e_t, c_node, g_node, dense, gam, order,
+def _integrate(a_t, c_t, m_t, e_t, c_node, g_node, dense, gam, order, jac_max_age,
                args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, exact_jacobian, zero_jacobian):
     """The step loop of both methods, from their tables (transformed variables, see the
     module docstring); a method with dense-output rows (``dense`` (2, stages)) interpolates
-    the outputs, one without (2, 0) lands on every output."""
+    the outputs, one without (2, 0) lands on every output; the Jacobian is refreshed after
+    ``jac_max_age`` accepted steps (and after a rejection, see JAC_STALE_AGE)."""
     n = y0.shape[0]
     m = t_out.shape[0]
     nstage = a_t.shape[0]
@@ -267,7 +270,7 @@ def _integrate(a_t, c_t, m_t, e_t, c_node, g_node, dense, gam, order,
     scale = atol / rtol
     h = h0 if h0 > 0.0 else min(h_max, 1e-3)
     n_steps = n_rej = n_fev = 0
-    jac_age = JAC_MAX_AGE
+    jac_age = jac_max_age
     h_lu = -1.0          # the step the LU factors are of (-1: none, or J changed since)
     h_acc = 0.0          # last accepted step and its error (Gustafsson's predictive controller)
     err_acc = 1.0
@@ -282,7 +285,7 @@ def _integrate(a_t, c_t, m_t, e_t, c_node, g_node, dense, gam, order,
             break
         fun(t, y, args, f0)
         n_fev += 1
-        if (jac_age >= JAC_MAX_AGE or exact_jacobian) and not zero_jacobian:
+        if (jac_age >= jac_max_age or exact_jacobian) and not zero_jacobian:
             _jacobian(t, y, f0, args, scale, jac, dfdt, work, tmp)
             n_fev += n + 1
             jac_age = 0
