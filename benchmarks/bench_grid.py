@@ -10,8 +10,8 @@ stored in SQLite as it arrives, J of eq. 7.1 (mast frame, 6 s) against a
 measurement.  The measurement is the simulation at the Table 7.2 parameters
 (the cost does not depend on it).  Prints the wall time and rate, the accuracy
 the candidates are computed to (the sway against an rtol 1e-8 integration, mm:
-at the centre, where the calibration holds, and at ``--sample`` candidates
-spread over the grid), the work per candidate there (right-hand sides: compare
+at the centre, where the calibration holds, at ``--sample`` candidates
+spread over the grid, at the space's corners and at the best candidate), the work per candidate there (right-hand sides: compare
 these, not the seconds, between runs on a busy machine) and the size of the
 store (``evaluations.sqlite`` of the run).  ``--limit N`` evaluates N candidates spread evenly over the grid and
 extrapolates to all of them.  A fresh temporary store is used unless
@@ -35,6 +35,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
+from mastsway.errors import MastswayInputError  # noqa: E402
 from mastsway.identification.batch import BatchEvaluator, SimConfig, calibrated, evaluate_one  # noqa: E402
 from mastsway.identification.criterion import Criterion  # noqa: E402
 from mastsway.identification.search import evaluate_grid  # noqa: E402
@@ -63,9 +64,19 @@ def accuracy_and_work(config: SimConfig, points: list[dict]) -> list[tuple[float
     fit, tight = SwayTest(system), SwayTest(system, rtol=1e-8, method="rosenbrock")
     out = []
     for p in map(to_parameters, points):
-        trace = fit.run(p, config.duration)
+        try:
+            trace = fit.run(p, config.duration)
+        except MastswayInputError:       # no equilibrium (a corner too soft to hold the load)
+            continue
         out.append((trace.distance(tight.run(p, config.duration)), trace.meta["fev"]))
     return out
+
+
+def corners(space) -> list[dict]:
+    """The space's 2^k corners: every free parameter at one of its bounds, the rest at the centre."""
+    bounds, centre = space.bounds(), space.centre()
+    return [dict(centre, **dict(zip(space.free, c)))
+            for c in itertools.product(*(bounds[n] for n in space.free))]
 
 
 def run_grid(config, space, chosen, objective, workers, progress, store_path: Path):
@@ -117,6 +128,9 @@ def main() -> None:
           f"{np.median(spread):.4f} mm, largest {max(spread):.4f} mm")
     print(f"work per candidate (right-hand sides of the free sway): the centre {fev}, median of the "
           f"{len(work)} {int(np.median(work))}")
+    edge = [d for d, _ in accuracy_and_work(config, corners(space))]
+    print(f"  at the space's {2 ** len(space.free)} corners ({len(edge)} of them with an equilibrium): "
+          f"median {np.median(edge):.4f} mm, largest {max(edge):.4f} mm")
 
     with tempfile.TemporaryDirectory() as tmp:
         store_path = Path(args.store) if args.store else Path(tmp) / "bench.sqlite"
@@ -134,7 +148,9 @@ def main() -> None:
         print(f"evaluations.sqlite: {size / 1e6:.1f} MB, {per / 1e3:.2f} kB per candidate "
               f"(a {n_all}-candidate grid: {n_all * per / 1e6:.1f} MB, target <= 20 MB)")
         best = {k: f"{grid.best[k]:.3g}" for k in space.free}
-        print(f"best of the timed candidates: {best}, J = {grid.best_value.J:.4g} mm^2")
+        (at_best, _), = accuracy_and_work(config, [grid.best])
+        print(f"best of the timed candidates: {best}, J = {grid.best_value.J:.4g} mm^2; its sway within "
+              f"{at_best:.4f} mm of an rtol 1e-8 integration")
         if args.resume:
             resumed = Path(tmp) / "resumed.sqlite"
             with EvaluationStore(resumed) as store, BatchEvaluator(config, store, args.workers) as ev:
