@@ -140,8 +140,8 @@ class Simulation:
                 raise IntegrationError(f"integration failed at t={a:g} s, height={s.height:g} mm, "
                                        f"load={s.load:g} kg: {STATUS_TEXT.get(status, status)}")
             Y[np.nonzero(inside)[0]] = Ys[1:-1]
-            Y[np.isclose(t_out, a, rtol=0.0, atol=1e-12)] = Ys[0]
-            Y[np.isclose(t_out, b, rtol=0.0, atol=1e-12)] = Ys[-1]
+            Y[np.abs(t_out - a) <= 1e-12] = Ys[0]      # (np.isclose's mask, at a tenth of its cost)
+            Y[np.abs(t_out - b) <= 1e-12] = Ys[-1]
             counts += (ns, nr, nf)
             y, h0 = Ys[-1].copy(), (h if self.keeps_last_step else 0.0)
         return t_out, Y, (int(counts[0]), int(counts[1]), int(counts[2]), h)
