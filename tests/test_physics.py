@@ -27,6 +27,16 @@ def _free_sway_start(system, parameters, kick):
     return test, y0, sw
 
 
+def _released(system, parameters):
+    """The start of the free sway: release time (s), full-pull equilibrium (SI), the switches
+    with the pull off, and the integrator's arguments."""
+    test = SwayTest(system)
+    _, pulled = test.equilibria(parameters)
+    sw = test.switches
+    sw[system.km.sw_pull] = 0.0
+    return test.t_release, pulled, sw, (system.km, parameters.si(), sw, K.make_workspace(system.km))
+
+
 def _fixed_step_errors(integrate, t_out, steps, rows=slice(None), **kw):
     """Largest state error at t_out[rows] of fixed steps h (exact Jacobian every step)
     against a tight run of the same integrator, for each h of ``steps``."""
@@ -176,13 +186,8 @@ def test_integrator_agrees_with_scipy_radau(mast_11m, method):
     """An independent stiff solver on the same equations gives the same sway (RODAS4: its
     outputs are interpolated, not stepped onto)."""
     system, parameters = mast_11m
-    test = SwayTest(system)
-    _, pulled = test.equilibria(parameters)
-    sw = test.switches
-    sw[system.km.sw_pull] = 0.0
-    t0 = test.t_release
+    t0, pulled, sw, args = _released(system, parameters)
     t_eval = t0 + np.linspace(0, 1.5, 91)
-    args = (system.km, parameters.si(), sw, K.make_workspace(system.km))
     ref = scipy.integrate.solve_ivp(scipy_rhs(args), (t0, t_eval[-1]), pulled, method="Radau", t_eval=t_eval,
                                     rtol=1e-10, atol=1e-12)
     Y, *_ = Simulation(system, parameters, [], rtol=1e-6, method=method).dynamic(t0, pulled, sw, 1.5,
@@ -299,16 +304,11 @@ def test_landing_steps_share_each_output_interval_evenly(mast_11m):
     assert landing_step(0.02, 1 / 60) == pytest.approx(1 / 60, rel=1e-15)
     assert landing_step(0.005, 1 / 60) == pytest.approx(1 / 240, rel=1e-15)
     system, parameters = mast_11m
-    test = SwayTest(system)
-    _, pulled = test.equilibria(parameters)
-    sw = test.switches
-    sw[system.km.sw_pull] = 0.0
-    t0 = test.t_release
+    t0, pulled, sw, args = _released(system, parameters)
     steps, rejected, _, h_last = Simulation(system, parameters, [], rtol=0.1, max_step=0.01).dynamic(
         t0, pulled, sw, 3.0, 1 / 60)[2]
     assert h_last == pytest.approx(1 / 120, rel=1e-12) and rejected == 0
     assert 360 <= steps <= 363            # two per interval, and the first one's start from 1 ms
-    args = (system.km, parameters.si(), sw, K.make_workspace(system.km))
     t_out = t0 + np.linspace(0.0, 6.0, 361)
     exact = integrate(args, pulled, t0, t_out, 1e-9, system.atol, 0.0, 0.01, 10**7)[0]
     uneven, even = (np.abs(integrate(args, pulled, t0, t_out, 0.1, system.atol, 0.0, h, 10**7)[0]
