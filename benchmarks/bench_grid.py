@@ -29,6 +29,7 @@ import math
 import os
 import tempfile
 import time
+from functools import lru_cache
 from pathlib import Path
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
@@ -53,15 +54,22 @@ def store_size(path: Path) -> int:
     return sum(p.stat().st_size for p in (path, Path(f"{path}-wal"), Path(f"{path}-shm")) if p.exists())
 
 
+@lru_cache(maxsize=2)
+def fit_and_tight(config: SimConfig) -> tuple[SwayTest, SwayTest]:
+    """The sway test at ``config``'s fit integrator and tolerance and an rtol 1e-8 one, built (and
+    raised) once for all the accuracy measurements of a run."""
+    system = build_system(config.model(), config.height, config.load)
+    return SwayTest(system), SwayTest(system, rtol=1e-8, method="rosenbrock")
+
+
 def accuracy_and_work(config: SimConfig, points: list[dict]) -> list[tuple[float, int]]:
-    """For each parameter set of ``points``: the largest marker deviation (mm) of the sway at
-    ``config``'s fit integrator and tolerance from an rtol 1e-8 integration, and the
-    right-hand sides that sway took (the work, which unlike the time does not depend on
+    """For each parameter set of ``points`` that has an equilibrium: the largest marker deviation
+    (mm) of the sway at ``config``'s fit integrator and tolerance from an rtol 1e-8 integration,
+    and the right-hand sides that sway took (the work, which unlike the time does not depend on
     how busy the machine is)."""
     from mastsway.identification.batch import to_parameters
 
-    system = build_system(config.model(), config.height, config.load)
-    fit, tight = SwayTest(system), SwayTest(system, rtol=1e-8, method="rosenbrock")
+    fit, tight = fit_and_tight(config)
     out = []
     for p in map(to_parameters, points):
         try:
