@@ -24,10 +24,10 @@ import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from scipy import optimize
 
 from mastsway.jsonsafe import json_safe
-from scipy import optimize, signal, stats
-
+from mastsway.measurements import signal_basics as sb
 from mastsway.trace import SwayTrace
 
 SETTLING_FRACTION = 0.02  #: settling band, fraction of the deflection before release
@@ -43,8 +43,8 @@ def noise_level(x: np.ndarray) -> float:
     x = np.asarray(x, float)
     if len(x) < 9:
         return float(np.std(np.diff(x)) / np.sqrt(2)) if len(x) > 1 else 0.0
-    h0 = signal.savgol_coeffs(9, 4)[4]
-    r = x - signal.savgol_filter(x, 9, 4)
+    h0 = sb.savgol_coeffs(9, 4)[4]
+    r = x - sb.savgol_filter(x, 9, 4)
     return float(1.4826 * np.median(np.abs(r - np.median(r))) / np.sqrt(1 - h0))
 
 
@@ -54,9 +54,9 @@ def dominant_frequency(x: np.ndarray, rate: float, fmin: float = 0.1) -> float:
 
     No taper: a free decay is strongest at its start, which a window would suppress.
     """
-    x = signal.detrend(np.asarray(x, float))
+    x = sb.detrend(np.asarray(x, float))
     nfft = max(len(x), int(2 ** np.ceil(np.log2(rate / 0.01))))
-    freqs, power = signal.periodogram(x, fs=rate, window="boxcar", nfft=nfft)
+    freqs, power = sb.periodogram(x, rate, nfft)
     power[freqs < fmin] = 0.0
     k = int(np.argmax(power))
     if 0 < k < len(power) - 1 and power[k] > 0:
@@ -201,7 +201,7 @@ def find_extrema(t: np.ndarray, x: np.ndarray, frequency: float, threshold: floa
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Alternating maxima and minima of ``x`` (mm, about 0) larger than ``threshold``.
 
-    Peaks come from :func:`scipy.signal.find_peaks` at least 0.6 period apart;
+    Peaks come from :func:`~mastsway.measurements.signal_basics.find_peaks` at least 0.6 period apart;
     each is refined by a least-squares parabola over +-1/8 period, which
     averages the noise.  Returns (times s, values mm).
     """
@@ -211,7 +211,7 @@ def find_extrema(t: np.ndarray, x: np.ndarray, frequency: float, threshold: floa
     half = max(int(round(period * rate / 8)), 2)
     found = []
     for sgn in (1.0, -1.0):
-        idx, _ = signal.find_peaks(sgn * x, distance=distance, prominence=2 * threshold)
+        idx = sb.find_peaks(sgn * x, distance, 2 * threshold)
         for k in idx:
             lo, hi = max(k - half, 0), min(k + half + 1, len(x))
             if hi - lo < 5 or k - half < 0 or k + half >= len(x):
@@ -284,8 +284,8 @@ def log_decrement(t: np.ndarray, x: np.ndarray, frequency: float, offset: float 
     p2p = np.abs(np.diff(values))                      # half-period peak-to-peak
     k = np.arange(len(p2p))
     if len(p2p) >= 3:
-        reg = stats.linregress(k, np.log(p2p))
-        delta, delta_std = -2 * reg.slope, 2 * reg.stderr
+        slope, stderr = sb.line_fit(k, np.log(p2p))
+        delta, delta_std = -2 * slope, 2 * stderr
     else:
         delta, delta_std = 2 * math.log(p2p[0] / p2p[1]), nan
     zeta = zeta_from_decrement(delta)
@@ -297,8 +297,7 @@ def log_decrement(t: np.ndarray, x: np.ndarray, frequency: float, offset: float 
     else:
         ratios, amps = np.array([]), np.array([])
     if len(amps) >= 3 and np.ptp(amps) > 0:
-        trend = stats.linregress(amps, ratios)
-        slope, slope_std = float(trend.slope), float(trend.stderr)
+        slope, slope_std = sb.line_fit(amps, ratios)
     else:
         slope, slope_std = nan, nan
     return LogDecrement(times, values, float(zeta), float(zeta_std), amps, ratios,
@@ -317,7 +316,7 @@ def settling_time(t: np.ndarray, x: np.ndarray, offset: float, band: float,
     """
     rate = 1.0 / np.median(np.diff(t))
     win = max(int(rate / frequency / 8) | 1, 5)
-    smooth = signal.savgol_filter(x, win, 2) if len(x) > win else np.asarray(x, float)
+    smooth = sb.savgol_filter(x, win, 2) if len(x) > win else np.asarray(x, float)
     outside = np.flatnonzero(np.abs(smooth - offset) > band)
     if not outside.size:
         return 0.0
