@@ -19,9 +19,8 @@ error estimates of Hairer, Norsett & Wanner, *Solving ODEs I*, section III.2:
   then refreshes the whole Jacobian (at the predicted point, n + 1
   right-hand sides), then halves the step.  The first saves 13-30 % of the
   right-hand sides of a fit's free sway (11 m: 8221 -> 6951 at 0 kg,
-  7043 -> 6055 at 500 kg, same steps and accuracy; the helpers are the
-  Rosenbrock's); renewing the share at every step saves 20-36 % but costs
-  a LU per step, and was 8 % slower;
+  7043 -> 6055 at 500 kg, same steps and accuracy); renewing the share at
+  every step saves 20-36 % but costs a LU per step, and was 8 % slower;
 * the local error is error_const[q] * (y_{n+1} - y_predict); after q + 1
   steps of one size the estimates of orders q - 1, q, q + 1 pick the order
   and step that allow the longest next step;
@@ -44,10 +43,10 @@ import types
 import numba as nb
 import numpy as np
 
+from mastsway.physics.kernel import joint_jacobian_into
 from mastsway.physics.kernel import state_derivative_args as fun
 from mastsway.solvers.rosenbrock import (STATUS_MAX_STEPS, STATUS_NOT_FINITE, STATUS_OK,
-                                         STATUS_STEP_TOO_SMALL, jacobian_y_into, lu_factor, lu_solve,
-                                         renew_joint_share, split_jacobian)
+                                         STATUS_STEP_TOO_SMALL, jacobian_y_into, lu_factor, lu_solve)
 
 __all__ = ["integrate", "with_rhs", "STATUS_OK", "STATUS_MAX_STEPS", "STATUS_STEP_TOO_SMALL",
            "STATUS_NOT_FINITE", "MAX_ORDER"]
@@ -137,6 +136,17 @@ def _interpolate(tau, t, h, order, d, out):
         p *= (tau - (t - h * j)) / (h * (j + 1))
         for c in range(n):
             out[c] += d[j + 1, c] * p
+
+
+@nb.njit(cache=True, _nrt=False)
+def split_jacobian(y, args, jac, jac_rest, jac_joint):
+    """jac_joint = the joint torques' share of the Jacobian jac at y (analytic,
+    :func:`~mastsway.physics.kernel.joint_jacobian_into`), jac_rest = jac - jac_joint."""
+    joint_jacobian_into(y, args, jac_joint)
+    n = y.shape[0]
+    for i in range(n):
+        for j in range(n):
+            jac_rest[i, j] = jac[i, j] - jac_joint[i, j]
 
 
 @nb.njit(cache=True)
@@ -336,7 +346,14 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, fixed_order
                     # eigenvalue by ~1e4 1/s at once: renew the joints' share (analytic, at the
                     # last iterate's mass matrix) before the whole Jacobian (n + 1 evaluations)
                     joint_renewed = True
-                    if renew_joint_share(y_pred, args, jac, jac_rest, jac_joint, jac_new):
+                    joint_jacobian_into(y_pred, args, jac_new)
+                    moved = False
+                    for i in range(n):
+                        for j in range(n):
+                            moved = moved or jac_new[i, j] != jac_joint[i, j]
+                            jac_joint[i, j] = jac_new[i, j]
+                            jac[i, j] = jac_rest[i, j] + jac_new[i, j]
+                    if moved:
                         lu_valid = False
                         continue
                 # a stale Jacobian may be why: refresh it at the predicted point and retry
@@ -440,8 +457,7 @@ def with_rhs(rhs):
     call, not cached."""
     none = {"joint_jacobian_into": _no_joint_jacobian}
     return _rebound(integrate, {"fun": rhs, "jacobian_y_into": _rebound(jacobian_y_into, {"fun": rhs}),
-                                "split_jacobian": _rebound(split_jacobian, none),
-                                "renew_joint_share": _rebound(renew_joint_share, none)})
+                                "split_jacobian": _rebound(split_jacobian, none), **none})
 
 
 @nb.njit

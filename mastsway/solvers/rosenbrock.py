@@ -10,12 +10,7 @@ N mm s/rad).
   *W*-method it keeps its order with an approximate Jacobian, so the
   finite-difference Jacobian (and df/dt) is reused over several steps and
   refreshed after a rejected step; this is what makes a step cost ~4
-  right-hand sides instead of ~14.  A rejection first renews only the joint
-  torques' share of it (analytic, :func:`split_jacobian`,
-  :func:`renew_joint_share`), which a joint entering or leaving contact
-  changes at once; the whole Jacobian only if that share had not moved or
-  the retry fails too (a light mast's free sway: 14-19 % fewer right-hand
-  sides; a loaded one rarely rejects a step).  It has no dense output of its order, so
+  right-hand sides instead of ~14.  It has no dense output of its order, so
   steps are shortened to land on every output time and no interpolation error
   enters the output.
 * :func:`integrate_rodas`, RODAS4 (Hairer & Wanner, *Solving ODEs II*,
@@ -56,7 +51,6 @@ import math
 import numba as nb
 import numpy as np
 
-from mastsway.physics.kernel import joint_jacobian_into
 from mastsway.physics.kernel import state_derivative_args as fun
 
 # ROS34PW2 in the standard form (alpha, Gamma, b, b_hat), transformed below
@@ -181,33 +175,6 @@ def jacobian_y_into(t, y, f0, args, scale, jac, work, tmp):
 
 
 @nb.njit(cache=True, _nrt=False)
-def split_jacobian(y, args, jac, jac_rest, jac_joint):
-    """jac_joint = the joint torques' share of the Jacobian jac at y (analytic,
-    :func:`~mastsway.physics.kernel.joint_jacobian_into`), jac_rest = jac - jac_joint."""
-    joint_jacobian_into(y, args, jac_joint)
-    n = y.shape[0]
-    for i in range(n):
-        for j in range(n):
-            jac_rest[i, j] = jac[i, j] - jac_joint[i, j]
-
-
-@nb.njit(cache=True, _nrt=False)
-def renew_joint_share(y, args, jac, jac_rest, jac_joint, new):
-    """jac = jac_rest + the joint torques' share at y, if that share differs from jac_joint (then
-    it becomes jac_joint); returns whether it did.  ``new``: (n, n) scratch; the workspace must
-    hold a right-hand side at or near y (its mass matrix)."""
-    joint_jacobian_into(y, args, new)
-    n = y.shape[0]
-    moved = False
-    for i in range(n):
-        for j in range(n):
-            moved = moved or new[i, j] != jac_joint[i, j]
-            jac_joint[i, j] = new[i, j]
-            jac[i, j] = jac_rest[i, j] + new[i, j]
-    return moved
-
-
-@nb.njit(cache=True, _nrt=False)
 def _jacobian(t, y, f0, args, scale, jac, dfdt, work, tmp):
     """Forward-difference df/dy into jac and df/dt into dfdt (f0 = f(t, y))."""
     n = y.shape[0]
@@ -291,9 +258,6 @@ def _integrate(a_t, c_t, m_t, e_t, c_node, g_node, dense, gam, order, jac_max_ag
     fs = np.empty(n)
     dfdt = np.zeros(n)
     jac = np.zeros((n, n))
-    jac_rest = np.zeros((n, n))        # jac less its joint-torque share (differences)
-    jac_joint = np.zeros((n, n))       # the joint-torque share in jac (analytic)
-    jac_new = np.empty((n, n))
     lu = np.empty((n, n))
     piv = np.empty(n, dtype=np.int64)
     u = np.empty((nstage, n))
@@ -323,12 +287,10 @@ def _integrate(a_t, c_t, m_t, e_t, c_node, g_node, dense, gam, order, jac_max_ag
         n_fev += 1
         if (jac_age >= jac_max_age or exact_jacobian) and not zero_jacobian:
             _jacobian(t, y, f0, args, scale, jac, dfdt, work, tmp)
-            split_jacobian(y, args, jac, jac_rest, jac_joint)
             n_fev += n + 1
             jac_age = 0
             h_lu = -1.0
         rejected = False
-        joint_renewed = False
         while True:
             t_target = t_out[m - 1] if interpolate else t_out[k]
             last = False
@@ -402,17 +364,8 @@ def _integrate(a_t, c_t, m_t, e_t, c_node, g_node, dense, gam, order, jac_max_ag
             rejected = True
             h *= fac
             if jac_age >= JAC_STALE_AGE and not zero_jacobian:
-                # a stale Jacobian may be why: renew the joints' share first (a joint that
-                # entered or left contact since), then, if it had not moved, the whole of it
-                if not joint_renewed:
-                    joint_renewed = True
-                    fun(t, y, args, work)
-                    n_fev += 1
-                    if renew_joint_share(y, args, jac, jac_rest, jac_joint, jac_new):
-                        h_lu = -1.0
-                        continue
+                # a stale Jacobian may be why: refresh it before retrying
                 _jacobian(t, y, f0, args, scale, jac, dfdt, work, tmp)
-                split_jacobian(y, args, jac, jac_rest, jac_joint)
                 n_fev += n + 1
                 jac_age = 0
                 h_lu = -1.0
