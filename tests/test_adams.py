@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from mastsway.physics.adams import BISTOP, STEP, STEP5, bistop_partials, step5_rates
+from mastsway.physics.adams import BISTOP, STEP, STEP5, step5_rates
 
 
 def test_step_hand_values():
@@ -72,17 +72,3 @@ def test_ufuncs_are_built_on_first_use_only():
             "assert 'STEP' not in vars(a) and 'BISTOP' not in vars(a)\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-
-
-@pytest.mark.parametrize("x, xdot", [(-0.013, 0.02), (-0.013, 3.0), (-0.03, -0.4), (0.004, 1.0),
-                                     (0.016, -0.05), (0.016, -9.0), (0.05, 0.3), (0.012, 0.7)])
-def test_bistop_partials_match_central_differences(x, xdot):
-    """dF/dx and dF/dxdot in contact below and above the gap, with the damping ramp partly
-    and fully on, in the gap, and where the one-sided force is cut off (xdot = 3, -9): zero."""
-    args = (-0.01, 0.01, 2.0e4, 1.0, 5.0e3, 0.02)     # x1, x2, k, e, cmax, d
-    dx, dv = bistop_partials(x, xdot, *args)
-    h = 1e-8
-    num_x = (BISTOP(x + h, xdot, *args) - BISTOP(x - h, xdot, *args)) / (2 * h)
-    num_v = (BISTOP(x, xdot + h, *args) - BISTOP(x, xdot - h, *args)) / (2 * h)
-    assert dx == pytest.approx(num_x, rel=1e-5, abs=1e-6) and dv == pytest.approx(num_v, rel=1e-5, abs=1e-6)
-    assert (dx, dv) != (0.0, 0.0) or BISTOP(x, xdot, *args) == 0.0

@@ -316,45 +316,6 @@ def test_landing_steps_share_each_output_interval_evenly(mast_11m):
     assert even < uneven
 
 
-@pytest.mark.parametrize("q3, qd3", [(-0.0100, 0.001), (-0.0100, 0.5), (0.0, 0.2), (0.0080, -0.002),
-                                     (0.0080, -0.8)])
-def test_joint_jacobian_is_the_joint_torques_share_of_the_jacobian(mast_11m, q3, qd3):
-    """The analytic joint-torque share of df/dy is M^-1 times the derivatives of the BISTOP
-    torques (Adams' BISTOP ufunc, central differences) on every joint's angle and rate: joint 3
-    in contact below and above its clearance (damping ramp partly on), inside it, and at the
-    cut-off of its one-sided force (qd3 = 0.5, -0.8 rad/s); no share inside or cut off."""
-    from mastsway.physics.adams import BISTOP
-
-    system, parameters = mast_11m
-    km, par = system.km, parameters.si()
-    t0, pulled, sw, args = _released(system, parameters)
-    n, nd, nr = pulled.size, system.ndof, km.n_rot
-    y = pulled.copy()
-    y[2], y[nd + 2] = q3, qd3
-    y[nd:nd + 2] = [0.01, -0.02]
-    K.state_derivative_args(t0, y, args, np.empty(n))           # the workspace at y
-    analytic = np.zeros((n, n))
-    K.joint_jacobian_into(y, args, analytic)
-    tc = K.theta_c(km, K.motion_values(t0, km, sw))
-
-    def tau(j, q, qd):
-        return BISTOP(q, qd, -tc[j], tc[j], par[j], km.tq_exp, km.tq_cfac[j] * par[nr + j], km.tq_chi[j])
-
-    ws = K.make_workspace(km)
-    K.assemble(t0, y[:nd], y[nd:], km, par, sw, ws)
-    m_inv = np.linalg.inv(ws.M)
-    h = 1e-9
-    expected = np.zeros((n, n))
-    for j in range(nr):
-        q, qd = y[j], y[nd + j]
-        expected[nd:, j] = m_inv[:, j] * (tau(j, q + h, qd) - tau(j, q - h, qd)) / (2 * h)
-        expected[nd:, nd + j] = m_inv[:, j] * (tau(j, q, qd + h) - tau(j, q, qd - h)) / (2 * h)
-    assert np.abs(expected).max() > 0.0
-    assert np.abs(analytic - expected).max() < 1e-5 * np.abs(expected).max()
-    no_torque = q3 == 0.0 or qd3 in (0.5, -0.8)            # inside the clearance, or cut off
-    assert no_torque == (not analytic[:, [2, nd + 2]].any())
-
-
 def test_fast_sway_test_equals_full_script(mast_11m):
     system, parameters = mast_11m
     full = Simulation(system, parameters, None).run().sway()

@@ -83,37 +83,6 @@ def bistop_scalar(x, xdot, x1, x2, k, e, cmax, d):
     return 0.0
 
 
-@nb.njit(cache=True, inline="always")
-def step_slope(x, x0, h0, x1, h1):
-    """d STEP / dx: ``(h1 - h0) * 6 D (1 - D) / (x1 - x0)`` between x0 and x1, else 0."""
-    if x <= x0 or x >= x1:
-        return 0.0
-    d = (x - x0) / (x1 - x0)
-    return (h1 - h0) * 6.0 * d * (1.0 - d) / (x1 - x0)
-
-
-@nb.njit(cache=True, inline="always")
-def bistop_partials(x, xdot, x1, x2, k, e, cmax, d):
-    """(dF/dx, dF/dxdot) of :func:`bistop_scalar` F: zero in the gap and where the one-sided
-    force is cut off at zero; otherwise ``-k e pen**(e - 1) - STEP'(x) xdot`` and ``-STEP(x)``
-    (the damping ramp of either side)."""
-    if x < x1:
-        pen = x1 - x
-        damp = step_scalar(x, x1 - d, cmax, x1, 0.0)
-        if k * (pen if e == 1.0 else pen ** e) - damp * xdot <= 0.0:
-            return 0.0, 0.0
-        dpen = k if e == 1.0 else k * e * pen ** (e - 1.0)
-        return -dpen - step_slope(x, x1 - d, cmax, x1, 0.0) * xdot, -damp
-    if x > x2:
-        pen = x - x2
-        damp = step_scalar(x, x2, 0.0, x2 + d, cmax)
-        if -k * (pen if e == 1.0 else pen ** e) - damp * xdot >= 0.0:
-            return 0.0, 0.0
-        dpen = k if e == 1.0 else k * e * pen ** (e - 1.0)
-        return -dpen - step_slope(x, x2, 0.0, x2 + d, cmax) * xdot, -damp
-    return 0.0, 0.0
-
-
 def _step(x, x0, h0, x1, h1):
     """Adams STEP(x, x0, h0, x1, h1), see :func:`step_scalar`."""
     return step_scalar(x, x0, h0, x1, h1)

@@ -59,7 +59,7 @@ from collections import namedtuple
 import numba as nb
 import numpy as np
 
-from mastsway.physics.adams import bistop_partials, bistop_scalar, step5_rates
+from mastsway.physics.adams import bistop_scalar, step5_rates
 from mastsway.physics.profiles import profile_eval
 
 # rows of the motion array ``slides`` ([value, rate, accel] each): slide sources none, main
@@ -565,8 +565,7 @@ def _free_indices(km, sw, idx):
 
 @nb.njit(cache=True, _nrt=False)
 def cholesky_solve_into(a, b, n, x):
-    """Solve a[:n,:n] x = b[:n] for symmetric positive definite a (a is overwritten by its
-    Cholesky factor, which :func:`cholesky_factor_solve_into` can use again)."""
+    """Solve a[:n,:n] x = b[:n] for symmetric positive definite a (a is overwritten)."""
     for j in range(n):
         d = a[j, j]
         for k in range(j):
@@ -578,21 +577,15 @@ def cholesky_solve_into(a, b, n, x):
             for k in range(j):
                 s -= a[i, k] * a[j, k]
             a[i, j] = s / d
-    cholesky_factor_solve_into(a, b, n, x)
-
-
-@nb.njit(cache=True, inline="always", _nrt=False)
-def cholesky_factor_solve_into(lo, b, n, x):
-    """Solve L L^T x = b[:n] with the Cholesky factor L in the lower triangle of lo[:n,:n]."""
     for i in range(n):
         x[i] = b[i]
         for k in range(i):
-            x[i] -= lo[i, k] * x[k]
-        x[i] /= lo[i, i]
+            x[i] -= a[i, k] * x[k]
+        x[i] /= a[i, i]
     for i in range(n - 1, -1, -1):
         for k in range(i + 1, n):
-            x[i] -= lo[k, i] * x[k]
-        x[i] /= lo[i, i]
+            x[i] -= a[k, i] * x[k]
+        x[i] /= a[i, i]
 
 
 @nb.njit(cache=True, inline="always", _nrt=False)
@@ -731,41 +724,6 @@ def base_reaction(t, y, km, par, sw):
         fz_t -= pz
         m_t -= rz * px - rx * pz
     return fx_t, fz_t, m_t
-
-
-@nb.njit(cache=True, _nrt=False)
-def joint_jacobian_into(y, args, out):
-    """The joint torques' share of df/dy (section 4.4, BISTOP) into ``out`` (n, n), zero
-    elsewhere: for each free revolute joint j, column j gets M^-1 e_j dtau_j/dtheta_j and
-    column ndof + j gets M^-1 e_j dtau_j/dtheta_dot_j in the acceleration rows (1/s^2, 1/s).
-
-    Analytic (:func:`~mastsway.physics.adams.bistop_partials`), so it follows the joints
-    into and out of contact and onto the cut-off of the one-sided force, where a Jacobian
-    from differences taken steps ago is wrong by the whole damping (c3 / I ~ 1e4 1/s).
-    Uses the mass matrix factor and the clearance angles that the last right-hand side
-    (:func:`state_derivative_args` with the same ``args``) left in the workspace: call it
-    right after one at, or near, y; y gives the joint angles and rates (rad, rad/s).
-    """
-    km, par, sw, ws = args[0], args[1], args[2], args[3]
-    nd, nr = km.ndof, km.n_rot
-    out[:, :] = 0.0
-    n = _free_indices(km, sw, ws.idx)
-    b, x = ws.bf, ws.jb[:, 0]
-    p = 0                                   # joint j's row in the free coordinates
-    for j in range(nr):
-        if sw[j] > 0.5:
-            continue
-        dq, dqd = bistop_partials(y[j], y[nd + j], -ws.tc[j], ws.tc[j], par[j], km.tq_exp,
-                                  km.tq_cfac[j] * par[nr + j], km.tq_chi[j])
-        if dq != 0.0 or dqd != 0.0:
-            for i in range(n):
-                b[i] = 0.0
-            b[p] = 1.0
-            cholesky_factor_solve_into(ws.Mf, b, n, x)
-            for i in range(n):
-                out[nd + ws.idx[i], j] = x[i] * dq
-                out[nd + ws.idx[i], nd + j] = x[i] * dqd
-        p += 1
 
 
 @nb.njit(cache=True, _nrt=False)

@@ -12,15 +12,8 @@ error estimates of Hairer, Norsett & Wanner, *Solving ODEs I*, section III.2:
 * the NDF of order q (kappa of Shampine & Reichelt's table 1; kappa = 0 at
   q = 5 is BDF5) is solved by a simplified Newton iteration with the matrix
   I - h/alpha_q J, its LU reused over steps until the step size or order
-  changes; a Newton failure first renews the joint torques' share of the
-  Jacobian (analytic, :func:`mastsway.physics.kernel.joint_jacobian_into`:
-  a joint entering or leaving contact, or its one-sided force reaching the
-  cut-off, changes the damping's stiff eigenvalue by ~1e4 1/s at once),
-  then refreshes the whole Jacobian (at the predicted point, n + 1
-  right-hand sides), then halves the step.  The first saves 13-30 % of the
-  right-hand sides of a fit's free sway (11 m: 8221 -> 6951 at 0 kg,
-  7043 -> 6055 at 500 kg, same steps and accuracy); renewing the share at
-  every step saves 20-36 % but costs a LU per step, and was 8 % slower;
+  changes; a Newton failure first refreshes the Jacobian (at the predicted
+  point), then halves the step;
 * the local error is error_const[q] * (y_{n+1} - y_predict); after q + 1
   steps of one size the estimates of orders q - 1, q, q + 1 pick the order
   and step that allow the longest next step;
@@ -43,7 +36,6 @@ import types
 import numba as nb
 import numpy as np
 
-from mastsway.physics.kernel import joint_jacobian_into
 from mastsway.physics.kernel import state_derivative_args as fun
 from mastsway.solvers.rosenbrock import (STATUS_MAX_STEPS, STATUS_NOT_FINITE, STATUS_OK,
                                          STATUS_STEP_TOO_SMALL, jacobian_y_into, lu_factor, lu_solve)
@@ -138,17 +130,6 @@ def _interpolate(tau, t, h, order, d, out):
             out[c] += d[j + 1, c] * p
 
 
-@nb.njit(cache=True, _nrt=False)
-def split_jacobian(y, args, jac, jac_rest, jac_joint):
-    """jac_joint = the joint torques' share of the Jacobian jac at y (analytic,
-    :func:`~mastsway.physics.kernel.joint_jacobian_into`), jac_rest = jac - jac_joint."""
-    joint_jacobian_into(y, args, jac_joint)
-    n = y.shape[0]
-    for i in range(n):
-        for j in range(n):
-            jac_rest[i, j] = jac[i, j] - jac_joint[i, j]
-
-
 @nb.njit(cache=True)
 def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, fixed_order=0):
     """Integrate the mast state y' = f(t, y; args) from t0, reporting y at every t_out.
@@ -175,9 +156,6 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, fixed_order
     Y = np.full((m, n), np.nan)
     D = np.zeros((MAX_ORDER + 3, n))        # backward differences of the interpolant, step h
     jac = np.empty((n, n))
-    jac_rest = np.empty((n, n))             # jac less its joint-torque share, from differences
-    jac_joint = np.empty((n, n))            # the joint-torque share in jac (analytic)
-    jac_new = np.empty((n, n))
     lu = np.empty((n, n))
     piv = np.empty(n, dtype=np.int64)
     f = np.empty(n)
@@ -241,7 +219,6 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, fixed_order
     # Jacobian at the start (n evaluations; f0 = f(t0, y0) is known)
     jacobian_y_into(t0, y0, f0, args, jscale, jac, f, work)
     n_fev += n
-    split_jacobian(y0, args, jac, jac_rest, jac_joint)
 
     for i in range(n):
         D[0, i] = y0[i]
@@ -261,7 +238,6 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, fixed_order
             n_equal_steps = 0
             lu_valid = False
         jac_current = False
-        joint_renewed = False
         accepted = False
         t_new = t
         n_iter = 0
@@ -340,27 +316,10 @@ def integrate(args, y0, t0, t_out, rtol, atol, h0, h_max, max_steps, fixed_order
                     dy_norm_old = dy_norm
                 if converged or jac_current:
                     break
-                if not joint_renewed:
-                    # a joint that entered or left contact, or reached the cut-off of its
-                    # one-sided force, since the last Jacobian changes the damping's stiff
-                    # eigenvalue by ~1e4 1/s at once: renew the joints' share (analytic, at the
-                    # last iterate's mass matrix) before the whole Jacobian (n + 1 evaluations)
-                    joint_renewed = True
-                    joint_jacobian_into(y_pred, args, jac_new)
-                    moved = False
-                    for i in range(n):
-                        for j in range(n):
-                            moved = moved or jac_new[i, j] != jac_joint[i, j]
-                            jac_joint[i, j] = jac_new[i, j]
-                            jac[i, j] = jac_rest[i, j] + jac_new[i, j]
-                    if moved:
-                        lu_valid = False
-                        continue
                 # a stale Jacobian may be why: refresh it at the predicted point and retry
                 fun(t_new, y_pred, args, f0)
                 jacobian_y_into(t_new, y_pred, f0, args, jscale, jac, f, work)
                 n_fev += n + 1
-                split_jacobian(y_pred, args, jac, jac_rest, jac_joint)
                 jac_current = True
                 lu_valid = False
 
@@ -455,12 +414,4 @@ def with_rhs(rhs):
     """:func:`integrate` with another compiled right-hand side ``rhs(t, y, args, out)``
     (tests: a linear system with a known solution), its Jacobian too.  Compiled on the first
     call, not cached."""
-    none = {"joint_jacobian_into": _no_joint_jacobian}
-    return _rebound(integrate, {"fun": rhs, "jacobian_y_into": _rebound(jacobian_y_into, {"fun": rhs}),
-                                "split_jacobian": _rebound(split_jacobian, none), **none})
-
-
-@nb.njit
-def _no_joint_jacobian(y, args, out):
-    """A right-hand side without joints (tests): no joint-torque share."""
-    out[:, :] = 0.0
+    return _rebound(integrate, {"fun": rhs, "jacobian_y_into": _rebound(jacobian_y_into, {"fun": rhs})})
