@@ -32,11 +32,15 @@ H = 11000.0
 TABLE_LOADS = (500.0, 1000.0)   # the loads Table 7.2 has at 11 m
 
 
+def table_load(load: float) -> float:
+    """The Table 7.2 load (kg) whose parameters stand for ``load`` (kg): the nearest (0 kg: 500)."""
+    return min(TABLE_LOADS, key=lambda m: abs(m - load))
+
+
 def evaluation(load: float, repeat: int, method: str, sets=()) -> dict:
     model = load_model(None, sets)
     system = build_system(model, H, load)
-    table_load = min(TABLE_LOADS, key=lambda m: abs(m - load))
-    params = resolve_parameters(model, "table-7.2", H, table_load)
+    params = resolve_parameters(model, "table-7.2", H, table_load(load))
     test = SwayTest(system, method=method)
     rtol = test.calibrate(params, model.data["solver"]["fit_accuracy"], 6.0)
     trace = test.run(params, 6.0)
@@ -47,7 +51,7 @@ def evaluation(load: float, repeat: int, method: str, sets=()) -> dict:
         times.append(time.perf_counter() - t0)
     tight = SwayTest(system, rtol=1e-8, method="rosenbrock").run(params, 6.0)
     dev = trace.distance(tight)
-    return {"load": load, "table_load": table_load, "rtol": rtol, "ms": statistics.median(times) * 1e3,
+    return {"load": load, "table_load": table_load(load), "rtol": rtol, "ms": statistics.median(times) * 1e3,
             "steps": trace.meta["steps"], "fev": trace.meta["fev"], "method": test.method, "deviation": dev}
 
 

@@ -30,8 +30,7 @@ import numpy as np  # noqa: E402
 from mastsway.identification.batch import SimConfig, calibrated, evaluate_one  # noqa: E402
 from mastsway.identification.criterion import Criterion  # noqa: E402
 from mastsway.model.parameters import resolve_parameters  # noqa: E402
-
-TABLE_LOADS = (500.0, 1000.0)   # the loads Table 7.2 has at 11 m (0 kg takes the 500 kg values)
+from bench_fit_eval import table_load  # noqa: E402  (benchmarks/bench_fit_eval.py)
 
 
 def scan(config: SimConfig, objective, values: dict, name: str, span: float) -> tuple[float, float, float]:
@@ -65,8 +64,7 @@ def main() -> None:
           f"{'scatter/span':>14}{'minimum':>10}")
     for load in (float(x) for x in args.loads.split(",")):
         base = SimConfig(args.height, load, criterion.sim_duration, None, ("solver.rtol=1e-4", *args.sets))
-        table_load = min(TABLE_LOADS, key=lambda m: abs(m - load))
-        values = resolve_parameters(base.model(), "table-7.2", args.height, table_load).as_dict()
+        values = resolve_parameters(base.model(), "table-7.2", args.height, table_load(load)).as_dict()
         tight = SimConfig(args.height, load, criterion.sim_duration, None,
                           (*base.sets, "solver.fit_rtol=1e-8", "solver.fit_method=rosenbrock"))
         objective = criterion.bind(evaluate_one(tight, values).trace)

@@ -61,6 +61,21 @@ def test_filters_spectra_and_lines_equal_scipy(name):
     assert np.allclose(sb.line_fit(k, x), (reg.slope, reg.stderr), rtol=1e-9, atol=1e-15)
 
 
+def test_non_finite_samples_are_refused_as_scipy_refuses_them():
+    """scipy's detrend refuses a NaN or infinite sample, and so characterize_marker did; they still
+    do (a summary of a broken trace is an error, not a number)."""
+    t = np.arange(0.0, 6.0, 1 / 60)
+    for value in (np.nan, np.inf):
+        x = traces()["decay"].copy()
+        x[100] = value
+        with pytest.raises(ValueError, match="infs or NaNs"):
+            signal.detrend(x)
+        with pytest.raises(ValueError, match="infs or NaNs"):
+            sb.detrend(x)
+        with pytest.raises(ValueError, match="infs or NaNs"):
+            characteristics.characterize_marker(t, x)
+
+
 def test_characteristics_unchanged_by_the_stand_ins(monkeypatch):
     """Every characteristic of noisy decays (frequency, both dampings, their errors, the
     amplitude dependence, settling) is what the scipy routines give."""

@@ -4,15 +4,24 @@ Importing ``scipy.signal`` takes 0.8 s and ``scipy.stats`` 0.65 s (scipy 1.17
 on a 2-core machine: both decorate every public function's docstring at
 import), a third of ``mastsway simulate``'s wall time for a summary that
 needs five small routines (issue 12).  Each function here computes what the
-scipy routine named in its docstring computes, for the arguments used here;
-``tests/test_measurements_characteristics.py`` checks them against scipy on
-random and real traces.
+scipy routine named in its docstring computes, for the arguments used here
+(:func:`detrend` refuses NaN or infinite samples, as scipy's does);
+``tests/test_measurements_signal_basics.py`` checks them against scipy on
+noisy, quantised and decaying traces.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+
+
+def _finite(x) -> np.ndarray:
+    """x as a float array; ValueError (scipy's message) if a sample is NaN or infinite."""
+    x = np.asarray(x, float)
+    if not np.all(np.isfinite(x)):
+        raise ValueError("array must not contain infs or NaNs")
+    return x
 
 
 def savgol_coeffs(window: int, order: int) -> np.ndarray:
@@ -31,18 +40,14 @@ def savgol_filter(x: np.ndarray, window: int, order: int) -> np.ndarray:
     half = window // 2
     out = np.convolve(x, savgol_coeffs(window, order)[::-1], mode="same")
     z = np.arange(window, dtype=float)
-    for edge, rows in ((x[:window], slice(0, half)), (x[-window:], slice(window - half, window))):
-        fitted = np.polyval(np.polyfit(z, edge, order), z)
-        if rows.start == 0:
-            out[:half] = fitted[rows]
-        else:
-            out[-half:] = fitted[rows]
+    out[:half] = np.polyval(np.polyfit(z, x[:window], order), z[:half])
+    out[-half:] = np.polyval(np.polyfit(z, x[-window:], order), z[-half:])
     return out
 
 
 def detrend(x: np.ndarray) -> np.ndarray:
     """``scipy.signal.detrend(x)``: x less its least-squares straight line."""
-    x = np.asarray(x, float)
+    x = _finite(x)
     k = np.arange(len(x), dtype=float)
     return x - np.polyval(np.polyfit(k, x, 1), k)
 
