@@ -37,7 +37,7 @@ def measure(rec):
     return meas
 
 
-def test_grid_returns_the_lowest_J_of_all_candidates_by_brute_force():
+def test_the_exhaustive_grid_returns_the_lowest_J_of_all_candidates_by_brute_force():
     criterion = Criterion.from_options("mast_frame,inner_guide=0.3", 3.0)
     config = SimConfig(H, M, criterion.sim_duration, None, SETS)
     base = _base()
@@ -53,7 +53,7 @@ def test_grid_returns_the_lowest_J_of_all_candidates_by_brute_force():
                          "theta2": {"kappa1": [4.4e9, 5e9], "kappa2": [1.9e9], "kappa3": [2.4e9],
                                     "c3": [2e9]}}, "small").resolve(base)
     with BatchEvaluator(config, None, workers=2) as ev:
-        grid = grid_search(ev, space, criterion.bind(meas))
+        grid = grid_search(ev, space, criterion.bind(meas), screen=0.0)   # exhaustive
     direct = SwayTest(build_system(config.model(), H, M))
     brute = []
     for cand in space.candidates():

@@ -206,11 +206,18 @@ def fit_problem(measurement, height, load, model_file, sets, params, marker_map,
 @click.option("--seed", type=int, default=1, show_default=True, help="Seed of the global search.")
 @click.option("--jac-step", type=float, default=1e-2, show_default=True,
               help="Finite-difference step of the Jacobian in log-parameters.")
+@click.option("--screen", type=float, default=1.0, show_default=True,
+              help="Seconds of each grid candidate's sway simulated first: those whose J over them "
+                   "already exceeds the lowest J found are not simulated further (the best candidate "
+                   "is the exhaustive grid's); 0 simulates every candidate in full.")
 @common_options
 def fit(measurement, height, load, model_file, sets, params, marker_map, axis, release_time,
         sway_csv, space, method, markers, window, max_shift, fit_offset, max_candidates, yes, max_evals,
-        ci_factor, confidence, seed, jac_step, workers, scheduler, store, no_progress, out):
+        ci_factor, confidence, seed, jac_step, screen, workers, scheduler, store, no_progress, out):
     """Fit stiffness and damping to a measured sway test (thesis chapter 7, eq. 7.1)."""
+    from dataclasses import replace
+
+    from mastsway.identification.search import screen_duration
     from mastsway.identification.spaces import check_size
 
     start = time.perf_counter()
@@ -224,6 +231,8 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
         raise MastswayInputError(f"--max-evals {max_evals}: the global search needs at least 1 simulation")
     if not math.isfinite(max_shift):
         raise MastswayInputError(f"--max-shift {max_shift:g}: must be a number of seconds")
+    if not (math.isfinite(screen) and screen >= 0):
+        raise MastswayInputError(f"--screen {screen:g}: must be a number of seconds >= 0")
     outdir = _out_dir(out)
     problem = fit_problem(measurement, height, load, model_file, sets, params, marker_map, axis,
                           release_time, sway_csv, space, markers, window, max_shift, fit_offset)
@@ -241,10 +250,12 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
     problem = problem.calibrate()
     config, meas = problem.setup.config, problem.measurement
     with _store(store, outdir) as st:
-        before = st.count(config.fingerprint)
+        # rows of this configuration, the grid's screening (a shorter duration) included
+        screening = [replace(config, duration=screen_duration(screen))] if screen > 0 else []
+        before = sum(st.count(c.fingerprint) for c in [config, *screening])
         result = problem.run(method, store=st, workers=workers, progress=not no_progress,
                              scheduler=scheduler, jac_step=jac_step, max_evals=max_evals,
-                             ci_factor=ci_factor, confidence=confidence, seed=seed)
+                             ci_factor=ci_factor, confidence=confidence, seed=seed, screen=screen)
     config = result.config or config
     data = result.to_dict()
     data.update({"measurement": str(measurement), "height": height, "load": load,
@@ -287,6 +298,11 @@ def _print_fit(result, outdir: Path) -> None:
                f"{result.evaluations} evaluations ({result.computed} computed, "
                f"{result.cached} from the store, {result.failed} failed), "
                f"{result.wall_time:.1f} s")
+    grid = result.grid
+    if grid is not None and grid.screen:
+        click.echo(f"grid: {grid.n:,} candidates simulated for their first {grid.screen:g} s, "
+                   f"{grid.simulated:,} of them in full (the others' J over those {grid.screen:g} s alone "
+                   f"exceeds the lowest J found)")
     click.echo(f"{'parameter':<10}{'value':>12}   {f'{idf.confidence:.0%} interval':>26}")
     for n in result.free:
         lo, hi = idf.intervals.get(n, (math.nan, math.nan))

@@ -27,7 +27,7 @@ import time
 from collections import Counter, OrderedDict, deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Iterable, Iterator, Mapping, Sequence
@@ -43,7 +43,7 @@ from mastsway.trace import SwayTrace
 STORE_FORMAT = 2          #: bump when what a stored row means changes (2: traces at store.QUANTUM)
 SIMULATOR_PACKAGES = ("model", "physics", "solvers", "simulation")  #: their source is in the key
 PERSISTENT_FAILURES = (MastswayInputError, ArithmeticError, np.linalg.LinAlgError)
-_TESTS: dict = {}         #: process-local SwayTest per configuration fingerprint
+_TESTS: dict = {}         #: process-local SwayTest per configuration (SimConfig.simulator_key)
 PROGRESS_MIN = 16         #: smaller batches (a Jacobian, a CMA-ES generation) get no bar
 TASK_SIZE = 16            #: candidates per pool task (~80 ms of work: the round trip is amortised)
 TASKS_IN_FLIGHT = 3       #: tasks per worker submitted ahead (work for the pool while the caller scores)
@@ -75,6 +75,12 @@ class SimConfig:
                               "format": STORE_FORMAT, "code": simulator_version()},
                              sort_keys=True, default=repr)
         return hashlib.sha256(payload.encode()).hexdigest()[:24]
+
+    @cached_property
+    def simulator_key(self) -> str:
+        """:attr:`fingerprint` without the duration: configurations that differ only in how
+        long they simulate share one :class:`SwayTest` (its raise) in a process."""
+        return replace(self, duration=0.0).fingerprint
 
     def describe(self) -> dict:
         return {"height": self.height, "load": self.load, "duration": self.duration,
@@ -158,13 +164,13 @@ def candidate_key(fingerprint: str, parameters: Mapping[str, float]) -> str:
 
 def sway_test(config: SimConfig):
     """The process's :class:`SwayTest` for ``config`` (built on first use)."""
-    test = _TESTS.get(config.fingerprint)
+    test = _TESTS.get(config.simulator_key)
     if test is None:
         from mastsway.model.system import build_system
         from mastsway.simulation.sway_test import SwayTest
 
         test = SwayTest(build_system(config.model(), config.height, config.load))
-        _TESTS[config.fingerprint] = test
+        _TESTS[config.simulator_key] = test
     return test
 
 
@@ -233,7 +239,6 @@ class BatchEvaluator:
                  memo_size: int = 512, scheduler: str | None = None):
         self.config = config
         self.scheduler = scheduler
-        self._dask = None
         self.store = store
         self.workers = int(workers)
         self.progress = progress
@@ -243,7 +248,8 @@ class BatchEvaluator:
         self.computed = 0
         self._memo: OrderedDict[str, Evaluation] = OrderedDict()
         self._memo_size = memo_size
-        self._executor: ProcessPoolExecutor | None = None
+        self._workers = _Workers()
+        self._owns_workers = True
         if store is not None:
             store.add_config(config.fingerprint, config.describe())
 
@@ -361,13 +367,25 @@ class BatchEvaluator:
                 self.failed_keys.add(k)
         return [found[k] for k in keys]
 
+    def for_duration(self, duration: float) -> "BatchEvaluator":
+        """An evaluator of this configuration simulated for ``duration`` s after release
+        instead, on this one's workers (process pool or Dask client) and store, with its own
+        counters: the screening of a grid (:func:`~mastsway.identification.search.evaluate_grid`).
+        Closing it leaves the workers to this one."""
+        other = BatchEvaluator(replace(self.config, duration=float(duration)), self.store, self.workers,
+                               self.progress, self._memo_size, self.scheduler)
+        other._workers, other._owns_workers = self._workers, False
+        return other
+
     def close(self) -> None:
-        if self._executor is not None:
-            self._executor.shutdown(wait=True, cancel_futures=True)
-            self._executor = None
-        if self._dask is not None:
-            self._dask.close()
-            self._dask = None
+        if not self._owns_workers:
+            return
+        if self._workers.executor is not None:
+            self._workers.executor.shutdown(wait=True, cancel_futures=True)
+            self._workers.executor = None
+        if self._workers.dask is not None:
+            self._workers.dask.close()
+            self._workers.dask = None
 
     def __enter__(self) -> "BatchEvaluator":
         return self
@@ -420,22 +438,22 @@ class BatchEvaluator:
         return evs
 
     def _on_dask(self, todo):
-        if self._dask is None:
+        if self._workers.dask is None:
             from mastsway.identification.dask_backend import DaskEvaluations
 
-            self._dask = DaskEvaluations(None if self.scheduler == "local" else self.scheduler)
-        return self._dask(self.config, todo)
+            self._workers.dask = DaskEvaluations(None if self.scheduler == "local" else self.scheduler)
+        return self._workers.dask(self.config, todo)
 
     def _serial(self, todo):
         for key, p in todo:
             yield [evaluate_one(self.config, p, key)]
 
     def _pool(self) -> ProcessPoolExecutor:
-        if self._executor is None:
+        if self._workers.executor is None:
             ctx = multiprocessing.get_context("fork" if os.name == "posix" else "spawn")
-            self._executor = ProcessPoolExecutor(self.workers, mp_context=ctx,
+            self._workers.executor = ProcessPoolExecutor(self.workers, mp_context=ctx,
                                                  initializer=_init_worker, initargs=(self.config,))
-        return self._executor
+        return self._workers.executor
 
     def _parallel(self, queue: deque):
         """Lists of results (one per task) as they complete, for the (key, parameters)
@@ -444,7 +462,7 @@ class BatchEvaluator:
         most :data:`TASKS_IN_FLIGHT` tasks per worker in flight.  If a worker dies, the candidates that were
         in flight are retried one at a time in a new pool, so only the one that kills
         its worker is reported failed."""
-        if self._executor is None and queue:
+        if self._workers.executor is None and queue:
             warm_up(self.config, queue[0][1])
         retry, pending = deque(), {}
 
@@ -486,13 +504,22 @@ class BatchEvaluator:
                     for items, _ in pending.values():
                         retry.extend(items)
                     pending.clear()
-                    self._executor.shutdown(wait=False, cancel_futures=True)
-                    self._executor = None
+                    self._workers.executor.shutdown(wait=False, cancel_futures=True)
+                    self._workers.executor = None
         except BaseException:
-            if self._executor is not None:
-                self._executor.shutdown(wait=False, cancel_futures=True)
-                self._executor = None
+            if self._workers.executor is not None:
+                self._workers.executor.shutdown(wait=False, cancel_futures=True)
+                self._workers.executor = None
             raise
+
+
+@dataclass
+class _Workers:
+    """The worker pool or Dask client of a :class:`BatchEvaluator`, shared with the evaluators
+    it makes for other durations (:meth:`BatchEvaluator.for_duration`)."""
+
+    executor: ProcessPoolExecutor | None = None
+    dask: object | None = None
 
 
 def _blocks(items: Iterable, size: int) -> Iterator[list]:

@@ -160,13 +160,15 @@ class Objective:
     def total_weight(self) -> float:
         return float(sum(w for _, w in self.criterion.weights) * len(self.time))
 
-    def simulated(self, sim: SwayTrace, shift: float = 0.0) -> dict[str, np.ndarray]:
-        """yhat_m(t_i - shift) for the measurement times (mm)."""
+    def simulated(self, sim: SwayTrace, shift: float = 0.0, until: float | None = None) -> dict[str, np.ndarray]:
+        """yhat_m(t_i - shift) for the measurement times (mm), those up to ``until`` s
+        after release if given."""
         t_sim = np.asarray(sim.time, float)
-        tq = np.clip(self.time - shift, t_sim[0], t_sim[-1])
-        if t_sim[-1] < self.time[-1] - shift - 1e-6:
+        times = self.time if until is None else self.time[self.time <= until + 1e-9]
+        tq = np.clip(times - shift, t_sim[0], t_sim[-1])
+        if t_sim[-1] < times[-1] - shift - 1e-6:
             raise MastswayInputError(f"simulation of {t_sim[-1]:.2f} s is shorter than the "
-                                     f"{self.criterion.window:g} s window")
+                                     f"{self.criterion.window if until is None else until:g} s window")
         same = shift == 0.0 and len(t_sim) >= len(tq) and np.allclose(t_sim[:len(tq)], tq, atol=1e-7)
         out = {}
         for m in self.targets:
@@ -174,10 +176,11 @@ class Objective:
             out[m] = y[:len(tq)].copy() if same else interpolate.CubicSpline(t_sim, y)(tq)
         return out
 
-    def errors(self, sim: SwayTrace, shift: float = 0.0) -> dict[str, np.ndarray]:
-        """e_m = yhat_m(t_i - shift) - y_m(t_i) per marker (mm), before any offset."""
-        yhat = self.simulated(sim, shift)
-        return {m: yhat[m] - self.targets[m] for m in self.targets}
+    def errors(self, sim: SwayTrace, shift: float = 0.0, until: float | None = None) -> dict[str, np.ndarray]:
+        """e_m = yhat_m(t_i - shift) - y_m(t_i) per marker (mm), before any offset; only
+        the samples up to ``until`` s if given."""
+        yhat = self.simulated(sim, shift, until)
+        return {m: yhat[m] - self.targets[m][:len(yhat[m])] for m in self.targets}
 
     def offsets(self, sim: SwayTrace, shift: float = 0.0) -> dict[str, float]:
         """The reference offsets b_m = mean_i (y_m - yhat_m) (mm) that minimise J;
@@ -186,13 +189,29 @@ class Objective:
             return {}
         return {m: -float(np.mean(e)) for m, e in self.errors(sim, shift).items()}
 
-    def residuals(self, sim: SwayTrace, shift: float = 0.0) -> np.ndarray:
+    def residuals(self, sim: SwayTrace, shift: float = 0.0, until: float | None = None) -> np.ndarray:
         """sqrt(w_m) (yhat_m + b_m - y_m), all markers concatenated (mm), b_m the
-        fitted offsets (0 without ``fit_offset``); sum of squares = J."""
-        err = self.errors(sim, shift)
+        fitted offsets (0 without ``fit_offset``); sum of squares = J.  With ``until``
+        (s): over the samples up to then, the offsets fitted to those."""
+        err = self.errors(sim, shift, until)
         if self.criterion.fit_offset:
             err = {m: e - np.mean(e) for m, e in err.items()}
         return np.concatenate([np.sqrt(w) * err[m] for m, w in self.criterion.weights])
+
+    @property
+    def screens(self) -> bool:
+        """Whether :meth:`lower_bound` bounds J: with no time shift to fit (J at a shift
+        found by a local search bounds nothing)."""
+        return self.criterion.max_shift == 0.0
+
+    def lower_bound(self, sim: SwayTrace, until: float) -> float:
+        """A lower bound (mm^2) of J from the sway's first ``until`` s: J summed over the
+        samples up to ``until``, with ``fit_offset`` each marker's offset fitted to those.
+        No continuation of the sway can give less: J adds non-negative terms, and the
+        offsets that minimise the whole sum leave at least the minimum over the first
+        terms (:meth:`screens` must hold).  ``sim`` should run on past ``until``: a
+        simulation integrated to ``until`` alone would end on a shortened step."""
+        return float(np.sum(self.residuals(sim, 0.0, until) ** 2))
 
     def value(self, sim: SwayTrace, shift: float | None = None) -> CriterionValue:
         """J, RMS and shift for one simulated trace; the shift is fitted (bounded

@@ -58,25 +58,37 @@ def plot_grid(grid, path, final: dict[str, float] | None = None, final_J: float 
               title: str = "") -> None:
     """J (eq. 7.1, mm^2) of every grid candidate against each free parameter (log
     axes), with the profile (lowest J per value), the best grid point and the
-    refined optimum."""
+    refined optimum.  Candidates the screening stopped (``grid.screened``) are drawn
+    apart, at their lower bound of J, and the profile is drawn through the candidates
+    simulated in full only."""
     names = grid.names
     k = max(len(names), 1)
     cols = min(k, 2)
     rows = int(np.ceil(k / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.6 * rows), squeeze=False,
                              constrained_layout=True)
-    ok = np.isfinite(grid.J)
+    finite = np.isfinite(grid.J)
+    stopped = grid.screened if grid.screened is not None else np.zeros(grid.n, bool)
+    ok = finite & ~stopped
     for idx, name in enumerate(names):
         ax = axes[idx // cols, idx % cols]
         x = grid.values[:, idx]
-        ax.scatter(x[ok], grid.J[ok], s=8, color="tab:blue", alpha=0.35, lw=0, label="candidates")
-        if (~ok).any():
-            ymax = np.max(grid.J[ok]) if ok.any() else 1.0
-            ax.scatter(x[~ok], np.full((~ok).sum(), ymax), marker="x", color="0.4", s=18,
+        if stopped.any():
+            ax.scatter(x[stopped], grid.J[stopped], s=6, color="0.65", alpha=0.3, lw=0,
+                       label=f"J ≥ (first {grid.screen:g} s only)")
+        ax.scatter(x[ok], grid.J[ok], s=8, color="tab:blue", alpha=0.35, lw=0,
+                   label="candidates" if not stopped.any() else "simulated in full")
+        if (~finite).any():
+            ymax = np.max(grid.J[finite]) if finite.any() else 1.0
+            ax.scatter(x[~finite], np.full((~finite).sum(), ymax), marker="x", color="0.4", s=18,
                        label="failed")
+        if stopped.any():    # a lower bound of the profile: the least of the J and bounds per value
+            ub = np.unique(x[finite])
+            ax.plot(ub, [grid.J[finite][x[finite] == u].min() for u in ub], color="0.45", lw=1.0, ls="--",
+                    label="lowest J is at least (--screen 0: exact)")
         ux = np.unique(x[ok])
         ax.plot(ux, [grid.J[ok][x[ok] == u].min() for u in ux], color="tab:blue", lw=1.2,
-                label="lowest J")
+                label="lowest J" if not stopped.any() else "lowest J simulated in full")
         ax.scatter([grid.best[name]], [grid.J[grid.best_index]], marker="*", s=140,
                    color="tab:orange", zorder=5, label="best grid point")
         if final is not None and final_J is not None:
@@ -90,7 +102,8 @@ def plot_grid(grid, path, final: dict[str, float] | None = None, final_J: float 
     for idx in range(k, rows * cols):
         axes[idx // cols, idx % cols].axis("off")
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle(title or f"Criterion over the grid ({grid.n} candidates)", fontsize=11)
+    fig.suptitle(title or f"Criterion over the grid ({grid.n} candidates"
+                 + (f", {grid.simulated} simulated in full" if stopped.any() else "") + ")", fontsize=11)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

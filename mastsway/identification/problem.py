@@ -164,7 +164,7 @@ class FitProblem:
             **options) -> FitResult:
         """:func:`mastsway.identification.search.fit` with this problem's objective on
         ``space`` (default: the set-up's, started at the base parameters); ``options``
-        go to it (jac_step, max_nfev, max_evals, ci_factor, confidence, seed, progress).
+        go to it (jac_step, max_nfev, max_evals, ci_factor, confidence, seed, progress, screen).
 
         The calibration bounds the integration error where it was made, the middle of the
         space; the result's sway is checked again against an rtol 1e-8 integration

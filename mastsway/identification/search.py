@@ -1,7 +1,9 @@
 """Parametric optimisation (thesis chapter 7): grid, local refinement, global search.
 
 * :func:`grid_search` -- every candidate of a space, J of eq. 7.1 for each, the
-  arg-min (the thesis' method, section 7.1);
+  arg-min (the thesis' method, section 7.1); screened: a candidate whose J over its
+  first second already exceeds the lowest J found is not simulated further, which
+  leaves the arg-min and its J exact (:func:`evaluate_grid`);
 * :func:`refine` -- bounded least squares (:func:`scipy.optimize.least_squares`,
   trust-region reflective) in log-parameters from a start point (the best grid
   point), with the Jacobian by central finite differences computed as one
@@ -43,14 +45,36 @@ JAC_STEP = 1.0e-2         #: finite-difference step in log-parameters (1 %): wel
 
 
 # ------------------------------------------------------------------ grid --
+SCREEN = 1.0              #: s, the screening window of a grid search (0: every candidate in full)
+SCREEN_MARGIN = 0.1       #: s simulated past the screening window (the integrators' last, shortened
+                          #: step and the end of an interpolating spline stay out of the bound)
+SCREEN_FIRST = 4          #: candidates simulated in full in a screened grid's first round (no bound yet)
+SCREEN_BLOCK = 32         #: and in each later round (fixed sizes: the result does not depend on the workers)
+SCREEN_SLACK = 1.0e-6     #: relative: a bound must exceed the lowest J by this much to stop a candidate
+COUNTERS = ("evaluations", "computed", "cached", "failed")   #: a BatchEvaluator's counters
+
+
+def screen_duration(screen: float) -> float:
+    """Seconds after release a grid's screening simulates for a screening window of ``screen`` s:
+    the window and :data:`SCREEN_MARGIN`, rounded up to whole output samples (so that its steps
+    are the full simulation's)."""
+    from mastsway.identification.criterion import SIM_RATE
+
+    return math.ceil((screen + SCREEN_MARGIN) * SIM_RATE) / SIM_RATE
+
+
 @dataclass
 class GridResult:
     """Every candidate of a grid search.
 
     names: the free parameters; values (n, k): their values per candidate
-    (file units); J (n,): eq. 7.1 in mm^2 (inf where the simulation failed);
-    shift (n,): fitted time shifts (s); best_index: arg-min of J (the first on a
-    tie); best: the 8 parameters there; failures: (parameters, reason).
+    (file units); J (n,): eq. 7.1 in mm^2 (inf where the simulation failed), for a
+    candidate stopped by the screening a lower bound of it (``screened``); shift (n,):
+    fitted time shifts (s); best_index: arg-min of J (the first on a tie); best: the 8
+    parameters there; failures: (parameters, reason); screen: the screening window (s; 0:
+    none); screened (n,): True where J is the bound from the first ``screen`` s only;
+    screening: the screening evaluator's counters (``evaluations``, ``computed``,
+    ``cached``, ``failed``; see :class:`~mastsway.identification.batch.BatchEvaluator`).
     """
 
     names: list[str]
@@ -61,27 +85,102 @@ class GridResult:
     best: dict[str, float]
     best_value: CriterionValue
     failures: list[tuple[dict, str]]
+    screen: float = 0.0
+    screened: np.ndarray | None = None
+    screening: dict[str, int] = field(default_factory=lambda: dict.fromkeys(COUNTERS, 0))
 
     @property
     def n(self) -> int:
         return len(self.J)
 
+    @property
+    def simulated(self) -> int:
+        """Candidates whose J is exact (simulated in full, or failed)."""
+        return self.n - int(self.screened.sum()) if self.screened is not None else self.n
+
 
 def grid_search(evaluator: BatchEvaluator, space: ResolvedSpace, objective: Objective,
-                chunk: int = 512, progress: bool = False) -> GridResult:
-    """J for every candidate of ``space`` (eq. 7.1); the arg-min over the union."""
+                chunk: int = 512, progress: bool = False, screen: float = SCREEN) -> GridResult:
+    """J for every candidate of ``space`` (eq. 7.1); the arg-min over the union
+    (screened, see :func:`evaluate_grid`)."""
     n = space.count()
     return evaluate_grid(evaluator, space.free, space.candidates(), objective, n, chunk,
-                         progress, space.source)
+                         progress, space.source, screen)
 
 
 def evaluate_grid(evaluator: BatchEvaluator, names: list[str], candidates: Iterable[dict],
                   objective: Objective, total: int | None = None, chunk: int = 512,
-                  progress: bool = False, source: str = "grid") -> GridResult:
+                  progress: bool = False, source: str = "grid", screen: float = SCREEN) -> GridResult:
     """J of eq. 7.1 for each candidate (8-parameter dicts), streamed through the
     evaluator (store look-ups by blocks of ``chunk``, each result stored as it
     completes, J computed while the workers go on); ``names``: the free parameters
-    recorded per candidate; ``total``: the count, for the progress bar."""
+    recorded per candidate; ``total``: the count, for the progress bar.
+
+    Screening (``screen`` s > 0, shorter than the window, a criterion without a time
+    shift): every candidate is first simulated for its first ``screen`` s only (plus
+    :data:`SCREEN_MARGIN`), which bounds its J from below (:meth:`Objective.lower_bound`).
+    Then candidates are simulated in full in the order of their bounds, in rounds of
+    :data:`SCREEN_FIRST`, then :data:`SCREEN_BLOCK`, until the next bound exceeds the lowest
+    J found: no candidate
+    left can have a lower J.  The arg-min and its J are those of the exhaustive grid,
+    and so is every J not marked ``screened``; the others carry their bound.  The
+    screening's sway is the full simulation's own first samples, bit for bit (the
+    integrators take the same steps up to its margin).  On the Table 7.1 grid at 11 m /
+    1000 kg with 0.1 mm of noise the best J is 11 mm^2 and every other candidate's bound
+    exceeds it within the first second: 32 of 6820 are simulated in full, and the grid
+    takes about a third of the exhaustive one's time (``benchmarks/bench_grid.py``)."""
+    screened_out = screen > 0 and objective.screens and screen < objective.criterion.window
+    if not screened_out:
+        return _every_candidate(evaluator, names, candidates, objective, total, chunk, progress, source)
+    from tqdm import tqdm
+
+    cands = list(candidates)
+    n = len(cands)
+    short = evaluator.for_duration(screen_duration(screen))
+    bounds = np.full(n, math.inf)
+    failures: list[tuple[dict, str]] = []
+    bar = tqdm(total=n, desc=f"grid: first {screen:g} s", unit="cand", file=sys.stderr, smoothing=0.05,
+               disable=not progress or n < 2, dynamic_ncols=True)
+    try:
+        for i, ev in enumerate(short.stream(cands, bar=bar, block=chunk)):
+            if ev.ok:
+                bounds[i] = objective.lower_bound(ev.trace, screen)
+            else:
+                failures.append((ev.parameters, ev.message))
+    finally:
+        bar.close()
+    J, shifts, exact = bounds.copy(), np.zeros(n), ~np.isfinite(bounds)
+    best: tuple[float, int, dict, CriterionValue] | None = None
+    order = [int(i) for i in np.argsort(bounds, kind="stable") if np.isfinite(bounds[i])]
+    pos = 0
+    while pos < len(order):
+        lowest = best[0] * (1.0 + SCREEN_SLACK) if best is not None else math.inf
+        block = [i for i in order[pos:pos + (SCREEN_BLOCK if pos else SCREEN_FIRST)] if bounds[i] <= lowest]
+        if not block:
+            break
+        pos += len(block)
+        for i, ev in zip(block, evaluator.evaluate([cands[i] for i in block], desc="grid: in full")):
+            exact[i] = True
+            if not ev.ok:
+                failures.append((ev.parameters, ev.message))
+                J[i] = math.inf
+                continue
+            cv = objective.value(ev.trace)
+            J[i], shifts[i] = cv.J, cv.shift
+            if best is None or (cv.J, i) < (best[0], best[1]):
+                best = (cv.J, i, ev.parameters, cv)
+    if best is None:
+        raise MastswayInputError(f"{source}: every one of the {n} candidates failed "
+                                 f"(first: {failures[0][1] if failures else '?'})")
+    values = np.array([[c[k] for k in names] for c in cands], float).reshape(n, len(names))
+    return GridResult(names, values, J, shifts, best[1], dict(best[2]), best[3], failures,
+                      float(screen), ~exact, {k: getattr(short, k) for k in COUNTERS})
+
+
+def _every_candidate(evaluator: BatchEvaluator, names: list[str], candidates: Iterable[dict],
+                     objective: Objective, total: int | None, chunk: int, progress: bool,
+                     source: str) -> GridResult:
+    """The exhaustive grid of :func:`evaluate_grid`: every candidate simulated in full."""
     from tqdm import tqdm
 
     values, Js, shifts, failures = [], [], [], []
@@ -400,8 +499,9 @@ class FitResult:
     criterion: J (mm^2, eq. 7.1); rms: weighted RMS residual (mm); shift (s);
     offsets: the fitted reference offsets b_m (mm, per marker, added to the
     simulation; empty unless ``fit_offset``, the criterion's option);
-    evaluations: distinct candidates the fit used (computed here or read from the
-    store), computed / cached / failed: of those; wall_time (s);
+    evaluations: distinct simulations the fit used (computed here or read from the
+    store; a grid's screening adds one of its first seconds per candidate),
+    computed / cached / failed: of those; wall_time (s);
     identifiability: intervals, correlations, undetermined parameters (for
     method "grid" taken at the best grid point, which is not a stationary point
     of J: indicative only);
@@ -552,7 +652,10 @@ class FitResult:
         if self.grid is not None:
             out["grid"] = {"candidates": self.grid.n, "best": self.grid.best,
                            "criterion": self.grid.best_value.J,
-                           "failed": len(self.grid.failures)}
+                           "failed": len(self.grid.failures), "screen_s": self.grid.screen,
+                           "simulated_in_full": self.grid.simulated,
+                           "stopped_by_screening": self.grid.n - self.grid.simulated,
+                           "screening": self.grid.screening}
         if self.local is not None:
             out["refine"] = {"start": None, "nfev": self.local.nfev, "njev": self.local.njev,
                              "status": self.local.status, "message": self.local.message}
@@ -568,21 +671,23 @@ class FitResult:
 def fit(evaluator: BatchEvaluator, objective: Objective, space: ResolvedSpace,
         method: str = "grid+refine", *, jac_step: float = JAC_STEP, max_nfev: int = 100,
         max_evals: int = 2000, ci_factor: float = 2.0, confidence: float = 0.95,
-        seed: int = 1, progress: bool = False, start_shift: float = 0.0) -> FitResult:
+        seed: int = 1, progress: bool = False, start_shift: float = 0.0,
+        screen: float = SCREEN) -> FitResult:
     """Fit the free parameters of ``space`` to the measurement in ``objective``.
 
     method: "grid" (exhaustive, thesis), "refine" (least squares from the
     space's start point, i.e. fixed values and the base set, clipped into the
     box, and from the time shift ``start_shift`` s), "grid+refine" (least
     squares from the best grid point), "global" (CMA-ES over the box, then
-    least squares)."""
+    least squares).  ``screen``: the grid's screening window, s (:func:`evaluate_grid`;
+    0: every candidate simulated in full)."""
     if method not in METHODS:
         raise MastswayInputError(f"--method {method!r}: expected one of {', '.join(METHODS)}")
     t0 = time.perf_counter()
     free, bounds = space.free, space.bounds()
     grid = local = glob = None
     if method in ("grid", "grid+refine"):
-        grid = grid_search(evaluator, space, objective, progress=progress)
+        grid = grid_search(evaluator, space, objective, progress=progress, screen=screen)
         start, shift0 = grid.best, grid.best_value.shift
     elif method == "global":
         glob = global_search(evaluator, objective, space.start, free, bounds, max_evals, seed=seed)
@@ -600,8 +705,10 @@ def fit(evaluator: BatchEvaluator, objective: Objective, space: ResolvedSpace,
                                         local.at_bound)
     ev = evaluator.evaluate([params])[0]
     failures = list(grid.failures) if grid else []
+    # simulations of either length: a grid's screening adds its own (another duration's rows)
+    counts = {k: getattr(evaluator, k) + (grid.screening[k] if grid else 0) for k in COUNTERS}
     return FitResult(method, params, free, value.J, value.rms, value.shift,
-                     evaluator.evaluations, evaluator.computed, evaluator.cached,
-                     evaluator.failed, time.perf_counter() - t0, idf, ev.trace, grid, local,
+                     counts["evaluations"], counts["computed"], counts["cached"],
+                     counts["failed"], time.perf_counter() - t0, idf, ev.trace, grid, local,
                      glob, failures, at_bound, dict(value.offsets),
                      objective.criterion.fit_offset)

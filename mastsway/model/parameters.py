@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -73,14 +74,23 @@ def names_of(values) -> tuple[str, ...]:
     """The parameter names of a complete candidate dict, in canonical order (kappa1..N, c1..N).
 
     Raises :class:`MastswayInputError` naming the first missing or unknown name."""
-    n = sum(1 for k in values if re.fullmatch(r"kappa[1-9][0-9]*", k))
+    names = _canonical_names(tuple(values))
+    if isinstance(names, str):
+        raise MastswayInputError(f"candidate {dict(values)}: {names}")
+    return names
+
+
+@lru_cache(maxsize=64)
+def _canonical_names(keys: tuple[str, ...]) -> tuple[str, ...] | str:
+    """:func:`names_of` for the names ``keys`` (kept: a grid asks for the same few thousands
+    of times): the canonical names, or what is wrong with ``keys``."""
+    n = sum(1 for k in keys if re.fullmatch(r"kappa[1-9][0-9]*", k))
     names = parameter_names(n)
-    missing = [k for k in names if k not in values]
-    unknown = [k for k in values if k not in names]
+    missing = [k for k in names if k not in keys]
+    unknown = [k for k in keys if k not in names]
     if n == 0 or missing or unknown:
-        what = f"missing {missing[0]!r}" if missing else (f"unknown parameter {unknown[0]!r}" if unknown
-                                                            else "no kappa1")
-        raise MastswayInputError(f"candidate {dict(values)}: {what}")
+        return f"missing {missing[0]!r}" if missing else (f"unknown parameter {unknown[0]!r}" if unknown
+                                                          else "no kappa1")
     return names
 
 
