@@ -123,7 +123,9 @@ def evaluate_grid(evaluator: BatchEvaluator, names: list[str], candidates: Itera
     :data:`SCREEN_FIRST`, then :data:`SCREEN_BLOCK`, until the next bound exceeds the lowest
     J found: no candidate
     left can have a lower J.  The arg-min and its J are those of the exhaustive grid,
-    and so is every J not marked ``screened``; the others carry their bound.  The
+    and so is every J not marked ``screened``; the others carry their bound (and a
+    simulation that would fail after their first second is not seen: it could not be
+    the best, its bound exceeding the best J).  The
     screening's sway is the full simulation's own first samples, bit for bit (the
     integrators take the same steps up to its margin).  On the Table 7.1 grid at 11 m /
     1000 kg with 0.1 mm of noise the best J is 11 mm^2 and every other candidate's bound
