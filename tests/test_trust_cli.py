@@ -52,6 +52,13 @@ def test_characterize_refuses_non_finite_options(recording, option, value):
     one_line_error(run_cli("characterize", str(recording), option, value), option)
 
 
+@pytest.mark.parametrize("value", ["-1", "nan", "inf"])
+def test_fit_refuses_a_screening_window_that_is_no_number_of_seconds(recording, tmp_path, value):
+    one_line_error(run_cli("fit", str(recording), "--height", "11000", "--load", "1000", "--screen", value,
+                           "--out", str(tmp_path / "fit")), f"--screen {value}")
+    assert not (tmp_path / "fit").exists()
+
+
 @pytest.mark.parametrize("spec, fragment", [("mast_frame=Mast frame,mast_frame=Inner guide", "given twice"),
                                             ("mast_frame=Mast frame,inner_guide=Mast frame", "for both")])
 def test_marker_map_given_twice_is_an_error(recording, spec, fragment):
