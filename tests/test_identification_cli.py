@@ -190,22 +190,47 @@ def test_a_refined_fit_whose_integration_does_not_hold_is_refined_again_at_a_rec
     assert check["error_mm"] == pytest.approx(sim.distance(tight), rel=1e-3)
 
 
-def test_a_grid_whose_integration_does_not_hold_warns_with_settings_that_bound_it(ringing, tmp_path):
-    """A grid alone keeps its candidates; it warns in one line with the integrator settings
-    calibrated at its best candidate, and a grid run with them holds."""
-    import re
-
+def test_a_grid_whose_integration_does_not_hold_is_run_again_at_a_tolerance_calibrated_at_its_best(
+        ringing, tmp_path):
+    """A grid alone whose best candidate's sway is beyond fit_accuracy is run again at the
+    tolerance calibrated there: the check then holds, and the result is the one a grid run with
+    those settings from the start gives."""
     grid = ("--method", "grid", "--space", str(ringing / "space.toml"))
     result, data = _ringing_fit(ringing, tmp_path / "a", *grid)
     check = data["integration"]
-    assert not check["holds"] and check["error_mm"] > 0.02 and check["recalibrated"] is None
-    assert "NOT met" in result.stdout
-    warning = [line for line in result.stderr.splitlines() if "beyond fit_accuracy" in line]
-    assert len(warning) == 1 and warning[0].startswith("mastsway: warning: ") \
-        and f"{check['error_mm']:.3g} mm" in warning[0]
-    suggested = re.findall(r"--set (solver\.fit_\w+=\S+)", warning[0])
-    assert suggested == check["suggested_sets"] and len(suggested) == 2
+    first = check["recalibrated"]
+    assert first["redone"] == "grid" and first["error_mm"] > 0.02 and first["refit_rtol"] < first["fit_rtol"]
+    assert check["holds"] and check["error_mm"] <= 0.02 and check["suggested_sets"] is None
+    assert "and the grid run again" in result.stdout and "beyond fit_accuracy" not in result.stderr
+    sets = data["config"]["sets"][-2:]          # the integrator and tolerance it ran again with
+    assert sets == [f"solver.fit_method={first['sets'][-2].split('=')[1]}", f"solver.fit_rtol={first['refit_rtol']!r}"]
+    _, direct = _ringing_fit(ringing, tmp_path / "b", *grid, *[a for s in sets for a in ("--set", s)])
+    assert direct["integration"]["recalibrated"] is None and direct["integration"]["holds"]
+    assert direct["parameters"] == data["parameters"] and direct["criterion"] == data["criterion"]
 
-    again, data = _ringing_fit(ringing, tmp_path / "b", *grid, *[a for s in suggested for a in ("--set", s)])
-    assert data["integration"]["holds"] and data["integration"]["error_mm"] <= 0.02
-    assert "beyond fit_accuracy" not in again.stderr
+
+def test_a_result_that_does_not_hold_warns_with_the_settings_calibrated_at_it(ringing):
+    """What a fit says when even its redone result does not hold: one line naming the error and
+    the --set strings calibrated at the result, which bound it there."""
+    import re
+
+    from mastsway.identification.criterion import Criterion
+    from mastsway.identification.measurement import load_measurement
+    from mastsway.identification.problem import FitSetup
+
+    setup = FitSetup.create(H, M, criterion=Criterion.from_options(None, 6.0), params="table-7.2",
+                            space=ringing / "space.toml")
+    problem = setup.bind(load_measurement(ringing / "sway.csv", sway_csv=True)).calibrate()
+    with problem.evaluator(workers=1) as ev:
+        first = problem.fit(ev, "grid")            # the fit alone: no redo
+    assert not first.integration_holds and first.integration_error > 0.02
+    warned = problem.with_suggestion(first)
+    line = warned.accuracy_warning()
+    assert f"{first.integration_error:.3g} mm" in line and "at the middle of the space" in line
+    suggested = re.findall(r"--set (solver\.fit_\w+=\S+)", line)
+    assert suggested == warned.suggested_sets and len(suggested) == 2
+    _, rtol = (s.split("=")[1] for s in suggested)
+    again = problem.recalibrated_at(first.parameters)
+    assert again.fit_rtol == pytest.approx(float(rtol), rel=1e-2) and again.fit_rtol < problem.fit_rtol
+    with again.evaluator(workers=1) as ev:
+        assert again.fit(ev, "grid").integration_holds      # a grid run with them holds

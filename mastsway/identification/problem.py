@@ -199,12 +199,12 @@ class FitProblem:
         """Calibrate, open an evaluator, fit, close: the whole fit in one call.  ``watch``
         wraps each evaluator the fit uses (the tuner's progress and cancelling).
 
-        When the integration check fails at the result (see :meth:`fit`) and the method
-        refines, the tolerance is calibrated again at the result
-        (:meth:`recalibrated_at`) and the least squares runs once more from there; the
-        result is that refinement's (the grid or global search it followed is kept), and
-        its ``recalibration`` says what the first result was.  A grid alone keeps its result
-        (every candidate would need simulating again).  A result whose check still fails
+        When the integration check fails at the result (see :meth:`fit`), the tolerance is
+        calibrated again at the result (:meth:`recalibrated_at`) and the fit is redone at it:
+        a method that refines runs the least squares once more from the result (the grid or
+        global search it followed is kept), a grid alone is run again (screened, it costs
+        about a third of an exhaustive one).  The result is the redone fit's, and its
+        ``recalibration`` says what the first result was.  A result whose check still fails
         carries the ``suggested_sets`` that would bound it (:meth:`with_suggestion`)."""
         watch = watch or (lambda evaluator: evaluator)
         problem = self.calibrate()
@@ -212,28 +212,29 @@ class FitProblem:
             first = problem.fit(watch(evaluator), method, space, progress=progress, **options)
         if first.integration_holds:
             return first
-        if method == "grid":
-            return problem.with_suggestion(first)
-        return problem._refined_again(first, space or problem.setup.space, store, workers, progress,
-                                      scheduler, watch, options)
+        return problem._fitted_again(first, space or problem.setup.space, store, workers, progress,
+                                     scheduler, watch, options)
 
-    def _refined_again(self, first: FitResult, space: ResolvedSpace, store, workers: int, progress: bool,
-                       scheduler: str | None, watch: Callable, options: dict) -> FitResult:
-        """The least squares from ``first`` (a result whose integration check failed) at the
-        tolerance calibrated there, with the work of both counted and ``first`` recorded."""
+    def _fitted_again(self, first: FitResult, space: ResolvedSpace, store, workers: int, progress: bool,
+                      scheduler: str | None, watch: Callable, options: dict) -> FitResult:
+        """``first`` (a result whose integration check failed) redone at the tolerance
+        calibrated at it: the grid again for a grid alone, else the least squares from it;
+        the work of both counted and ``first`` recorded."""
         again = self.recalibrated_at(first.parameters)
-        where = replace(space, start={**space.start, **first.parameters})
+        grid_only = first.method == "grid"
+        where = space if grid_only else replace(space, start={**space.start, **first.parameters})
         with again.evaluator(store, workers, progress, scheduler) as evaluator:
-            second = again.fit(watch(evaluator), "refine", where, progress=progress, start_shift=first.shift,
-                               **options)
-        result = replace(second, method=first.method, grid=first.grid, global_=first.global_,
-                         failures=[*first.failures, *second.failures],
+            second = again.fit(watch(evaluator), "grid" if grid_only else "refine", where, progress=progress,
+                               start_shift=first.shift, **options)
+        result = replace(second, method=first.method, grid=second.grid if grid_only else first.grid,
+                         global_=first.global_, failures=[*first.failures, *second.failures],
                          evaluations=first.evaluations + second.evaluations,
                          computed=first.computed + second.computed, cached=first.cached + second.cached,
                          failed=first.failed + second.failed, wall_time=first.wall_time + second.wall_time,
                          recalibration={"parameters": first.parameters, "criterion": first.criterion,
                                         "error_mm": first.integration_error, "sets": list(first.config.sets),
-                                        "fit_rtol": self.fit_rtol, "refit_rtol": again.fit_rtol})
+                                        "fit_rtol": self.fit_rtol, "refit_rtol": again.fit_rtol,
+                                        "redone": "grid" if grid_only else "refine"})
         return result if result.integration_holds else again.with_suggestion(result)
 
     def with_suggestion(self, result: FitResult) -> FitResult:

@@ -596,7 +596,7 @@ class FitResult:
         return (f"the first result's sway was {first['error_mm']:.2g} mm from an rtol 1e-8 integration "
                 f"(J = {first['criterion']:.6g} mm²), beyond fit_accuracy {self.fit_accuracy:g} mm: "
                 f"fit_rtol recalibrated there, {first['fit_rtol']:.3g} -> {first['refit_rtol']:.3g}, "
-                f"and refined again")
+                + ("and the grid run again" if first.get("redone") == "grid" else "and refined again"))
 
     def accuracy_warning(self) -> str | None:
         """One line when the sway at the result is less accurate than the calibration promised
