@@ -120,29 +120,41 @@ def evaluate_grid(evaluator: BatchEvaluator, names: list[str], candidates: Itera
     shift): every candidate is first simulated for its first ``screen`` s only (plus
     :data:`SCREEN_MARGIN`), which bounds its J from below (:meth:`Objective.lower_bound`).
     Then candidates are simulated in full in the order of their bounds, in rounds of
-    :data:`SCREEN_FIRST`, then :data:`SCREEN_BLOCK`, until the next bound exceeds the lowest
-    J found: no candidate
-    left can have a lower J.  The arg-min and its J are those of the exhaustive grid,
-    and so is every J not marked ``screened``; the others carry their bound (and a
-    simulation that would fail after their first second is not seen: it could not be
-    the best, its bound exceeding the best J).  The
-    screening's sway is the full simulation's own first samples, bit for bit (the
-    integrators take the same steps up to its margin).  On the Table 7.1 grid at 11 m /
-    1000 kg with 0.1 mm of noise the best J is 11 mm^2 and every other candidate's bound
-    exceeds it within the first second: 32 of 6820 are simulated in full, and the grid
-    takes about a third of the exhaustive one's time (``benchmarks/bench_grid.py``)."""
-    screened_out = screen > 0 and objective.screens and screen < objective.criterion.window
-    if not screened_out:
+    :data:`SCREEN_FIRST`, then :data:`SCREEN_BLOCK`, until the next bound exceeds the
+    lowest J found: no candidate left can have a lower J.  The arg-min and its J are those
+    of the exhaustive grid, and so is every J not marked ``screened``; the others carry
+    their bound (and a simulation that would fail after their first second is not seen:
+    it could not be the best, its bound exceeding the best J).  The screening's sway is
+    the full simulation's own first samples, bit for bit (the integrators take the same
+    steps up to its margin).  On the Table 7.1 grid at 11 m / 1000 kg with 0.1 mm of
+    noise, 4-1027 of the 6820 candidates are simulated in full (the more, the further
+    the measured sway is from every grid point) and the grid takes a third to a half of
+    the exhaustive one's time (``benchmarks/bench_grid.py``)."""
+    if not (screen > 0 and objective.screens and screen < objective.criterion.window):
         return _every_candidate(evaluator, names, candidates, objective, total, chunk, progress, source)
+    cands = list(candidates)
+    short = evaluator.for_duration(screen_duration(screen))
+    bounds, failures = _screening_bounds(short, cands, objective, screen, chunk, progress)
+    J, shifts, exact, best = _in_full_by_bound(evaluator, cands, objective, bounds, failures)
+    if best is None:
+        raise MastswayInputError(f"{source}: every one of the {len(cands)} candidates failed "
+                                 f"(first: {failures[0][1] if failures else '?'})")
+    values = np.array([[c[k] for k in names] for c in cands], float).reshape(len(cands), len(names))
+    return GridResult(names, values, J, shifts, best[1], dict(best[2]), best[3], failures,
+                      float(screen), ~exact, {k: getattr(short, k) for k in COUNTERS})
+
+
+def _screening_bounds(short: BatchEvaluator, cands: list[dict], objective: Objective, screen: float,
+                      chunk: int, progress: bool) -> tuple[np.ndarray, list[tuple[dict, str]]]:
+    """The screening pass of :func:`evaluate_grid`: each candidate's lower bound of J (mm^2; inf
+    where its simulation failed) from ``short`` (an evaluator of the screening's duration), and
+    the failures."""
     from tqdm import tqdm
 
-    cands = list(candidates)
-    n = len(cands)
-    short = evaluator.for_duration(screen_duration(screen))
-    bounds = np.full(n, math.inf)
+    bounds = np.full(len(cands), math.inf)
     failures: list[tuple[dict, str]] = []
-    bar = tqdm(total=n, desc=f"grid: first {screen:g} s", unit="cand", file=sys.stderr, smoothing=0.05,
-               disable=not progress or n < 2, dynamic_ncols=True)
+    bar = tqdm(total=len(cands), desc=f"grid: first {screen:g} s", unit="cand", file=sys.stderr,
+               smoothing=0.05, disable=not progress or len(cands) < 2, dynamic_ncols=True)
     try:
         for i, ev in enumerate(short.stream(cands, bar=bar, block=chunk)):
             if ev.ok:
@@ -151,7 +163,16 @@ def evaluate_grid(evaluator: BatchEvaluator, names: list[str], candidates: Itera
                 failures.append((ev.parameters, ev.message))
     finally:
         bar.close()
-    J, shifts, exact = bounds.copy(), np.zeros(n), ~np.isfinite(bounds)
+    return bounds, failures
+
+
+def _in_full_by_bound(evaluator: BatchEvaluator, cands: list[dict], objective: Objective, bounds: np.ndarray,
+                      failures: list[tuple[dict, str]]):
+    """The second pass of :func:`evaluate_grid`: candidates simulated in full in the order of their
+    ``bounds``, round by round, while a bound is below the lowest J found.  Returns (J (n,):
+    the exact J or the bound, shifts (n,) s, exact (n,) bool, best: (J, index, parameters,
+    CriterionValue) or None); appends to ``failures``."""
+    J, shifts, exact = bounds.copy(), np.zeros(len(cands)), ~np.isfinite(bounds)
     best: tuple[float, int, dict, CriterionValue] | None = None
     order = [int(i) for i in np.argsort(bounds, kind="stable") if np.isfinite(bounds[i])]
     pos = 0
@@ -171,12 +192,7 @@ def evaluate_grid(evaluator: BatchEvaluator, names: list[str], candidates: Itera
             J[i], shifts[i] = cv.J, cv.shift
             if best is None or (cv.J, i) < (best[0], best[1]):
                 best = (cv.J, i, ev.parameters, cv)
-    if best is None:
-        raise MastswayInputError(f"{source}: every one of the {n} candidates failed "
-                                 f"(first: {failures[0][1] if failures else '?'})")
-    values = np.array([[c[k] for k in names] for c in cands], float).reshape(n, len(names))
-    return GridResult(names, values, J, shifts, best[1], dict(best[2]), best[3], failures,
-                      float(screen), ~exact, {k: getattr(short, k) for k in COUNTERS})
+    return J, shifts, exact, best
 
 
 def _every_candidate(evaluator: BatchEvaluator, names: list[str], candidates: Iterable[dict],
@@ -677,7 +693,8 @@ def fit(evaluator: BatchEvaluator, objective: Objective, space: ResolvedSpace,
         screen: float = SCREEN) -> FitResult:
     """Fit the free parameters of ``space`` to the measurement in ``objective``.
 
-    method: "grid" (exhaustive, thesis), "refine" (least squares from the
+    method: "grid" (every candidate of the space, the thesis' method; screened, see
+    :func:`evaluate_grid`), "refine" (least squares from the
     space's start point, i.e. fixed values and the base set, clipped into the
     box, and from the time shift ``start_shift`` s), "grid+refine" (least
     squares from the best grid point), "global" (CMA-ES over the box, then
