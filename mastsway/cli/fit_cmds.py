@@ -250,8 +250,9 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
     problem = problem.calibrate()
     config, meas = problem.setup.config, problem.measurement
     with _store(store, outdir) as st:
-        # rows of this configuration, the grid's screening (a shorter duration) included
-        screening = [replace(config, duration=screen_duration(screen))] if screen > 0 else []
+        # rows of this configuration, a grid's screening (a shorter duration) included
+        screens = screen > 0 and method in ("grid", "grid+refine")
+        screening = [replace(config, duration=screen_duration(screen))] if screens else []
         before = sum(st.count(c.fingerprint) for c in [config, *screening])
         result = problem.run(method, store=st, workers=workers, progress=not no_progress,
                              scheduler=scheduler, jac_step=jac_step, max_evals=max_evals,

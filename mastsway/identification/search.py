@@ -137,11 +137,16 @@ def evaluate_grid(evaluator: BatchEvaluator, names: list[str], candidates: Itera
     bounds, failures = _screening_bounds(short, cands, objective, screen, chunk, progress)
     J, shifts, exact, best = _in_full_by_bound(evaluator, cands, objective, bounds, failures)
     if best is None:
-        raise MastswayInputError(f"{source}: every one of the {len(cands)} candidates failed "
-                                 f"(first: {failures[0][1] if failures else '?'})")
+        raise _all_failed(source, len(cands), failures)
     values = np.array([[c[k] for k in names] for c in cands], float).reshape(len(cands), len(names))
     return GridResult(names, values, J, shifts, best[1], dict(best[2]), best[3], failures,
                       float(screen), ~exact, {k: getattr(short, k) for k in COUNTERS})
+
+
+def _all_failed(source: str, n: int, failures: list[tuple[dict, str]]) -> MastswayInputError:
+    """The error of a grid whose ``n`` candidates all failed, with the first reason."""
+    return MastswayInputError(f"{source}: every one of the {n} candidates failed "
+                              f"(first: {failures[0][1] if failures else '?'})")
 
 
 def _screening_bounds(short: BatchEvaluator, cands: list[dict], objective: Objective, screen: float,
@@ -221,8 +226,7 @@ def _every_candidate(evaluator: BatchEvaluator, names: list[str], candidates: It
     finally:
         bar.close()
     if best is None:
-        raise MastswayInputError(f"{source}: every one of the {len(Js)} candidates failed "
-                                 f"(first: {failures[0][1] if failures else '?'})")
+        raise _all_failed(source, len(Js), failures)
     return GridResult(names, np.array(values, float).reshape(len(Js), len(names)),
                       np.array(Js), np.array(shifts), best[1], dict(best[2]), best[3], failures)
 
