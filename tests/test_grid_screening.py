@@ -6,6 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import BatchEvaluator, SimConfig, evaluate_one
 from mastsway.identification.criterion import Criterion
 from mastsway.identification.search import grid_search, screen_duration
@@ -93,3 +94,14 @@ def test_the_screened_grid_does_not_depend_on_the_workers(rng):
         parallel = grid_search(ev, space, objective)
     assert np.array_equal(serial.J, parallel.J) and np.array_equal(serial.screened, parallel.screened)
     assert serial.best == parallel.best
+
+
+@pytest.mark.parametrize("screen", [1.0, 0.0])
+def test_a_grid_whose_every_candidate_fails_says_so_in_one_error(rng, screen):
+    config, objective, space = _problem(rng)
+    soft = parse_space({"fixed": {"c1": 1.0, "c2": 1.0},
+                        "theta": {"kappa1": [1e3, 2e3], "kappa2": [1e3], "kappa3": [1e3], "c3": [1e9]}},
+                       "soft").resolve(resolve_parameters(config.model(), None, H, M))
+    with BatchEvaluator(config, None, workers=1) as ev, \
+            pytest.raises(MastswayInputError, match="soft: every one of the 2 candidates failed"):
+        grid_search(ev, soft, objective, screen=screen)
