@@ -187,3 +187,16 @@ def test_bad_campaign_files(tmp_path, configs, message):
     with pytest.raises(MastswayInputError, match=message) as err:
         load_campaign(_campaign(tmp_path, configs))
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("value, message", [
+    ("-1.0", r"c\.toml: fit\.screen = -1\.0: must be >= 0"),
+    ("nan", r"c\.toml: fit\.screen = nan: must be a number"),
+    ('"1 s"', r"c\.toml: fit\.screen = '1 s': must be a number"),
+])
+def test_bad_screening_window_is_one_line_naming_file_and_field(tmp_path, value, message):
+    path = _campaign(tmp_path, '[[configuration]]\nheight = 7000\nload = 0\nmeasurement = "a.tsv"')
+    path.write_text(path.read_text().replace("window = 4.0", f"window = 4.0\nscreen = {value}"))
+    with pytest.raises(MastswayInputError, match=message) as err:
+        load_campaign(path)
+    assert "\n" not in str(err.value)

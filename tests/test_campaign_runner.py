@@ -64,7 +64,8 @@ def test_resumable_and_finished_fits_kept(tmp_path):
 
 def test_a_stored_fit_is_redone_when_its_inputs_change(tmp_path):
     """A finished fit is kept only while what it was fitted from is unchanged: a replaced
-    recording refits that configuration alone, a changed [fit] window every one."""
+    recording refits that configuration alone, a changed [fit] window every one, a changed
+    screening window none."""
     c = campaign_file(tmp_path, [(h, m) for h in (7000, 11000) for m in (500, 1000)])
     CALLS.clear()
     run_campaign(c, tmp_path / "out", fake_fit, "serial")
@@ -77,6 +78,11 @@ def test_a_stored_fit_is_redone_when_its_inputs_change(tmp_path):
     assert CALLS == ["h11000_m500"]
     CALLS.clear()
     text = (tmp_path / "c.toml").read_text()
+    # the grid's screening window changes what a grid costs, not its result: nothing is redone
+    (tmp_path / "c.toml").write_text("[fit]\nscreen = 0.5\n" + text)
+    assert load_campaign(tmp_path / "c.toml").fit.screen == 0.5
+    run_campaign(load_campaign(tmp_path / "c.toml"), tmp_path / "out", fake_fit, "serial")
+    assert CALLS == []
     (tmp_path / "c.toml").write_text("[fit]\nwindow = 4.0\n" + text)
     run_campaign(load_campaign(tmp_path / "c.toml"), tmp_path / "out", fake_fit, "serial")
     assert sorted(CALLS) == ["h11000_m1000", "h11000_m500", "h7000_m1000", "h7000_m500"]

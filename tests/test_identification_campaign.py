@@ -36,3 +36,31 @@ def test_fit_configuration_fits_a_campaign_entry_from_its_recording(tmp_path):
     assert row["parameters"]["kappa3"] == truth["kappa3"] and set(row["intervals"]) == {"kappa1", "kappa2"}
     assert row["rms"] < 0.5 and row["evaluations"] > 3
     assert store_path(tmp_path / "camp.toml", "h11000_m1000").exists()
+
+
+@pytest.mark.slow
+def test_the_campaign_screen_setting_reaches_the_grid_and_leaves_its_result(tmp_path):
+    """[fit] screen = 0 runs the exhaustive grid, the default screens it: the same best
+    candidate and J, but the screened fit adds one short simulation per candidate and
+    simulates only some in full (its evaluations count both)."""
+    truth = resolve_parameters(load_model(None, SETS), "table-7.2", H, M).as_dict()
+    (tmp_path / "rec").mkdir()
+    synthesize_recording(tmp_path / "rec" / "h11.tsv", H, M, truth, SETS, seed=0)
+    (tmp_path / "space.toml").write_text("kappa1 = [2e9, 4e9, 8e9]\nkappa2 = [0.6e9, 1.8e9, 5.4e9]\n")
+    rows = {}
+    for screen in (0.0, 1.0):
+        folder = tmp_path / f"screen{screen:g}"
+        folder.mkdir()
+        (folder / "camp.toml").write_text(
+            '[campaign]\nsets = ["solver.rtol=1e-4"]\nbase_parameters = "table-7.2"\n'
+            f'[fit]\nmethod = "grid"\nspace = "../space.toml"\nmarkers = ["mast_frame"]\nscreen = {screen}\n'
+            '[maps]\nparameters = ["kappa1", "kappa2"]\n'
+            f'[[configuration]]\nheight = {H}\nload = {M}\nmeasurement = "../rec/h11.tsv"\n'
+            'markers = { mast_frame = "Mast frame" }\n')
+        rows[screen] = fit_configuration(str(folder / "camp.toml"), "h11000_m1000")
+    exhaustive, screened = rows[0.0], rows[1.0]
+    assert screened["parameters"] == exhaustive["parameters"]
+    assert screened["criterion"] == exhaustive["criterion"]
+    # the exhaustive grid: 9 simulations in full (plus those of the intervals at the best); the
+    # screened one adds 9 screening simulations and does at least one fewer in full
+    assert exhaustive["evaluations"] < screened["evaluations"] < exhaustive["evaluations"] + 9

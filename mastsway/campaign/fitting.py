@@ -101,7 +101,7 @@ def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> d
                             params=campaign.base_parameters, space=space)
     problem = setup.bind(measured).calibrate()
     with EvaluationStore(store_path(campaign.path, key, out)) as store:
-        result = problem.run(campaign.fit.method, store=store, workers=1)
+        result = problem.run(campaign.fit.method, store=store, workers=1, screen=campaign.fit.screen)
     # at the fit's own calibrated integrator and tolerance (config.sets; recalibrated at the
     # result if the first one did not hold there), not the model's uncalibrated fit_rtol,
     # which for a light mast is ~0.7 mm off

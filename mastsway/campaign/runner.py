@@ -74,6 +74,12 @@ def _file_digest(path: Path | None) -> str | None:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _result_settings(fit) -> dict:
+    """The ``[fit]`` settings a fit's result depends on: all but the grid's screening window,
+    which changes only its cost."""
+    return {k: v for k, v in asdict(fit).items() if k != "screen"}
+
+
 def fit_fingerprint(campaign: Campaign, conf: Configuration, model_data: dict) -> str:
     """Hash of everything a configuration's fit depends on: the recording's content, the
     parameter space (file content, or the model's Table 7.1), the fit settings, the
@@ -84,7 +90,7 @@ def fit_fingerprint(campaign: Campaign, conf: Configuration, model_data: dict) -
     space_file = None if space.lower() in THESIS_SPACES else campaign.folder / space
     inputs = {"version": FIT_VERSION, "height": conf.height, "load": conf.load,
               "recording": _file_digest(conf.measurement), "markers": conf.markers,
-              "release_time": conf.release_time, "fit": asdict(campaign.fit),
+              "release_time": conf.release_time, "fit": _result_settings(campaign.fit),
               "space": _file_digest(space_file) if space_file is not None and space_file.is_file() else space,
               "base_parameters": campaign.base_parameters, "model": model_data}
     return hashlib.sha256(json.dumps(inputs, sort_keys=True, default=str).encode()).hexdigest()[:32]

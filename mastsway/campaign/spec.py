@@ -14,6 +14,7 @@ A campaign is a TOML file (paths are relative to the file)::
     markers = ["mast_frame"]            # markers in criterion eq. 7.1
     window = 6.0                        # s after release (section 8.4: 6 s)
     fit_offset = true                   # profile out a reference offset per marker (mastsway fit --fit-offset)
+    screen = 1.0                        # s, a grid's screening window (mastsway fit --screen; 0: exhaustive)
 
     [maps]
     parameters = ["kappa1", "kappa2", "kappa3", "c3"]
@@ -75,6 +76,11 @@ class FitSettings:
     the criterion (:mod:`mastsway.identification.criterion`); on by default, since a
     campaign fits recordings, whose zero (the pre-pull equilibrium, averaged over
     about 1 s of noisy samples) is uncertain.
+
+    ``screen`` (s): the grid's screening window (``mastsway fit --screen``; 0: every
+    candidate simulated in full).  It changes what a grid costs, not its result (the
+    screened grid's best candidate is the exhaustive grid's), so it is left out of a stored
+    fit's fingerprint (:func:`~mastsway.campaign.runner.fit_fingerprint`).
     """
 
     method: str = "refine"
@@ -82,6 +88,7 @@ class FitSettings:
     markers: tuple[str, ...] = ("mast_frame",)
     window: float = 6.0
     fit_offset: bool = True
+    screen: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -217,7 +224,7 @@ def _configurations(entries, path: Path) -> tuple[Configuration, ...]:
 
 def _fit(table: dict, path: Path) -> FitSettings:
     where = f"{path.name}: fit"
-    _known_keys(table, {"method", "space", "markers", "window", "fit_offset"}, where)
+    _known_keys(table, {"method", "space", "markers", "window", "fit_offset", "screen"}, where)
     method = str(table.get("method", FitSettings.method))
     if method not in FIT_METHODS:
         raise MastswayInputError(f"{where}.method = {method!r}: must be one of {', '.join(FIT_METHODS)}")
@@ -229,7 +236,8 @@ def _fit(table: dict, path: Path) -> FitSettings:
     fit_offset = table.get("fit_offset", FitSettings.fit_offset)
     if not isinstance(fit_offset, bool):
         raise MastswayInputError(f"{where}.fit_offset = {fit_offset!r}: must be true or false")
-    return FitSettings(method, str(table.get("space", FitSettings.space)), markers, window, fit_offset)
+    screen = _number(table, "screen", where, 0.0) if "screen" in table else FitSettings.screen
+    return FitSettings(method, str(table.get("space", FitSettings.space)), markers, window, fit_offset, screen)
 
 
 def _maps(table: dict, path: Path) -> MapSettings:
