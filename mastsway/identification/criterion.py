@@ -169,7 +169,10 @@ class Objective:
         if t_sim[-1] < times[-1] - shift - 1e-6:
             raise MastswayInputError(f"simulation of {t_sim[-1]:.2f} s is shorter than the "
                                      f"{self.criterion.window if until is None else until:g} s window")
-        same = shift == 0.0 and len(t_sim) >= len(tq) and np.allclose(t_sim[:len(tq)], tq, atol=1e-7)
+        # the simulation's samples are the measurement's times (np.allclose's test, atol 1e-7 s,
+        # written out: np.allclose costs ten times as much on these short arrays)
+        same = shift == 0.0 and len(t_sim) >= len(tq) and bool(
+            np.all(np.abs(t_sim[:len(tq)] - tq) <= 1e-7 + 1e-5 * np.abs(tq)))
         out = {}
         for m in self.targets:
             y = np.asarray(sim.deflection[m], float)

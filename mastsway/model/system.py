@@ -10,6 +10,7 @@ parents first) adds the frame of its child body.  The lift scheme
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -91,8 +92,14 @@ class MastSystem:
 
     def motion_jumps(self, t0: float, t1: float) -> np.ndarray:
         """Times in (t0, t1), s, where a prescribed motion's rate or acceleration jumps."""
-        times = np.concatenate([p.jumps() for p in self.profiles]) if self.profiles else np.zeros(0)
-        return np.unique(times[(times > t0) & (times < t1)])
+        times = self._jump_times
+        return times[(times > t0) & (times < t1)]
+
+    @functools.cached_property
+    def _jump_times(self) -> np.ndarray:
+        """Every profile's jump times (s), sorted, each once: found once per system (a fit
+        asks at every simulation)."""
+        return np.unique(np.concatenate([p.jumps() for p in self.profiles])) if self.profiles else np.zeros(0)
 
     def initial_state(self) -> np.ndarray:
         """[q, qd] in the initial configuration (mast retracted, forks lowest)."""

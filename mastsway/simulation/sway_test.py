@@ -52,7 +52,8 @@ class SwayTest:
         self._raise_rtol = self.rtol
         self._plan()
         self._raised = None
-        self._statics: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}   # equilibria by kappa
+        self._statics: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}   # by kappa
+        self._marker_rows = np.array(list(system.markers.values()))
 
     def _plan(self) -> None:
         kinds = [(s.kind, s.element) for s in self.steps]
@@ -87,6 +88,9 @@ class SwayTest:
                     _switch(self.system, sw, step)
             _switch(self.system, sw, Step("deactivate", category="MOTION", element="locks"))
             self._raised = (y, sw)
+            km = self.system.km
+            self._unlock_slides = K.motion_values(self.t_unlock, km, sw)    # the prescribed motions
+            self._release_slides = K.motion_values(self.t_release, km, sw)  # (the pull is none of them)
         return self._raised
 
     @property
@@ -103,17 +107,23 @@ class SwayTest:
         Statics have zero velocities, so the damping c drops out: parameter sets
         that share kappa share both equilibria (a grid has many c values per kappa,
         Table 7.1: 10).  The last STATICS_KEPT kappa sets are kept."""
+        pre, pulled, _ = self._equilibria(parameters)
+        return pre.copy(), pulled.copy()
+
+    def _equilibria(self, parameters: Parameters) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The two equilibria of :meth:`equilibria` and the markers' x at the pre-pull one
+        (m, in :attr:`MastSystem.markers` order: the sway's zero), kept per kappa (not copies)."""
         key = tuple(parameters.kappa)
         if key not in self._statics:
             y, sw = self._raise(parameters)
             sim = Simulation(self.system, parameters, [], rtol=self.rtol)
             pre = sim.static(self.t_unlock, y, sw)
             pulled = sim.static(self.t_release, pre, sw)
+            zero = K.point_positions(pre[:self.system.ndof], self._unlock_slides, self.system.km)
             if len(self._statics) >= STATICS_KEPT:
                 self._statics.pop(next(iter(self._statics)))
-            self._statics[key] = (pre, pulled)
-        pre, pulled = self._statics[key]
-        return pre.copy(), pulled.copy()
+            self._statics[key] = (pre, pulled, zero[self._marker_rows, 0])
+        return self._statics[key]
 
     def calibrate(self, parameters: Parameters, accuracy_mm: float, duration: float | None = None,
                   rtol_min: float = 1e-7) -> float:
@@ -164,17 +174,13 @@ class SwayTest:
     def run(self, parameters: Parameters, duration: float | None = None) -> SwayTrace:
         """Marker x deflections (mm) for ``duration`` s after release (default: the script's)."""
         duration = self.sway_duration if duration is None else duration
-        pre, pulled = self.equilibria(parameters)
-        _, sw = self._raised
-        sw = sw.copy()
+        _, pulled, zero = self._equilibria(parameters)
+        sw = self._raised[1].copy()
         sim = Simulation(self.system, parameters, [], rtol=self.rtol, method=self.method,
                          max_step=self.max_step)
-        ref = K.point_positions(pre[:self.system.ndof], K.motion_values(self.t_unlock, self.system.km, sw), self.system.km)
         sw[self.system.km.sw_pull] = 0.0
-        t_out, Y, stats = sim.dynamic(self.t_release, pulled, sw, duration, self.dtout)
-        slides = K.motion_values(self.t_release, self.system.km, sw)
-        rows = np.array(list(self.system.markers.values()))
-        x = (K.point_series(Y, slides, self.system.km, rows)[:, :, 0] - ref[rows, 0]) / MM
+        t_out, Y, stats = sim.dynamic(self.t_release, pulled.copy(), sw, duration, self.dtout)
+        x = (K.point_series(Y, self._release_slides, self.system.km, self._marker_rows)[:, :, 0] - zero) / MM
         return SwayTrace(t_out - self.t_release, {m: x[:, i] for i, m in enumerate(self.system.markers)},
                          source="simulation",
                          meta={"height": self.system.height, "load": self.system.load,
