@@ -1,4 +1,5 @@
 """Batch evaluation and the crash-safe store."""
+import dataclasses
 import os
 
 import numpy as np
@@ -226,3 +227,17 @@ def test_a_sway_test_gives_the_same_numbers_whichever_run_comes_first(config, ba
         assert np.array_equal(run_a.deflection[m], run_b.deflection[m])
         assert np.array_equal(ref_a.deflection[m], ref_b.deflection[m])
     assert run_a.distance(ref_a) > 0.0
+
+
+def test_a_task_copy_of_the_configuration_carries_its_keys(config):
+    """Each pool task pickles the configuration: its fingerprint and simulator key go with it,
+    computed once in the evaluator, so that a worker does not load the model and hash it again
+    for every task (~2.5 ms, ~0.16 ms a candidate)."""
+    import pickle
+
+    fresh = dataclasses.replace(config, duration=1.1)
+    assert "simulator_key" not in fresh.__dict__
+    with BatchEvaluator(fresh, None, workers=1) as ev:
+        copy = pickle.loads(pickle.dumps(ev.config))
+    assert copy.__dict__["simulator_key"] == fresh.simulator_key
+    assert copy.__dict__["fingerprint"] == fresh.fingerprint

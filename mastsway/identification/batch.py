@@ -252,6 +252,9 @@ class BatchEvaluator:
         self._owns_workers = True
         if store is not None:
             store.add_config(config.fingerprint, config.describe())
+        # computed here, once: every task's pickled copy of the configuration carries both (a
+        # worker would otherwise load the model and hash it again per task, ~2.5 ms)
+        _ = (config.fingerprint, config.simulator_key)
 
     # ------------------------------------------------------------ public --
     @property
