@@ -217,7 +217,7 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
     """Fit stiffness and damping to a measured sway test (thesis chapter 7, eq. 7.1)."""
     from dataclasses import replace
 
-    from mastsway.identification.search import screen_duration
+    from mastsway.identification.search import is_screened, screen_duration
     from mastsway.identification.spaces import check_size
 
     start = time.perf_counter()
@@ -251,7 +251,7 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
     config, meas = problem.setup.config, problem.measurement
     with _store(store, outdir) as st:
         # rows of this configuration, a grid's screening (a shorter duration) included
-        screens = screen > 0 and method in ("grid", "grid+refine")
+        screens = method in ("grid", "grid+refine") and is_screened(problem.objective, screen)
         screening = [replace(config, duration=screen_duration(screen))] if screens else []
         before = sum(st.count(c.fingerprint) for c in [config, *screening])
         result = problem.run(method, store=st, workers=workers, progress=not no_progress,

@@ -221,12 +221,12 @@ class FitProblem:
         calibrated at it: the grid again for a grid alone, else the least squares from it;
         the work of both counted and ``first`` recorded."""
         again = self.recalibrated_at(first.parameters)
-        grid_only = first.method == "grid"
-        where = space if grid_only else replace(space, start={**space.start, **first.parameters})
+        redone = "grid" if first.method == "grid" else "refine"
+        where = space if redone == "grid" else replace(space, start={**space.start, **first.parameters})
         with again.evaluator(store, workers, progress, scheduler) as evaluator:
-            second = again.fit(watch(evaluator), "grid" if grid_only else "refine", where, progress=progress,
+            second = again.fit(watch(evaluator), redone, where, progress=progress,
                                start_shift=first.shift, **options)
-        result = replace(second, method=first.method, grid=second.grid if grid_only else first.grid,
+        result = replace(second, method=first.method, grid=second.grid if redone == "grid" else first.grid,
                          global_=first.global_, failures=[*first.failures, *second.failures],
                          evaluations=first.evaluations + second.evaluations,
                          computed=first.computed + second.computed, cached=first.cached + second.cached,
@@ -234,7 +234,7 @@ class FitProblem:
                          recalibration={"parameters": first.parameters, "criterion": first.criterion,
                                         "error_mm": first.integration_error, "sets": list(first.config.sets),
                                         "fit_rtol": self.fit_rtol, "refit_rtol": again.fit_rtol,
-                                        "redone": "grid" if grid_only else "refine"})
+                                        "redone": redone})
         return result if result.integration_holds else again.with_suggestion(result)
 
     def with_suggestion(self, result: FitResult) -> FitResult:

@@ -54,6 +54,12 @@ SCREEN_SLACK = 1.0e-6     #: relative: a bound must exceed the lowest J by this 
 COUNTERS = ("evaluations", "computed", "cached", "failed")   #: a BatchEvaluator's counters
 
 
+def is_screened(objective: Objective, screen: float) -> bool:
+    """Whether a grid with screening window ``screen`` (s) against ``objective`` is screened
+    (:func:`evaluate_grid`): a window > 0 and shorter than the criterion's, and no time shift."""
+    return screen > 0 and objective.screens and screen < objective.criterion.window
+
+
 def screen_duration(screen: float) -> float:
     """Seconds after release a grid's screening simulates for a screening window of ``screen`` s:
     the window and :data:`SCREEN_MARGIN`, rounded up to whole output samples (so that its steps
@@ -130,7 +136,7 @@ def evaluate_grid(evaluator: BatchEvaluator, names: list[str], candidates: Itera
     noise, 4-1027 of the 6820 candidates are simulated in full (the more, the further
     the measured sway is from every grid point) and the grid takes a third to a half of
     the exhaustive one's time (``benchmarks/bench_grid.py``)."""
-    if not (screen > 0 and objective.screens and screen < objective.criterion.window):
+    if not is_screened(objective, screen):
         return _every_candidate(evaluator, names, candidates, objective, total, chunk, progress, source)
     cands = list(candidates)
     short = evaluator.for_duration(screen_duration(screen))

@@ -52,6 +52,7 @@ class SwayTest:
         self._raise_rtol = self.rtol
         self._plan()
         self._raised = None
+        self._unlock_slides = self._release_slides = None   # prescribed motions, set by the raise
         self._statics: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}   # by kappa
         self._marker_rows = np.array(list(system.markers.values()))
 
