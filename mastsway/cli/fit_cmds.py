@@ -209,7 +209,8 @@ def fit_problem(measurement, height, load, model_file, sets, params, marker_map,
 @click.option("--screen", type=float, default=1.0, show_default=True,
               help="Seconds of each grid candidate's sway simulated first: those whose J over them "
                    "already exceeds the lowest J found are not simulated further (the best candidate "
-                   "is the exhaustive grid's); 0 simulates every candidate in full.")
+                   "is the exhaustive grid's); 0, or a window at least --window long, simulates "
+                   "every candidate in full, as does a criterion with --max-shift.")
 @common_options
 def fit(measurement, height, load, model_file, sets, params, marker_map, axis, release_time,
         sway_csv, space, method, markers, window, max_shift, fit_offset, max_candidates, yes, max_evals,
