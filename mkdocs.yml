@@ -1,0 +1,27 @@
+site_name: mastsway
+docs_dir: docs
+site_dir: site
+strict: true
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Commands: commands.md
+  - The mast family: masts.md
+  - From a recording to parameters: workflow.md
+  - Campaigns: campaigns.md
+  - Scenarios: scenarios.md
+  - Linear models, FMUs, shaping: export.md
+  - What the results promise: guarantees.md
+  - The model: model.md
+  - Python API: api.md
+  - API reference: reference.md
+  - Layout: layout.md
+  - Speed: performance.md
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          options:
+            show_source: false
+            docstring_style: sphinx
