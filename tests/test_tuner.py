@@ -25,6 +25,9 @@ from mastsway.simulation.sway_test import SwayTest
 from mastsway.tuner.app import create_app
 from mastsway.tuner.session import RecordingRequest, TuneSession
 from tests.tuner_helpers import H, M, MARKERS, WINDOW, write_measurement
+
+TOKEN, PORT = "test-token-0123456789", 8765      # no socket: the TestClient calls the app
+ORIGIN = f"http://127.0.0.1:{PORT}"
 from mastsway.errors import MastswayInputError
 
 
@@ -47,7 +50,8 @@ def app(setup, folder, tmp_path):
     log: list[str] = []
     session = TuneSession(setup, tmp_path / "out", log.append)
     assert session.load(RecordingRequest(str(folder / "meas.csv"), sway_csv=True)) is None
-    with TestClient(create_app(session)) as client:
+    with TestClient(create_app(session, TOKEN, PORT), base_url=ORIGIN,
+                    headers={"X-Mastsway-Token": TOKEN}) as client:
         yield client, session, log
     session.close()
 

@@ -1,7 +1,8 @@
 """``mastsway tune``: tune a mast by eye in the browser, then let the fit finish the job.
 
-Starts the local web app of :mod:`mastsway.tuner` on 127.0.0.1 (a free port
-unless ``--port``), prints its URL and serves until Ctrl-C; it opens no
+Starts the local web app of :mod:`mastsway.tuner` on 127.0.0.1 only (a free
+port unless ``--port``), prints its URL with this session's token
+(``http://127.0.0.1:PORT/?token=...``) and serves until Ctrl-C; it opens no
 browser.  The mast, the space and the criterion are checked first (one line
 ``mastsway: error: ...``, exit code 2, as every command); a recording that does
 not load is reported on the terminal and on the page, where another one (or a
@@ -24,14 +25,13 @@ from mastsway.cli.options import with_mast_options
 @click.option("--out", default=None, type=click.Path(file_okay=False),
               help="Folder for saved parameter sets and the refine's evaluations.sqlite "
                    "(default: tune-<recording name>).")
-@click.option("--host", default="127.0.0.1", show_default=True, help="Address to listen on.")
 @click.option("--port", type=click.IntRange(0, 65535), default=0, show_default=True,
-              help="Port (0: a free one).")
+              help="Port on 127.0.0.1 (0: a free one).")
 def tune(recording, height, load, model_file, sets, params, marker_map, axis, release_time,
-         sway_csv, space, markers, window, max_shift, fit_offset, out, host, port):
+         sway_csv, space, markers, window, max_shift, fit_offset, out, port):
     """Tune stiffness and damping by eye against a recording (thesis section 7.1, steps 1-3)."""
     from mastsway.tuner.app import create_app
-    from mastsway.tuner.server import bind, serve, url_of
+    from mastsway.tuner.server import bind, new_token, port_of, serve, url_of
     from mastsway.tuner.session import RecordingRequest, TuneSession
 
     def log(message: str) -> None:
@@ -40,16 +40,17 @@ def tune(recording, height, load, model_file, sets, params, marker_map, axis, re
     setup = fit_setup(height, load, model_file, sets, params, space, markers, window, max_shift,
                       fit_offset, sway_csv)
     outdir = _out_dir(out or f"tune-{Path(recording).stem}")
-    sock = bind(host, port)
+    sock = bind(port)
+    token = new_token()
     log(f"calibrating the integrator for {height:g} mm, {load:g} kg ...")
     session = TuneSession(setup, outdir, log)
     error = session.load(RecordingRequest(str(recording), marker_map, axis, release_time, sway_csv))
     if error:
         log(f"mastsway: error: {error}")
         log("the page shows it; load another recording there")
-    click.echo(f"mastsway tune: serving {url_of(sock)} (Ctrl-C stops)", nl=True)
+    click.echo(f"mastsway tune: serving {url_of(sock, token)} (Ctrl-C stops)", nl=True)
     try:
-        serve(create_app(session), sock)
+        serve(create_app(session, token, port_of(sock)), sock)
     except KeyboardInterrupt:     # Ctrl-C: uvicorn has shut down, passes the signal on
         pass
     finally:

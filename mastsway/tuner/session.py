@@ -9,6 +9,7 @@ deflections mm, time s since release, f Hz, zeta -, A mm.
 from __future__ import annotations
 
 import math
+import os
 import re
 import threading
 import time
@@ -23,7 +24,8 @@ from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import BatchEvaluator
 from mastsway.identification.problem import FitProblem, FitSetup
 from mastsway.identification.search import JAC_STEP
-from mastsway.model.parameter_set import unit_of, write_parameter_set
+from mastsway.model.parameter_set import format_parameter_set, unit_of
+from mastsway.outputs import write_text
 from mastsway.tuner.refine_job import RefineJob
 
 LOG_SCALE_SPAN = 10.0     #: a slider is logarithmic when its bounds span this factor or more
@@ -40,6 +42,10 @@ class RecordingRequest:
     axis: str = "x"
     release_time: float | None = None
     sway_csv: bool = False
+
+
+class SaveConflict(MastswayInputError):
+    """A save that would replace an existing file without being told to (HTTP 409)."""
 
 
 class Superseded(Exception):
@@ -77,6 +83,7 @@ class TuneSession:
         if self.job is not None and self.job.running:
             return self._fail("a refinement is running: cancel it before loading another recording")
         try:
+            _require_regular_file(request.path)
             problem = self.setup.load_recording(request.path, request.marker_map or None, request.axis,
                                       request.release_time, request.sway_csv)
         except MastswayInputError as exc:
@@ -260,14 +267,18 @@ class TuneSession:
                              for n, g in grad.items()}}
 
     # -------------------------------------------------------------- save --
-    def save(self, given: Mapping[str, object], name: str) -> dict:
+    def save(self, given: Mapping[str, object], name: str, overwrite: bool = False) -> dict:
         """Write the values as a parameter-set TOML ``OUT/<name>.toml`` (J and RMS at
-        them in the metadata); returns {"path"}."""
+        them in the metadata) atomically (:mod:`mastsway.outputs`); returns {"path"}.
+
+        An existing file is replaced only with ``overwrite`` (else :class:`SaveConflict`),
+        a symbolic link or a folder never."""
         name = (name or "").strip()
         stem = name[:-5] if name.endswith(".toml") else name
         if not _SAFE_NAME.match(stem):
             raise MastswayInputError(f"save {name!r}: use a plain file name (letters, digits, "
                                      f". _ -), no folders; it is written to {self.out}")
+        target = self.out / f"{stem}.toml"
         result = self.simulate(given)
         rec = self.recording.path if self.recording else None
         meta = {"height": self.setup.height, "load": self.setup.load,
@@ -275,8 +286,16 @@ class TuneSession:
                 "created": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
                 "criterion": result["J"], "rms": result["rms"]}
         self.out.mkdir(parents=True, exist_ok=True)
-        path = write_parameter_set(self.out / f"{stem}.toml", result["parameters"], meta,
-                                   list(result["parameters"]))
+        if target.is_symlink():
+            raise MastswayInputError(f"save {target}: is a symbolic link; not replaced, "
+                                     f"choose another name")
+        if target.is_dir():
+            raise MastswayInputError(f"save {target}: is a folder; choose another name")
+        if os.path.lexists(target) and not overwrite:
+            raise SaveConflict(f"save {target}: exists; confirm to overwrite it or choose "
+                               f"another name")
+        path = write_text(target, format_parameter_set(result["parameters"], meta,
+                                                       list(result["parameters"])), "save")
         self.log(f"saved {path}")
         return {"path": str(path), "parameters": result["parameters"]}
 
@@ -307,6 +326,17 @@ class TuneSession:
             self.job.cancel()
             self.job.join(timeout=30)
         self._sim.close()
+
+
+def _require_regular_file(path: str) -> None:
+    """Refuse a recording path that does not resolve to a regular file (a folder, a
+    device such as /dev/zero, a FIFO); one message whether it is missing or not a file."""
+    try:
+        regular = Path(path).expanduser().resolve().is_file()
+    except (OSError, RuntimeError, ValueError):
+        regular = False
+    if not regular:
+        raise MastswayInputError(f"recording {path}: not an existing regular file")
 
 
 def _characteristics(trace: Mapping[str, np.ndarray], held: dict | None = None) -> dict:

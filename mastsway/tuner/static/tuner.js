@@ -14,14 +14,20 @@ const fmt = (v, p = 4) => (v === null || v === undefined || !isFinite(v)) ? "–
   : (Math.abs(v) >= 1e5 || (Math.abs(v) < 1e-3 && v !== 0)) ? v.toExponential(p - 1).replace("e+", "e")
   : v.toPrecision(p);
 
+// Same-origin requests carry the session cookie (set when the tokened URL was opened).
 async function api(path, body) {
-  const opts = body === undefined ? {} : {
-    method: "POST", headers: {"Content-Type": "application/json"}, body: JSON.stringify(body)};
+  const opts = body === undefined ? {credentials: "same-origin"} : {
+    method: "POST", credentials: "same-origin", headers: {"Content-Type": "application/json"},
+    body: JSON.stringify(body)};
   let resp;
   try { resp = await fetch(path, opts); }
   catch (e) { throw new Error("the tuner server does not answer (stopped?)"); }
   const data = await resp.json().catch(() => ({error: `HTTP ${resp.status}`}));
-  if (!resp.ok) throw new Error(data.error || `HTTP ${resp.status}`);
+  if (!resp.ok) {
+    const err = new Error(data.error || `HTTP ${resp.status}`);
+    err.status = resp.status;
+    throw err;
+  }
   return data;
 }
 
@@ -375,9 +381,19 @@ function drawHistory(h) {
 }
 
 // -------------------------------------------------------------------- save --
+// A file that exists is answered 409; it is replaced only after the user confirms.
 async function save() {
+  const request = {parameters: freeOnly(tuner.values), name: $("save-name").value};
   try {
-    const r = await api("/api/save", {parameters: freeOnly(tuner.values), name: $("save-name").value});
+    let r;
+    try { r = await api("/api/save", request); }
+    catch (e) {
+      if (e.status !== 409) throw e;
+      if (!window.confirm(`${e.message.replace(/;.*$/, "")}. Overwrite it?`)) {
+        $("save-text").textContent = "not saved"; return;
+      }
+      r = await api("/api/save", {...request, overwrite: true});
+    }
     $("save-text").textContent = `saved ${r.path}`;
     tuner.saved = r;
   } catch (e) { $("save-text").textContent = ""; banner(e.message); }
