@@ -244,3 +244,192 @@ def test_fit_setup_runs_the_same_refine_as_the_fit_command(folder, setup, tmp_pa
     mine = problem.run("refine", workers=1)
     assert cli["parameters"] == mine.parameters and math.isclose(cli["criterion"], mine.criterion)
     assert cli["config"]["sets"] == list(problem.setup.config.sets)
+
+
+# ------------------------------------------------------------ who may talk to it --
+def _one_line_error(reply, status: int, *words: str) -> str:
+    assert reply.status_code == status, (reply.status_code, reply.text)
+    message = reply.json()["error"]
+    assert "\n" not in message and "Traceback" not in reply.text, message
+    assert all(w in message for w in words), message
+    return message
+
+
+@pytest.fixture()
+def bare(app):
+    """A client of the same app that sends no token (nor cookie) by itself."""
+    client, session, log = app
+    with TestClient(client.app, base_url=ORIGIN) as other:
+        yield other, session
+
+
+@pytest.mark.parametrize("method, path", [("GET", "/"), ("GET", "/static/tuner.js"),
+                                          ("GET", "/api/state"), ("POST", "/api/simulate"),
+                                          ("POST", "/api/recording"), ("GET", "/nowhere")])
+def test_without_the_token_every_path_is_refused(bare, method, path):
+    client, session = bare
+    for headers in ({}, {"X-Mastsway-Token": TOKEN[:-1] + "x"}, {"Authorization": "token nope"},
+                    {"Cookie": f"mastsway-tune-{PORT}=nope"}, {"Cookie": f"mastsway-tune-1={TOKEN}"}):
+        reply = client.request(method, path, headers=headers, json={"path": "/etc/passwd"})
+        _one_line_error(reply, 403, "token")
+        assert "measured" not in reply.text and "mast_frame" not in reply.text
+    assert session.recording.path.endswith("meas.csv")               # nothing was loaded
+    for headers in ({"X-Mastsway-Token": TOKEN}, {"Authorization": f"token {TOKEN}"},
+                    {"Cookie": f"mastsway-tune-{PORT}={TOKEN}"}):
+        assert client.get("/api/state", headers=headers).status_code == 200, headers
+
+
+def test_the_token_in_the_url_sets_a_strict_cookie_and_redirects_to_the_clean_url(bare):
+    client, _ = bare
+    first = client.get(f"/?token={TOKEN}&x=1", follow_redirects=False)
+    assert first.status_code == 303 and first.headers["location"] == "/?x=1"
+    cookie = first.headers["set-cookie"]
+    assert cookie.startswith(f"mastsway-tune-{PORT}={TOKEN};")
+    assert "HttpOnly" in cookie and "SameSite=Strict" in cookie and "Path=/" in cookie
+    page = client.get("/")                                     # the cookie is all it needs now
+    assert page.status_code == 200 and "<title>mastsway tune</title>" in page.text
+    assert client.get("/api/state").json()["measured"] is not None
+    assert client.post("/api/simulate", json={"parameters": {}}).status_code == 200
+    assert page.headers["x-frame-options"] == "DENY"
+
+
+@pytest.mark.parametrize("host", ["evil.example", f"evil.example:{PORT}", "127.0.0.1",
+                                  "127.0.0.1:9999", f"127.0.0.2:{PORT}", f"localhost.evil:{PORT}", ""])
+def test_a_foreign_host_is_refused_even_with_the_token(app, host):
+    client, _, _ = app
+    reply = client.get(f"/api/state?token={TOKEN}", headers={"Host": host})
+    _one_line_error(reply, 403, "host")
+    assert "measured" not in reply.text
+
+
+def test_the_three_loopback_names_are_accepted(app):
+    client, _, _ = app
+    for host in (f"127.0.0.1:{PORT}", f"localhost:{PORT}", f"[::1]:{PORT}"):
+        assert client.get("/api/state", headers={"Host": host}).status_code == 200, host
+        own = client.post("/api/simulate", json={"parameters": {}},
+                          headers={"Host": host, "Origin": f"http://{host}"})
+        assert own.status_code == 200, host
+
+
+@pytest.mark.parametrize("origin", ["http://evil.example", f"http://127.0.0.1:{PORT + 1}",
+                                    f"https://127.0.0.1:{PORT}", "null", f"http://localhost:{PORT}"])
+def test_a_post_from_another_origin_is_refused_and_changes_nothing(app, origin, tmp_path):
+    client, session, _ = app
+    generation = session.generation
+    posts = [("/api/recording", {"path": str(tmp_path / "x.csv")}),
+             ("/api/save", {"parameters": {}, "name": "csrf"}),
+             ("/api/refine", {"parameters": {}}), ("/api/refine/cancel", {})]
+    for path, data in posts:
+        _one_line_error(client.post(path, json=data, headers={"Origin": origin}), 403, "origin")
+    assert session.generation == generation and session.job is None
+    assert not (session.out / "csrf.toml").exists()
+
+
+@pytest.mark.parametrize("content_type", ["text/plain", "application/x-www-form-urlencoded",
+                                          "multipart/form-data; boundary=x", None])
+def test_a_post_that_is_not_json_is_refused_with_415(app, content_type):
+    client, session, _ = app
+    headers = {"Origin": ORIGIN} | ({"Content-Type": content_type} if content_type else {})
+    body = json.dumps({"parameters": {}, "name": "plain"}).encode()
+    reply = client.post("/api/save", content=body, headers=headers)
+    if content_type is None:          # httpx adds none for raw bytes; be sure
+        assert "content-type" not in reply.request.headers
+    _one_line_error(reply, 415, "application/json")
+    assert not (session.out / "plain.toml").exists()
+    ok = client.post("/api/save", content=body,
+                     headers={"Content-Type": "application/json; charset=utf-8"})
+    assert ok.status_code == 200 and (session.out / "plain.toml").exists()
+
+
+def _call(app, method, headers, chunks):
+    """Run one request through the ASGI ``app`` with its body in ``chunks`` (an iterator);
+    returns (status, body, number of chunks the app asked for)."""
+    import asyncio
+
+    asked, sent = [0], []
+
+    async def receive():
+        asked[0] += 1
+        chunk = next(chunks, None)
+        if chunk is None:
+            return {"type": "http.request", "body": b"", "more_body": False}
+        return {"type": "http.request", "body": chunk, "more_body": True}
+
+    async def send(message):
+        sent.append(message)
+
+    scope = {"type": "http", "http_version": "1.1", "method": method, "path": "/api/simulate",
+             "raw_path": b"/api/simulate", "root_path": "", "scheme": "http", "query_string": b"",
+             "server": ("127.0.0.1", PORT), "client": ("127.0.0.1", 50000),
+             "headers": [(k.encode(), v.encode()) for k, v in
+                         {"host": f"127.0.0.1:{PORT}", "x-mastsway-token": TOKEN,
+                          "content-type": "application/json", **headers}.items()]}
+    asyncio.run(app(scope, receive, send))
+    status = next(m["status"] for m in sent if m["type"] == "http.response.start")
+    body = b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    return status, body, asked[0]
+
+
+def test_an_oversized_body_is_refused_without_reading_it(app):
+    from mastsway.tuner.guard import MAX_BODY
+
+    client, _, _ = app
+    chunk = b" " * 65536
+    endless = iter(lambda: chunk, None)                      # a body that never ends
+    status, body, asked = _call(client.app, "POST", {"content-length": str(300 << 20)}, endless)
+    assert status == 413 and asked == 0                      # declared too long: nothing read
+    assert "over 1048576 bytes" in json.loads(body)["error"]
+    status, body, asked = _call(client.app, "POST", {}, endless)      # chunked, no length
+    assert status == 413 and asked == MAX_BODY // len(chunk) + 1      # stopped at the limit
+    payload = json.dumps({"parameters": {}}).encode()
+    just_under = iter([payload + b" " * (MAX_BODY - len(payload))])
+    status, body, asked = _call(client.app, "POST", {}, just_under)
+    assert status == 200 and "J" in json.loads(body)
+
+
+@pytest.mark.parametrize("text", ["[" * 100_000, '{"a":' * 100_000, "[" * 20 + "]" * 20,
+                                  json.dumps({"parameters": {"kappa1": [[[[[[[[[[[[[[[[[1]]]]]]]]]]]]]]]]]}})])
+def test_deeply_nested_json_is_one_line_400_not_a_traceback(app, text, capfd):
+    client, _, _ = app
+    reply = client.post("/api/simulate", content=text.encode(),
+                        headers={"Content-Type": "application/json"})
+    _one_line_error(reply, 400, "nested deeper than 16 levels")
+    assert "Traceback" not in capfd.readouterr().err
+    assert client.post("/api/simulate", json={"parameters": {}}).status_code == 200
+
+
+@pytest.mark.parametrize("where", ["folder", "device", "missing"])
+def test_a_recording_must_be_a_regular_file_with_one_message_for_every_other_case(app, tmp_path, where):
+    client, session, _ = app
+    path = {"folder": str(tmp_path), "device": "/dev/zero", "missing": str(tmp_path / "no.tsv")}[where]
+    message = _one_line_error(client.post("/api/recording", json={"path": path}), 400, path)
+    assert message == f"recording {path}: not an existing regular file"
+    assert session.problem is None and session.load_error == message
+
+
+def test_save_refuses_to_overwrite_unless_told_and_never_replaces_a_link(app, tmp_path):
+    client, session, log = app
+    first = client.post("/api/save", json={"parameters": {"kappa1": 4.1e9}, "name": "mine"})
+    path = session.out / "mine.toml"
+    assert first.status_code == 200 and read_parameter_set(path).values["kappa1"] == 4.1e9
+    again = client.post("/api/save", json={"parameters": {"kappa1": 4.2e9}, "name": "mine"})
+    _one_line_error(again, 409, str(path), "exists")
+    assert read_parameter_set(path).values["kappa1"] == 4.1e9             # untouched
+    for flag in ("yes", 1, None):                                         # only a literal true
+        told = client.post("/api/save", json={"parameters": {"kappa1": 4.2e9}, "name": "mine",
+                                              "overwrite": flag})
+        assert told.status_code == 409
+    told = client.post("/api/save", json={"parameters": {"kappa1": 4.2e9}, "name": "mine",
+                                          "overwrite": True})
+    assert told.status_code == 200 and read_parameter_set(path).values["kappa1"] == 4.2e9
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me")
+    link = session.out / "link.toml"
+    link.symlink_to(victim)
+    for overwrite in (False, True):
+        reply = client.post("/api/save", json={"parameters": {}, "name": "link",
+                                               "overwrite": overwrite})
+        _one_line_error(reply, 400, str(link), "symbolic link")
+    assert victim.read_text() == "keep me" and link.is_symlink()
+    assert not [p for p in session.out.iterdir() if p.name.startswith(".")]   # no temporary left
+

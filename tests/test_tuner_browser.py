@@ -1,17 +1,23 @@
 """`mastsway tune` in a real headless Chromium (playwright): the page loads, a slider
 moves the curve and J, "fit from here" ends where `mastsway fit --method refine`
 ends, "save" writes a parameter set, and two tabs with a refine cancelled half-way
-leave the app responsive and its store intact.
+leave the app responsive and its store intact; the printed URL carries the token,
+and a page of another origin or a DNS-rebound name gets nothing done.
 
 Skipped only when Chromium is absent (CI installs it with apt).  The latency from
 a slider's release to the new curves is printed (``-s``) and kept in the test
 report's properties; ``benchmarks/bench_tune.py`` measures it on its own.
 """
+import http.client
 import json
+import re
 import shutil
 import sqlite3
 import statistics
+import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import pytest
 from click.testing import CliRunner
@@ -26,6 +32,7 @@ pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium not 
 FAR = {"kappa1": 3.6e9, "kappa2": 2.3e9, "kappa3": 3e8, "c3": 2e7}   # far from the truth
 SLOW_WINDOW = 9.0                                                    # s
 SETTLED = "window.tuner && tuner.simCount > 0 && !tuner.inFlight && !tuner.pending"
+REBOUND = "rebound.test"              # resolved to 127.0.0.1 by Chromium, as DNS rebinding does
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +47,8 @@ def browser():
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        b = p.chromium.launch(executable_path=CHROMIUM, args=[
+            "--no-sandbox", f"--host-resolver-rules=MAP {REBOUND} 127.0.0.1"])
         yield b
         b.close()
 
@@ -222,3 +230,125 @@ def test_a_recording_that_does_not_load_shows_on_the_page_and_another_can_be_loa
     assert not page.is_visible("#banner") and page.inner_text("#J") != "–"
     assert not page.js_errors
     page.close()
+
+
+def test_saving_over_an_existing_file_asks_first(browser, server, folder):
+    page = open_page(browser, server.url)
+    path = folder / "out" / "twice.toml"
+    page.fill("#save-name", "twice")
+    page.click("#save")
+    page.wait_for_function("document.getElementById('save-text').textContent.startsWith('saved')")
+    first = path.read_text()
+    type_value(page, "kappa1", 4.3e9)
+    asked = []
+
+    def answer(dialog, accept):
+        asked.append(dialog.message)
+        dialog.accept() if accept else dialog.dismiss()
+
+    page.once("dialog", lambda d: answer(d, False))
+    page.click("#save")
+    page.wait_for_function("document.getElementById('save-text').textContent === 'not saved'")
+    assert path.read_text() == first and "exists" in asked[0] and "twice.toml" in asked[0]
+    page.once("dialog", lambda d: answer(d, True))
+    page.click("#save")
+    page.wait_for_function("tuner.saved.parameters.kappa1 === 4.3e9")
+    assert len(asked) == 2 and read_parameter_set(path).values["kappa1"] == 4.3e9
+    assert not page.js_errors
+    page.close()
+
+
+def _ask(port, method, path, headers, body=None):
+    con = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+    con.putrequest(method, path, skip_host=True, skip_accept_encoding=True)
+    for k, v in headers.items():
+        con.putheader(k, v)
+    con.endheaders(body)
+    reply = con.getresponse()
+    status, text = reply.status, reply.read().decode()
+    con.close()
+    return status, text
+
+
+def test_the_printed_url_carries_the_token_and_the_socket_is_guarded(server):
+    url = urlsplit(server.url)
+    assert url.hostname == "127.0.0.1" and re.fullmatch(r"token=[\w-]{43}", url.query), server.url
+    token, host = url.query.split("=", 1)[1], {"Host": url.netloc}
+    assert _ask(url.port, "GET", "/api/state", host)[0] == 403
+    assert _ask(url.port, "GET", "/api/state", {"Host": f"{REBOUND}:{url.port}",
+                                                "X-Mastsway-Token": token})[0] == 403
+    assert _ask(url.port, "GET", "/api/state", {**host, "X-Mastsway-Token": token})[0] == 200
+    status, text = _ask(url.port, "POST", "/api/simulate", {   # refused before the body comes
+        **host, "X-Mastsway-Token": token, "Content-Type": "application/json",
+        "Content-Length": str(300 << 20)}, b"{}")
+    assert status == 413 and "over" in json.loads(text)["error"]
+    assert _ask(url.port, "GET", f"/?{url.query}", host)[0] == 303
+
+
+ATTACK = """<!doctype html><title>elsewhere</title><body>
+<form id="f" method="POST" enctype="text/plain" target="sink" action="TUNER/api/save">
+<input name='{"parameters": {}, "name": "form", "x": "' value='"}'></form>
+<iframe name="sink"></iframe>
+<script>
+window.done = (async () => {
+  const out = {};
+  const post = (path, body, type, mode = "no-cors") => fetch("TUNER" + path, {method: "POST",
+    mode, credentials: "include", headers: {"Content-Type": type}, body: JSON.stringify(body)});
+  await post("/api/save", {parameters: {}, name: "nocors"}, "text/plain");
+  await post("/api/recording", {path: "SECRET"}, "text/plain");
+  await post("/api/refine", {parameters: {}}, "text/plain");
+  try { await post("/api/save", {parameters: {}, name: "cors"}, "application/json", "cors"); out.cors = "sent"; }
+  catch (e) { out.cors = "blocked"; }
+  try { out.read = await (await fetch("TUNER/api/state", {credentials: "include"})).text(); }
+  catch (e) { out.read = "blocked"; }
+  document.getElementById("f").submit();
+  await new Promise((r) => setTimeout(r, 500));
+  return out;
+})();
+</script>"""
+
+
+def test_a_page_of_another_origin_or_a_rebound_name_gets_nothing_done(browser, server, folder):
+    """The tuner's cookie is set (its own tab is open); a page served from another port of
+    127.0.0.1 (the same site, so the SameSite=Strict cookie goes along) posts to the API with
+    and without CORS and submits a form, and a DNS-rebound name asks for the state."""
+    context = browser.new_context()
+    own = context.new_page()
+    own.goto(server.url)
+    own.wait_for_function(SETTLED, timeout=60_000)
+    tuner = f"http://127.0.0.1:{urlsplit(server.url).port}"
+    secret = folder / "secret.csv"
+    secret.write_text((folder / "meas.csv").read_text())
+    page_text = ATTACK.replace("TUNER", tuner).replace("SECRET", str(secret)).encode()
+
+    class Attacker(BaseHTTPRequestHandler):
+        def do_GET(self):
+            self.send_response(200)
+            self.send_header("Content-Type", "text/html")
+            self.end_headers()
+            self.wfile.write(page_text)
+
+        def log_message(self, *args):
+            pass
+
+    evil = ThreadingHTTPServer(("127.0.0.1", 0), Attacker)
+    threading.Thread(target=evil.serve_forever, daemon=True).start()
+    try:
+        page = context.new_page()
+        page.goto(f"http://127.0.0.1:{evil.server_address[1]}/")
+        out = page.evaluate("window.done")
+        page.close()
+    finally:
+        evil.shutdown()
+    assert out["cors"] == "blocked" and out["read"] == "blocked"
+    for name in ("form", "nocors", "cors"):
+        assert not (folder / "out" / f"{name}.toml").exists(), name
+    state = own.evaluate("fetch('/api/state').then((r) => r.json())")
+    assert state["recording"]["path"] != str(secret)
+    assert own.evaluate("fetch('/api/refine').then((r) => r.json())")["state"] in ("idle", "done",
+                                                                                 "cancelled")
+    rebound = context.new_page()
+    reply = rebound.goto(f"http://{REBOUND}:{urlsplit(server.url).port}/api/state?"
+                         f"{urlsplit(server.url).query}")
+    assert reply.status == 403 and "host" in reply.json()["error"]
+    context.close()
