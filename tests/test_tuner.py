@@ -375,11 +375,13 @@ def test_an_oversized_body_is_refused_without_reading_it(app):
 
     client, _, _ = app
     chunk = b" " * 65536
-    endless = iter(lambda: chunk, None)                      # a body that never ends
-    status, body, asked = _call(client.app, "POST", {"content-length": str(300 << 20)}, endless)
+    def long():                                              # 4 MiB in 64 KiB pieces
+        return iter([chunk] * 64)
+
+    status, body, asked = _call(client.app, "POST", {"content-length": str(300 << 20)}, long())
     assert status == 413 and asked == 0                      # declared too long: nothing read
     assert "over 1048576 bytes" in json.loads(body)["error"]
-    status, body, asked = _call(client.app, "POST", {}, endless)      # chunked, no length
+    status, body, asked = _call(client.app, "POST", {}, long())       # chunked, no length
     assert status == 413 and asked == MAX_BODY // len(chunk) + 1      # stopped at the limit
     payload = json.dumps({"parameters": {}}).encode()
     just_under = iter([payload + b" " * (MAX_BODY - len(payload))])
