@@ -282,7 +282,8 @@ def test_without_the_token_every_path_is_refused(bare, method, path):
 def test_the_token_in_the_url_sets_a_strict_cookie_and_redirects_to_the_clean_url(bare):
     client, _ = bare
     first = client.get(f"/?token={TOKEN}&x=1", follow_redirects=False)
-    assert first.status_code == 303 and first.headers["location"] == "/?x=1"
+    assert first.status_code == 200 and '<meta http-equiv="refresh" content="0;url=/?x=1">' \
+        in first.text and TOKEN not in first.text and first.headers["cache-control"] == "no-store"
     cookie = first.headers["set-cookie"]
     assert cookie.startswith(f"mastsway-tune-{PORT}={TOKEN};")
     assert "HttpOnly" in cookie and "SameSite=Strict" in cookie and "Path=/" in cookie
@@ -291,6 +292,12 @@ def test_the_token_in_the_url_sets_a_strict_cookie_and_redirects_to_the_clean_ur
     assert client.get("/api/state").json()["measured"] is not None
     assert client.post("/api/simulate", json={"parameters": {}}).status_code == 200
     assert page.headers["x-frame-options"] == "DENY"
+    import httpx
+
+    url = httpx.URL(ORIGIN).copy_with(raw_path=f"//evil.example/?token={TOKEN}".encode())
+    elsewhere = client.get(url)                                  # no redirect off the site
+    assert elsewhere.status_code == 200
+    assert 'url=/evil.example/"' in elsewhere.text
 
 
 @pytest.mark.parametrize("host", ["evil.example", f"evil.example:{PORT}", "127.0.0.1",

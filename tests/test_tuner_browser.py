@@ -64,6 +64,7 @@ def open_page(browser, url):
     errors = []
     page.on("pageerror", lambda exc: errors.append(str(exc)))
     page.goto(url)
+    page.wait_for_url(lambda u: "token=" not in u)     # the cookie is set, the token gone
     page.wait_for_function(SETTLED, timeout=60_000)
     page.js_errors = errors
     return page
@@ -282,7 +283,8 @@ def test_the_printed_url_carries_the_token_and_the_socket_is_guarded(server):
         **host, "X-Mastsway-Token": token, "Content-Type": "application/json",
         "Content-Length": str(300 << 20)}, b"{}")
     assert status == 413 and "over" in json.loads(text)["error"]
-    assert _ask(url.port, "GET", f"/?{url.query}", host)[0] == 303
+    status, text = _ask(url.port, "GET", f"/?{url.query}", host)
+    assert status == 200 and 'content="0;url=/"' in text
 
 
 ATTACK = """<!doctype html><title>elsewhere</title><body>
@@ -315,6 +317,7 @@ def test_a_page_of_another_origin_or_a_rebound_name_gets_nothing_done(browser, s
     context = browser.new_context()
     own = context.new_page()
     own.goto(server.url)
+    own.wait_for_url(lambda u: "token=" not in u)
     own.wait_for_function(SETTLED, timeout=60_000)
     tuner = f"http://127.0.0.1:{urlsplit(server.url).port}"
     secret = folder / "secret.csv"
@@ -351,4 +354,21 @@ def test_a_page_of_another_origin_or_a_rebound_name_gets_nothing_done(browser, s
     reply = rebound.goto(f"http://{REBOUND}:{urlsplit(server.url).port}/api/state?"
                          f"{urlsplit(server.url).query}")
     assert reply.status == 403 and "host" in reply.json()["error"]
+    context.close()
+
+
+def test_the_url_opened_from_a_link_on_another_site_works_and_survives_a_reload(browser, server):
+    """A 303 would lose the SameSite=Strict cookie here (Chromium: a redirect, and every
+    reload after it, of a navigation another site started)."""
+    context = browser.new_context()
+    page = context.new_page()
+    page.route("http://elsewhere.test/", lambda route: route.fulfill(
+        content_type="text/html", body=f'<a id="go" href="{server.url}">the tuner</a>'))
+    page.goto("http://elsewhere.test/")
+    page.click("#go")
+    page.wait_for_url(lambda u: u.startswith("http://127.0.0.1") and "token=" not in u)
+    page.wait_for_function(SETTLED, timeout=60_000)
+    page.reload()
+    page.wait_for_function(SETTLED, timeout=60_000)
+    assert page.title() == "mastsway tune"
     context.close()

@@ -8,7 +8,8 @@ Each request must pass, in this order (every refusal is ``{"error": "one line"}`
 2. **token** -- the session's random token, from the cookie set on the first
    visit, ``?token=...``, ``Authorization: token ...`` or ``X-Mastsway-Token``,
    else 403.  A GET with a right ``?token=`` sets the cookie (HttpOnly,
-   SameSite=Strict, named after the port) and redirects to the same URL without it;
+   SameSite=Strict, named after the port) and answers a page that moves on to the
+   same URL without the token;
 3. for a state-changing method (POST, PUT, PATCH, DELETE): an ``Origin`` header,
    when present, is this server's own (``http://`` + the Host), else 403; the body
    is ``Content-Type: application/json``, else 415; and at most ``max_body`` bytes,
@@ -19,6 +20,7 @@ The body is read here (bounded) and handed to the application whole.
 """
 from __future__ import annotations
 
+import html
 import json
 import secrets
 from http.cookies import SimpleCookie
@@ -101,14 +103,20 @@ class LocalGuard:
         return any(secrets.compare_digest(g.encode("utf-8", "replace"), expected) for g in given)
 
     async def _redirect(self, scope, send, query) -> None:
+        """Set the cookie and move on to the same URL without the token.  A page that
+        redirects (not a 303): Chromium withholds a SameSite=Strict cookie from a redirect,
+        and from every reload after it, when the link was opened from another site."""
         rest = urlencode([(k, v) for k, v in query if k != "token"])
-        location = (scope.get("root_path", "") + scope["path"]) + (f"?{rest}" if rest else "")
+        location = "/" + scope["path"].lstrip("/") + (f"?{rest}" if rest else "")   # never //host
         cookie = f"{self.cookie}={self.token}; Path=/; HttpOnly; SameSite=Strict"
-        await send({"type": "http.response.start", "status": 303,
-                    "headers": [(b"location", location.encode("latin-1", "replace")),
+        target = html.escape(location, quote=True)
+        body = (f'<!doctype html><meta http-equiv="refresh" content="0;url={target}">'
+                f'<title>mastsway tune</title><a href="{target}">mastsway tune</a>\n').encode()
+        await send({"type": "http.response.start", "status": 200,
+                    "headers": [(b"content-type", b"text/html; charset=utf-8"),
                                 (b"set-cookie", cookie.encode()), (b"cache-control", b"no-store"),
-                                (b"content-length", b"0"), *SECURITY_HEADERS]})
-        await send({"type": "http.response.body", "body": b""})
+                                (b"content-length", str(len(body)).encode()), *SECURITY_HEADERS]})
+        await send({"type": "http.response.body", "body": body})
 
     async def _read_body(self, headers, receive, send) -> bytes | None:
         """The whole body, or None after answering 413 (or when the client went away)."""
