@@ -258,7 +258,7 @@ def _one_line_error(reply, status: int, *words: str) -> str:
 @pytest.fixture()
 def bare(app):
     """A client of the same app that sends no token (nor cookie) by itself."""
-    client, session, log = app
+    client, session, _ = app
     with TestClient(client.app, base_url=ORIGIN) as other:
         yield other, session
 
@@ -422,7 +422,8 @@ def test_save_refuses_to_overwrite_unless_told_and_never_replaces_a_link(app, tm
     path = session.out / "mine.toml"
     assert first.status_code == 200 and read_parameter_set(path).values["kappa1"] == 4.1e9
     again = client.post("/api/save", json={"parameters": {"kappa1": 4.2e9}, "name": "mine"})
-    _one_line_error(again, 409, str(path), "exists")
+    message = _one_line_error(again, 409, str(path), "exists")
+    assert log[-1] == f"mastsway: error: {message}"
     assert read_parameter_set(path).values["kappa1"] == 4.1e9             # untouched
     for flag in ("yes", 1, None):                                         # only a literal true
         told = client.post("/api/save", json={"parameters": {"kappa1": 4.2e9}, "name": "mine",
