@@ -58,7 +58,7 @@ class LocalGuard:
         if scope["type"] != "http":            # no websockets here
             return await send({"type": "websocket.close", "code": 1008})
         headers = _headers(scope)
-        host = headers.get("host", "")
+        host = headers.get("host", "").lower()
         if host not in self.hosts:
             return await _refuse(send, 403, f"host {host[:80]!r} refused: open the tuner at "
                                             f"http://127.0.0.1:{self.port}/")
@@ -72,7 +72,7 @@ class LocalGuard:
             return await self._redirect(scope, send, query)
         if method in UNSAFE_METHODS:
             origin = headers.get("origin")
-            if origin is not None and origin != f"http://{host}":
+            if origin is not None and origin.lower() != f"http://{host}":
                 return await _refuse(send, 403, f"origin {origin[:80]!r} refused: requests come "
                                                 f"from the tuner's own page only")
             media = headers.get("content-type", "").split(";", 1)[0].strip().lower()
