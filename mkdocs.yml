@@ -8,6 +8,7 @@ nav:
   - Commands: commands.md
   - The mast family: masts.md
   - From a recording to parameters: workflow.md
+  - The tuner and its security: tuner.md
   - Campaigns: campaigns.md
   - Scenarios: scenarios.md
   - Linear models, FMUs, shaping: export.md
