@@ -138,16 +138,11 @@ def test_base_work_equals_the_change_of_mechanical_energy():
         assert abs(work - (energy[k - 1] - energy[0])) < 1e-6 * scale
 
 
-ACROSS_H_F = pytest.mark.xfail(strict=False, reason=(
-    "lowering across h_f = 3400 mm: the HiLo scheme switches from the main to the free-lift stroke "
-    "with a jump in stage speed (main pivot -125 mm/s -> 0, piston 0 -> -250 mm/s at 9.45 s); the forks "
-    "bounce on the undamped free-lift chain, slack on and off from 9.46 s to 12.9 s (lift scheme, core)"))
-
-
 @pytest.mark.parametrize("h0, target", [(9000.0, 10500.0), (1000.0, 3000.0),
-                                        pytest.param(4000.0, 2000.0, marks=ACROSS_H_F)])
+                                        (4000.0, 2000.0)])
 def test_lift_trapezoid_reaches_the_height_at_the_speed_limit_with_chains_taut(h0, target):
-    """Extension (main stroke), free lift, and lowering across the free-lift height h_f = 3400 mm."""
+    """Extension (main stroke), free lift, and lowering across the free-lift height h_f = 3400 mm
+    (the hand-over's strict bounds: tests/test_lift_handover.py)."""
     speed, accel = 500.0, 1000.0
     lift = Profile.trapezoid(T_MOVE, target - h0, speed, accel)
     system = build_system(load_model(), h0, M)

@@ -13,6 +13,16 @@ member its pulley sits on.
   stages.  With S stages above the mast frame the inner stage rises S x_m, so
   ``x_f = (min(h, h_f) - h_min)/2`` and ``x_m = max(0, h - h_f)/S``
   (S = 2 for the thesis' Triplex: eq. 3.7, h = 2 x_m + h_f).
+  A fork-height *motion* that crosses h_f hands over smoothly
+  (:meth:`LiftScheme.handover_free_stroke`): over the band h_f +- w/2
+  (``[lift] handover_band`` w, default 200 mm) the free-lift share of the fork
+  speed falls from 1 to 0 as a quintic smoothstep, so neither stroke's rate
+  jumps; the sharp split of eqs. 3.6, 3.7 would jump the inner stage from rest
+  to v/S and the piston from v/2 to rest at the same instant (an impulse the
+  model cannot represent: the forks bounce on the free-lift chain).
+  ASSUMPTION: real masts cushion the free-lift cylinder into its end stop while
+  the main cylinder takes over the flow; the thesis has no hand-over (its raise
+  runs the two strokes one after the other, each from rest).
 * **Tele**: no free lift; the fork carriage hangs on a chain anchored on the
   stage below the inner stage, over the inner stage's top pulley, so it rises
   x_m relative to the inner stage while the stages extend:
@@ -28,7 +38,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from mastsway.errors import MastswayInputError
+
+DEFAULT_HANDOVER_BAND = 200.0      #: mm, width of the HiLo hand-over band around h_f
 
 
 @dataclass
@@ -48,6 +62,7 @@ class LiftScheme:
     h_max: float
     h_f: float | None
     d_max: dict
+    handover_band: float = DEFAULT_HANDOVER_BAND
 
     @classmethod
     def from_data(cls, data: dict) -> "LiftScheme":
@@ -56,7 +71,8 @@ class LiftScheme:
                  for name, j in data["joints"].items() if j.get("slide") == "stage"}
         scheme = lift.get("scheme", "hilo")
         return cls(scheme, float(lift["h_min"]), float(lift["h_max"]),
-                   float(lift["h_f"]) if scheme == "hilo" else None, d_max)
+                   float(lift["h_f"]) if scheme == "hilo" else None, d_max,
+                   float(lift.get("handover_band", DEFAULT_HANDOVER_BAND)))
 
     @property
     def stages(self) -> int:
@@ -91,3 +107,32 @@ class LiftScheme:
     def minimum_overlaps(self) -> dict[str, float]:
         """Each stage's roller overlap at h_max, mm (must stay > 0)."""
         return {j: self.overlap(j, self.h_max) for j in self.d_max}
+
+    def handover_half_width(self, start: float) -> float:
+        """Half-width b (mm) of the hand-over band for a motion from fork height ``start`` mm:
+        half of ``handover_band``, narrowed so that the band never holds the start (whose
+        strokes are the sharp split's), so the blend starts from the configuration's strokes."""
+        return min(0.5 * self.handover_band, abs(start - self.h_f))
+
+    def handover_free_stroke(self, h, dh, ddh, half: float):
+        """Free-lift stroke x_f (mm), its rate and acceleration along a fork-height motion.
+
+        h, dh, ddh: fork height (mm), its rate (mm/s) and acceleration (mm/s^2), arrays;
+        half: the band's half-width b (mm, > 0).  With u = (h - h_f + b) / 2b clipped to
+        [0, 1], the free-lift share of the fork speed is s = 1 - u^3 (10 - 15 u + 6 u^2):
+        ``dx_f/dh = s/2`` and ``x_m = (h - h_min - 2 x_f) / S`` (so the fork height stays
+        exactly h).  Outside the band this is eqs. 3.6, 3.7; x_f ends at (h_f - h_min)/2
+        at h_f + b, as the sharp split does at h_f.  x_f is C3 in h: along a C2 height
+        command every stroke is C2 in time (continuous acceleration, no rate jumps).
+        Returns (x_f, dx_f/dt, d2x_f/dt2).
+        """
+        h, dh, ddh = (np.asarray(a, dtype=float) for a in (h, dh, ddh))
+        width = 2.0 * half
+        u = np.clip((h - self.h_f + half) / width, 0.0, 1.0)
+        below = self.h_f - half - self.h_min
+        # x_f = below/2 + (W/2) (u - int_0^u smoothstep),  int_0^u smoothstep = u^4 (2.5 - 3 u + u^2)
+        x_f = 0.5 * np.where(h <= self.h_f - half, h - self.h_min,
+                             below + width * (u - u ** 4 * (2.5 - 3.0 * u + u * u)))
+        share = 1.0 - u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+        dshare = -30.0 * u * u * (1.0 - u) ** 2 / width            # d share / dh, 1/mm
+        return x_f, 0.5 * share * dh, 0.5 * (dshare * dh * dh + share * ddh)

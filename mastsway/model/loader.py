@@ -377,6 +377,11 @@ def _check_lift(c: _Checker) -> None:
         h_f = c.number("lift.h_f")
         if not h_min < h_f < h_max:
             c.fail("lift.h_f", h_f, f"need h_min ({h_min:g}) < h_f < h_max ({h_max:g})")
+        band = c.number("lift.handover_band", 0.0, strict=True, required=False)
+        room = 2.0 * min(h_f - h_min, h_max - h_f)
+        if band is not None and band > room:
+            c.fail("lift.handover_band", band, f"must be <= {room:g} mm (the band h_f +- band/2 "
+                                               f"must lie inside [h_min, h_max])")
     elif not h_min < h_max:
         c.fail("lift.h_max", h_max, f"need h_max > h_min ({h_min:g})")
     slides = [j.get("slide") for j in c.get("joints").values()]

@@ -149,7 +149,12 @@ class MastSystem:
 
 
 def _lift_profiles(system: MastSystem, dh: Profile) -> tuple[Profile, Profile]:
-    """(main pivot stroke x_m/2, free-lift stroke x_f) profiles in m: the raise plus the lift command."""
+    """(main pivot stroke x_m/2, free-lift stroke x_f) profiles in m: the raise plus the lift command.
+
+    A HiLo motion that crosses h_f hands over over a height band
+    (:meth:`LiftScheme.handover_free_stroke`); any other motion is split by the
+    lift scheme's affine regimes (exact pieces).
+    """
     scheme = LiftScheme.from_data(system.model.data)
     h0 = system.height
     t = np.union1d(dh.breaks, np.linspace(dh.breaks[0], dh.breaks[-1], 2001))
@@ -157,15 +162,10 @@ def _lift_profiles(system: MastSystem, dh: Profile) -> tuple[Profile, Profile]:
     lo, hi = float(heights.min()), float(heights.max())
     for h in (lo, hi):
         scheme.check_height(round(h, 6), "lift target")
-    breaks = [dh.breaks]
-    if scheme.scheme == "hilo":          # the free lift ends where the fork height crosses h_f
-        side = heights - scheme.h_f
-        for i in np.nonzero(np.sign(side[:-1]) * np.sign(side[1:]) < 0)[0]:
-            from scipy.optimize import brentq
-
-            breaks.append([brentq(lambda s: h0 + dh.evaluate(s)[0][0] - scheme.h_f, t[i], t[i + 1])])
-    x = np.unique(np.concatenate([*breaks, system.profiles[K.MOT_MAIN].breaks,
-                                  system.profiles[K.MOT_FREE_LIFT].breaks]))
+    raises = (system.profiles[K.MOT_MAIN], system.profiles[K.MOT_FREE_LIFT])
+    if scheme.scheme == "hilo" and lo < scheme.h_f < hi:
+        return _handover_profiles(scheme, h0, dh, t, heights, raises)
+    x = np.unique(np.concatenate([dh.breaks, raises[0].breaks, raises[1].breaks]))
     fine = dh.refined(x)
     base = scheme.strokes(h0)
     main = np.zeros_like(fine.coefs)
@@ -176,9 +176,42 @@ def _lift_profiles(system: MastSystem, dh: Profile) -> tuple[Profile, Profile]:
         for out, k, c0, x0, scale in ((main, km_, cm, base.x_m, 0.5), (free, kf, cf, base.x_f, 1.0)):
             out[:, j] = k * c * scale * MM
             out[-1, j] += (k * h0 + c0 - x0) * scale * MM
-    raise_main = system.profiles[K.MOT_MAIN].refined(x)
-    raise_free = system.profiles[K.MOT_FREE_LIFT].refined(x)
+    raise_main = raises[0].refined(x)
+    raise_free = raises[1].refined(x)
     return Profile(x, raise_main.coefs + main), Profile(x, raise_free.coefs + free)
+
+
+def _crossings(t: np.ndarray, heights: np.ndarray, level: float) -> np.ndarray:
+    """Indices i of the samples between which the height passes ``level`` (heights[i] and
+    heights[i + 1] on different sides of it, a sample on it counting as below)."""
+    above = heights > level
+    return np.flatnonzero(above[:-1] != above[1:])
+
+
+def _handover_profiles(scheme: LiftScheme, h0: float, dh: Profile, t: np.ndarray, heights: np.ndarray,
+                       raises: tuple[Profile, Profile]) -> tuple[Profile, Profile]:
+    """The raise plus a HiLo motion across h_f: x_f(h(t)) blended (quintic Hermite pieces, C2 in
+    time), x_m = (h - h_min - 2 x_f) / S so that the fork height is the command's; m."""
+    from scipy.optimize import brentq
+
+    half = scheme.handover_half_width(h0)
+    edges = [brentq(lambda s, lv=level: h0 + dh.evaluate(s)[0][0] - lv, t[i], t[i + 1])
+             for level in (scheme.h_f - half, scheme.h_f + half) for i in _crossings(t, heights, level)]
+    x = np.unique(np.concatenate([dh.breaks, edges, raises[0].breaks, raises[1].breaks]))
+
+    def free_stroke(s):
+        v, r, a = dh.evaluate(s)
+        return scheme.handover_free_stroke(h0 + v, r, a, half)
+
+    x_f = Profile.from_function(free_stroke, x)
+    y = x_f.breaks
+    base = scheme.strokes(h0)
+    delta_f = x_f.coefs.copy()
+    delta_f[-1] -= base.x_f
+    x_m = (dh.refined(y).coefs - 2.0 * x_f.coefs) / scheme.stages      # h - h0 part, then offsets
+    x_m[-1] += (h0 - scheme.h_min) / scheme.stages - base.x_m
+    return (Profile(y, raises[0].refined(y).coefs + 0.5 * x_m * MM),
+            Profile(y, raises[1].refined(y).coefs + delta_f * MM))
 
 
 def _xz(p) -> tuple[float, float]:
