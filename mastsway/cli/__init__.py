@@ -8,15 +8,27 @@ and exit code 2 (no traceback).
 from __future__ import annotations
 
 import sys
+import warnings
 
 import click
 
 from mastsway import kernel_cache
 from mastsway.errors import MastswayInputError
 
+_python_showwarning = warnings.showwarning
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """mastsway's own warnings as one line on stderr (others as Python shows them)."""
+    if issubclass(category, UserWarning) and "mastsway" in str(filename):
+        click.echo(f"mastsway: warning: {message}", err=True)
+    else:
+        _python_showwarning(message, category, filename, lineno, file, line)
+
 
 class _Group(click.Group):
     def invoke(self, ctx):
+        warnings.showwarning = _show_warning
         try:
             return super().invoke(ctx)
         except MastswayInputError as exc:

@@ -21,9 +21,14 @@ def _floats(text: str | None, option: str) -> list[float]:
 
 
 def _print_modes(label: str, model) -> None:
-    modes = "  ".join(f"{f:.4g} Hz (zeta {z:.3g})" for f, z in zip(model.frequencies, model.damping_ratios))
+    """f_n = |lambda|/2pi, f_d = Im(lambda)/2pi and zeta of A's modes; the undamped (K, M) ones beside."""
+    modes = "  ".join(f"{f:.4g} / {fd:.4g} Hz (zeta {z:.3g})"
+                      for f, fd, z in zip(model.frequencies, model.damped_frequencies, model.damping_ratios))
     overdamped = model.A.shape[0] // 2 - len(model.frequencies)
-    click.echo(f"{label}: {modes}" + (f"  (+{overdamped} overdamped)" if overdamped else ""))
+    click.echo(f"{label} f_n / f_d: {modes}" + (f"  (+{overdamped} overdamped)" if overdamped else ""))
+    if len(model.undamped_frequencies):
+        click.echo(f"{' ' * len(label)} undamped (K, M; `mastsway modes`): "
+                   + "  ".join(f"{f:.4g}" for f in model.undamped_frequencies) + " Hz")
 
 
 @click.command()
@@ -83,6 +88,8 @@ def linearize(height, load, model_file, mast, sets, params, map_file, heights, l
         click.echo(f"linear model h = {height:g} mm, load = {load:g} kg: {len(lm.states)} states, "
                    f"inputs {', '.join(lm.inputs)}, {len(lm.outputs)} outputs -> {out}")
         _print_modes("modes", lm)
+        click.echo("f_n = |lambda|/2pi, f_d = Im(lambda)/2pi of A, damping BISTOP's at the static lean; the "
+                   "nonlinear sway's frequency and damping depend on its amplitude (`mastsway simulate`)")
         return
     if height is not None or load is not None:
         raise MastswayInputError("linearize --map: give the grid as --heights and --loads, not --height/--load")

@@ -178,10 +178,20 @@ def modes(height, load, model_file, sets, params, as_json):
     if as_json:
         click.echo(json.dumps(result.as_json(), indent=2))
         return
+    click.echo(f"undamped modes of (K, M) about the pre-pull equilibrium, clearance zero, no damping; "
+               f"h = {system.height:g} mm, load = {system.load:g} kg")
     click.echo(f"{'mode':<6}{'f [Hz]':>10}   marker x shape ({', '.join(result.marker_shapes)})")
     for i, f in enumerate(result.frequencies):
         shape = ", ".join(f"{v[i]:+.3f}" for v in result.marker_shapes.values())
         click.echo(f"{i + 1:<6}{f:>10.4f}   {shape}")
+    click.echo("with the linearised BISTOP damping at the static lean (the `mastsway linearize` model):")
+    click.echo(f"{'mode':<6}{'f_n [Hz]':>10}{'f_d [Hz]':>10}{'zeta':>10}")
+    for i, (fn, fd, z) in enumerate(zip(result.damped_natural, result.damped, result.damping_ratios)):
+        click.echo(f"{i + 1:<6}{fn:>10.4f}{fd:>10.4f}{z:>10.4g}")
+    if result.overdamped:
+        click.echo(f"(+{result.overdamped} overdamped)")
+    click.echo("f_n = |lambda|/2pi, f_d = Im(lambda)/2pi; the nonlinear sway's frequency and damping depend "
+               "on its amplitude (clearance, BISTOP ramp): `mastsway simulate` gives them")
 
 
 COMMANDS = [simulate, static, modes]

@@ -75,7 +75,7 @@ class LinearFamily:
         names = modal_state_names(self.modal[0][0])
         return LinearModel(mats["A"], mats["B"], mats["C"], mats["D"], names, ["modal"] * len(names),
                            base.inputs, base.input_units, base.outputs, base.output_units, float(height),
-                           float(load), {}, {}, freq, zeta)
+                           float(load), {}, {}, freq, zeta, freq * np.sqrt(np.clip(1 - zeta ** 2, 0.0, None)))
 
     def save(self, path) -> None:
         """Physical and modal A, B, C, D (nh, nm, ...), grid, modal quantities, flags; format by suffix."""
@@ -90,8 +90,10 @@ class LinearFamily:
                 "modal_reference": [_row_name(base, r) for r in first.reference],
                 "parameters": [[m.parameters for m in row] for row in self.models],
                 "equilibrium": [[m.equilibrium for m in row] for row in self.models],
-                "extrapolated_reason": self.outside}
-        for key in ("height_mm", "load_kg", "frequencies_hz", "damping_ratios"):
+                "extrapolated_reason": self.outside,
+                "warnings": [[m.warnings for m in row] for row in self.models]}
+        for key in ("height_mm", "load_kg", "frequencies_hz", "damping_ratios", "damped_frequencies_hz",
+                    "undamped_frequencies_hz"):
             meta.pop(key, None)
         arrays = {name: self.stacked(name) for name in MATRICES}
         arrays.update({f"{name}_modal": self.stacked(name, modal=True) for name in MATRICES})

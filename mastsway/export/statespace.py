@@ -46,14 +46,13 @@ import numpy as np
 from mastsway.errors import MastswayInputError, NoEquilibriumError
 from mastsway.model.parameters import Parameters
 from mastsway.model.system import MM, MastSystem
-from mastsway.simulation.modes import Equilibrium, pre_pull_equilibrium
+from mastsway.simulation.modes import (VELOCITY_STEP, Equilibrium, damping_matrix, linear_validity,  # noqa: F401
+                                       modal_properties, pre_pull_equilibrium, state_matrix, warn_validity)
 from mastsway.physics import kernel as K
-from mastsway.solvers.linear import linearize, marker_jacobian
+from mastsway.solvers.linear import generalized_eigen, linearize, marker_jacobian
 
 INPUTS = {"pull": "N", "base_x": "mm/s^2"}
 OUTPUT_GROUPS = ("markers", "angles")
-#: rad/s or m/s: central-difference step of the velocity derivative
-VELOCITY_STEP = 1e-3
 #: N: the test pull of the input derivative (the pull enters linearly)
 UNIT_PULL = 1000.0
 #: m/s^2: the base acceleration of the input derivative (enters linearly)
@@ -81,8 +80,11 @@ def _coordinate_scale(names: list[str]) -> np.ndarray:
 class LinearModel:
     """x' = A x + B u, y = C x + D u in file units (names and units alongside).
 
-    frequencies (Hz, undamped natural frequency |lambda|/2pi) and damping_ratios
-    (-Re lambda/|lambda|) of A's oscillating eigenvalue pairs, ascending;
+    frequencies (Hz, natural frequency |lambda|/2pi), damped_frequencies (Hz,
+    Im lambda/2pi) and damping_ratios (-Re lambda/|lambda|) of A's oscillating
+    eigenvalue pairs, ascending; undamped_frequencies (Hz): the modes of (K, M)
+    without damping (``mastsway modes``); warnings: where the model may not
+    represent the nonlinear sway (:func:`mastsway.simulation.modes.linear_validity`);
     equilibrium: coordinates at the linearisation point (rad, mm); parameters in
     file units (N mm/rad, N mm s/rad); height mm, load kg.
     """
@@ -103,6 +105,9 @@ class LinearModel:
     equilibrium: dict
     frequencies: np.ndarray = field(default_factory=lambda: np.zeros(0))
     damping_ratios: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    damped_frequencies: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    undamped_frequencies: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    warnings: list = field(default_factory=list)
 
     @property
     def state_space(self):
@@ -130,6 +135,10 @@ class LinearModel:
                 "input_units": self.input_units, "outputs": self.outputs, "output_units": self.output_units,
                 "frequencies_hz": [float(f) for f in self.frequencies],
                 "damping_ratios": [float(z) for z in self.damping_ratios],
+                "damped_frequencies_hz": [float(f) for f in self.damped_frequencies],
+                "undamped_frequencies_hz": [float(f) for f in self.undamped_frequencies],
+                "frequencies_are": "natural |lambda|/2pi of A (damped: Im lambda/2pi); undamped: (K, M)",
+                "warnings": list(self.warnings),
                 "linearisation": "pre-pull equilibrium, clearance zero, geometric stiffness included, "
                                  "BISTOP damping STEP(|theta_eq|, 0, 0, 1 deg, c) per joint"}
 
@@ -138,30 +147,6 @@ class LinearModel:
         from mastsway.export.files import write_arrays
 
         write_arrays(path, {"A": self.A, "B": self.B, "C": self.C, "D": self.D}, self.metadata())
-
-
-def modal_properties(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(natural frequencies Hz, damping ratios) of A's complex eigenvalue pairs, ascending."""
-    lam = np.linalg.eigvals(A)
-    osc = lam[lam.imag > 1e-9 * np.abs(lam).max()]
-    osc = osc[np.argsort(np.abs(osc))]
-    return np.abs(osc) / (2 * np.pi), -osc.real / np.abs(osc)
-
-
-def damping_matrix(eq: Equilibrium, parameters: Parameters, h: float = VELOCITY_STEP) -> np.ndarray:
-    """C = -d f / d q_dot at (q_eq, 0), SI (N m s/rad ...), central differences (see module doc)."""
-    par = parameters.si()
-    n = eq.q.size
-    M = np.empty((n, n))
-    fp, fm = np.empty(n), np.empty(n)
-    C = np.empty((n, n))
-    for k in range(n):
-        v = np.zeros(n)
-        v[k] = h
-        K.mass_and_forces(eq.time, eq.q, v, eq.system.km, par, eq.switches, M, fp)
-        K.mass_and_forces(eq.time, eq.q, -v, eq.system.km, par, eq.switches, M, fm)
-        C[:, k] = -(fp - fm) / (2 * h)
-    return C
 
 
 def _rest_force(eq: Equilibrium, parameters: Parameters, km, sw) -> np.ndarray:
@@ -206,7 +191,7 @@ def linear_model(system: MastSystem, parameters: Parameters, inputs: list[str] |
     Cmat = damping_matrix(eq, parameters)
     Bq = input_forces(eq, parameters, inputs)
     Minv = np.linalg.inv(M)
-    A_si = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Kmat, -Minv @ Cmat]])
+    A_si = state_matrix(M, Kmat, Cmat)
     B_si = np.vstack([np.zeros((n, len(inputs))), Minv @ Bq])
     rows, names, units = [], [], []
     if "markers" in groups:
@@ -231,12 +216,17 @@ def linear_model(system: MastSystem, parameters: Parameters, inputs: list[str] |
         raise NoEquilibriumError(f"the equilibrium at height={system.height:g} mm, load={system.load:g} kg "
                                  f"is unstable (A has an eigenvalue with positive real part)")
     freq, zeta = modal_properties(A)
+    lam = generalized_eigen(Kmat, M)[0]
+    notes = linear_validity(eq, parameters, M, Kmat, Cmat)
+    warn_validity(notes, f"linear model at height={system.height:g} mm, load={system.load:g} kg")
     q_file = eq.q * _coordinate_scale(coords)
     return LinearModel(A, B, C, np.zeros((C.shape[0], B.shape[1])),
                        list(coords) + [f"{c}_dot" for c in coords],
                        coord_units + [f"{u}/s" for u in coord_units], inputs, [INPUTS[i] for i in inputs],
                        names, units, float(system.height), float(system.load), parameters.as_dict(),
-                       {c: float(v) for c, v in zip(coords, q_file)}, freq, zeta)
+                       {c: float(v) for c, v in zip(coords, q_file)}, freq, zeta,
+                       freq * np.sqrt(np.clip(1 - zeta ** 2, 0.0, None)),
+                       np.sqrt(np.clip(lam, 0.0, None)) / (2 * np.pi), notes)
 
 
 def mast_state_space(system: MastSystem, parameters: Parameters, inputs: list[str] | None = None,
