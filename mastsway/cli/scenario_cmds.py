@@ -93,7 +93,8 @@ def simulate_scenario(system, parameters, scenario_arg: str, scenario_sets, out,
                f"{res.window[0]:g}-{res.window[1]:g} s" + (f" -> {written}" if written else ""))
     click.echo(peak_summary(res.metrics))
     click.echo(f"(x deflection relative to the reach carriage from {res.window[0]:g} s; residual and "
-               f"settling (band ±{band:g} mm) after {res.window[1]:g} s)")
+               f"settling (band ±{band:g} mm) after {res.window[1]:g} s; peak floor: relative to the "
+               f"floor, the chassis' pitch kept)")
 
 
 COMMANDS = [scenarios]

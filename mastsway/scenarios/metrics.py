@@ -1,7 +1,9 @@
 """Sway metrics of one deflection trace in operation (a marker or the load).
 
 For a deflection x(t) (mm, relative to the reach carriage, zero at the start
-of the motion) and the time span of the motion [t_start, t_end] (s):
+of the motion) and the time span of the motion [t_start, t_end] (s) -- and
+the peak and residual again for the trace relative to the floor
+(``peak_floor``, ``residual_floor``; :mod:`mastsway.scenarios.results`):
 
 * peak deflection: the largest |x| from t_start on (signed, with its time);
 * rest value: where the mast comes to rest after the motion (the offset of the
@@ -45,6 +47,19 @@ class SwayMetrics:
     frequency: float | None
     damping_ratio: float | None
     note: str = ""
+    # the same trace relative to the floor (global x less the base's travel, pitch kept; what
+    # rack clearance needs): peak (signed) and its time, residual amplitude after the motion
+    peak_floor: float | None = None
+    peak_floor_time: float | None = None
+    residual_floor: float | None = None
+
+    def with_floor(self, floor: "SwayMetrics") -> "SwayMetrics":
+        """These metrics with the floor-relative peak and residual of ``floor`` (the same
+        channel's metrics of its floor-relative trace)."""
+        from dataclasses import replace
+
+        return replace(self, peak_floor=floor.peak_deflection, peak_floor_time=floor.peak_time,
+                       residual_floor=floor.residual_amplitude)
 
     def to_dict(self) -> dict:
         return json_safe(asdict(self))

@@ -7,6 +7,13 @@ coordinates, mm: the base translation and pitch are taken out, so a point
 fixed to the reach carriage stays put), the x deflection there relative to
 the start of the motion (mm), the absolute (global) positions (mm), and the
 sway metrics of :mod:`mastsway.scenarios.metrics`.
+
+Relative to the floor (what rack clearance needs) a point is at its global
+position less the base's translation x(t), z(t) (the truck's travel and the
+floor's rise under the pitch pivot), its pitch kept: on a floor slope or in a
+braking dive the whole mast tilts with the chassis, which the reach carriage's
+frame takes out.  ``floor_deflection`` and the metrics' ``peak_floor`` and
+``residual_floor`` are that trace's.
 """
 from __future__ import annotations
 
@@ -31,7 +38,9 @@ class ScenarioResult:
     channel -> (N,) mm, relative x minus its value at ``window[0]`` (sample
     ``reference_index``);
     joint_angles: (N, n) rad; chain_tensions: name -> (N,) N; window:
-    (start, end) s of the motion; metrics: channel -> SwayMetrics.
+    (start, end) s of the motion; metrics: channel -> SwayMetrics;
+    floor_deflection: channel -> (N,) mm, x relative to the floor (module doc)
+    minus its value at ``window[0]``.
     """
 
     scenario: str
@@ -51,6 +60,7 @@ class ScenarioResult:
     reference_index: int = 0
     metrics: dict = field(default_factory=dict)
     simulation: object = None
+    floor_deflection: dict = field(default_factory=dict)
 
     @classmethod
     def from_simulation(cls, scenario: str, constants: dict, motions: Motions, sim,
@@ -70,7 +80,11 @@ class ScenarioResult:
                   sim.system.height + motions.channel("lift", t), relative, absolute, deflection,
                   sim.joint_angles[keep], {c: v[keep] for c, v in sim.chain_tensions.items()}, window,
                   i0, simulation=sim)
-        out.metrics = {m: sway_metrics(m, t, d, window[0], window[1], band) for m, d in deflection.items()}
+        bx = motions.channel("x", t)
+        out.floor_deflection = {m: (xz[:, 0] - bx) - (xz[i0, 0] - bx[i0]) for m, xz in absolute.items()}
+        out.metrics = {m: sway_metrics(m, t, d, window[0], window[1], band).with_floor(
+            sway_metrics(m, t, out.floor_deflection[m], window[0], window[1], band))
+            for m, d in deflection.items()}
         return out
 
     @property
@@ -124,10 +138,12 @@ def _last_of_equal_times(time: np.ndarray) -> np.ndarray:
 
 def peak_summary(metrics: dict[str, SwayMetrics]) -> str:
     """One line per channel for the terminal."""
-    lines = [f"{'channel':<14}{'peak [mm]':>11}{'residual [mm]':>15}{'settling [s]':>14}   residual sway"]
+    lines = [f"{'channel':<14}{'peak [mm]':>11}{'residual [mm]':>15}{'settling [s]':>14}"
+             f"{'peak floor [mm]':>17}   residual sway"]
     for m, v in metrics.items():
         res = "-" if v.residual_amplitude is None else f"{v.residual_amplitude:.2f}"
         settle = ("not settled" if v.settling_time is None and v.residual_amplitude is not None
                   else "-" if v.settling_time is None else f"{v.settling_time:.2f}")
-        lines.append(f"{m:<14}{v.peak_deflection:>11.2f}{res:>15}{settle:>14}   {v.describe()}")
+        floor = "-" if v.peak_floor is None else f"{v.peak_floor:.2f}"
+        lines.append(f"{m:<14}{v.peak_deflection:>11.2f}{res:>15}{settle:>14}{floor:>17}   {v.describe()}")
     return "\n".join(lines)
