@@ -202,3 +202,51 @@ def test_derive_dumps_writes_every_value_type():
     assert tomllib.loads(D.dumps(data)) == data
     with pytest.raises(TypeError):
         D._value(None)
+
+
+# ------------------------------------------------ LPV interpolation (B, C, D) --
+def _family(heights, loads, rng):
+    from mastsway.export.lpv import LinearFamily
+    from mastsway.export.modal import ModalForm
+    from mastsway.export.statespace import LinearModel
+
+    n, nu, ny = 4, 2, 3
+
+    def form():
+        lam = np.array([-0.1 + 3j, -0.2 + 20j])
+        return ModalForm(np.eye(n), rng.normal(size=(n, n)), rng.normal(size=(n, nu)), rng.normal(size=(ny, n)),
+                         rng.normal(size=(ny, nu)), ["oscillating"] * 2, lam, np.eye(n, 2, dtype=complex), [0, 1])
+
+    modal = [[form() for _ in loads] for _ in heights]
+    base = LinearModel(np.eye(n), np.zeros((n, nu)), np.zeros((ny, n)), np.zeros((ny, nu)), [f"x{i}" for i in range(n)],
+                       ["-"] * n, ["pull", "base_x"], ["N", "mm/s^2"], ["a", "b", "c"], ["mm"] * 3, 0.0, 0.0, {}, {})
+    models = [[base for _ in loads] for _ in heights]
+    outside = [[None for _ in loads] for _ in heights]
+    return LinearFamily(np.array(heights), np.array(loads), models, modal, outside)
+
+
+def test_lpv_interpolation_blends_every_matrix_bilinearly():
+    """A, B, C and D of an interpolated model: the grid's modal matrices at a grid point, their
+    bilinear blend between (weights by hand); names and units from the family."""
+    rng = np.random.default_rng(3)
+    fam = _family([1000.0, 2000.0], [10.0, 20.0, 40.0], rng)
+    at = fam.interpolate(2000.0, 20.0)
+    for name in ("A", "B", "C", "D"):
+        assert np.array_equal(getattr(at, name), getattr(fam.modal[1][1], name)), name
+    h, m = 1250.0, 30.0                                   # 1/4 of the way in h, 1/2 between 20 and 40 kg
+    wh, wm = 0.25, 0.5
+    got = fam.interpolate(h, m)
+    for name in ("A", "B", "C", "D"):
+        g = [[getattr(fam.modal[i][k], name) for k in range(3)] for i in range(2)]
+        want = ((1 - wh) * ((1 - wm) * g[0][1] + wm * g[0][2]) + wh * ((1 - wm) * g[1][1] + wm * g[1][2]))
+        assert getattr(got, name) == pytest.approx(want, rel=1e-12, abs=1e-12), name
+    assert got.inputs == ["pull", "base_x"] and got.outputs == ["a", "b", "c"] and got.height == h
+    assert got.damped_frequencies == pytest.approx(got.frequencies * np.sqrt(1 - got.damping_ratios ** 2))
+    # one load only: interpolated along the heights alone
+    line = _family([1000.0, 3000.0], [500.0], rng)
+    mid = line.interpolate(1500.0, 500.0)
+    for name in ("B", "C", "D"):
+        want = 0.75 * getattr(line.modal[0][0], name) + 0.25 * getattr(line.modal[1][0], name)
+        assert getattr(mid, name) == pytest.approx(want, rel=1e-12, abs=1e-12), name
+    with pytest.raises(MastswayInputError, match="height 3500 is outside"):
+        line.interpolate(3500.0, 500.0)

@@ -93,17 +93,19 @@ def test_shape_cli_bad_input_is_one_line_exit_2(tmp_path, args, words):
     assert words in lines[0] and lines[0].startswith("mastsway: error:")
 
 
-def test_zv_cuts_the_nonlinear_residual_by_90_percent_at_the_design_point():
+def test_zv_cuts_the_nonlinear_residual_to_half_a_percent_at_the_design_point():
     """The full nonlinear mast (clearance as in the model): ZV and ZVD designed on the linear model's
-    first mode leave <= 10 % of the unshaped reach command's residual sway, at a time cost of
-    half a period (ZV) and one period (ZVD)."""
+    first mode leave 0.5 % and 0.1 % of the unshaped reach command's residual sway (the README's
+    example: 129 mm unshaped, 0.6 mm ZV, 0.1 mm ZVD), at a time cost of half a period (ZV) and
+    one period (ZVD)."""
     system, parameters = mast()
     res = study(system, parameters, Command("reach", **{k: v for k, v in REACH.items() if k != "t0"}))
     m = res.marker
     plain, zv, zvd = res.runs
-    assert plain.residual[m] > 1.0                               # mm: the unshaped reach leaves sway
-    assert zv.residual[m] <= 0.1 * plain.residual[m]
-    assert zvd.residual[m] <= 0.1 * plain.residual[m]
+    assert plain.residual[m] == pytest.approx(129.0, abs=1.0)     # mm: the unshaped reach leaves sway
+    assert zv.residual[m] <= 0.006 * plain.residual[m]           # measured 0.48 %
+    assert zvd.residual[m] <= 0.0015 * plain.residual[m]         # measured 0.09 %
+    assert zv.residual[m] == pytest.approx(0.6, abs=0.1) and zvd.residual[m] == pytest.approx(0.1, abs=0.05)
     period = 1.0 / (res.frequency * np.sqrt(1 - res.damping_ratio ** 2))
     assert zv.duration - plain.duration == pytest.approx(period / 2)
     assert zvd.duration - plain.duration == pytest.approx(period)

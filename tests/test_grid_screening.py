@@ -50,6 +50,13 @@ def test_a_screened_grid_finds_the_exhaustive_grids_best_and_bounds_every_other_
     assert np.all(screened.J[stopped] <= every.J[stopped])                  # a bound where stopped ...
     assert np.all(screened.J[stopped] > every.best_value.J)                 # ... above the best
     assert screened.screening["computed"] == 81 and screened.simulated == 81 - stopped.sum()
+    # the stored bound is the criterion's lower bound of that candidate over the screening window
+    short = dataclasses.replace(config, duration=screen_duration(screened.screen))
+    cands = list(space.candidates())
+    for i in np.flatnonzero(stopped)[[0, -1]]:
+        bound = objective.lower_bound(evaluate_one(short, cands[i]).trace, screened.screen)
+        assert screened.J[i] == pytest.approx(bound, rel=1e-12) and bound < every.J[i]
+        assert screened.values[i].tolist() == [cands[i][k] for k in screened.names]
 
 
 def test_the_screening_sway_is_the_full_sways_first_samples_bit_for_bit():

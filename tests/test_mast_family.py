@@ -36,30 +36,37 @@ def test_duplex_has_no_middle_guide_and_three_joints():
 @pytest.mark.parametrize("name", TELE)
 def test_tele_carriage_follows_its_chain(name):
     """Fork height from the statics at several heights equals the lift scheme's: the carriage
-    chain's constant length makes the carriage rise x_m over the inner stage (model/lift.py)."""
+    chain's constant length makes the carriage rise x_m over the inner stage (model/lift.py),
+    so the forks rise h - h_min less the chain's stretch (~0.9 mm; doubled by its pulley)."""
     model = load_model(None, ["clearance.alpha=0"], mast=name)
     lift = LiftScheme.from_data(model.data)
     from mastsway.simulation.sway_test import SwayTest
 
-    z0 = None
+    rises = []
     for h in np.linspace(lift.h_min + 500, lift.h_max, 3):
         system = build_system(model, h, 0.0)
         test = SwayTest(system)
         pre, _ = test.equilibria(resolve_parameters(model, None, h, 0.0))
         slides = K.motion_values(test.t_unlock, system.km, test.switches)
-        forks = system.bodies["forks"]
         km = system.km
         pos = K.point_positions(pre[:system.ndof], slides, km)
         lengths = K.chain_lengths(pos, km)
         i = system.chains.index("carriage")
-        stretch = lengths[i] - km.ch_l0[i]
+        stretch = (lengths[i] - km.ch_l0[i]) / MM          # mm
+        assert 0.1 < stretch < 5.0                          # taut, a few mm at most
         z = pre[system.n_rot] / MM            # carriage slide along the inner stage, mm
-        rise = (lift.stages + 1) * lift.strokes(h).x_m
+        x_m = lift.strokes(h).x_m
         # slide along the inner stage = the carriage's own stroke x_m minus the chain stretch
-        assert abs(z - lift.strokes(h).x_m) < 2.0 + 1.2 * stretch / MM, (h, z, rise)
-        assert 0 < stretch < 5e-3               # taut, a few mm at most
-        z0 = z if z0 is None else z0
-        assert forks > 0
+        assert abs((x_m - z) - stretch) < 0.2, (h, z, x_m, stretch)
+        forks = km.p_frame == system.bodies["forks"]
+        assert forks.sum() >= 2
+        rise = float((pos[forks, 1] / MM - km.p_xyz[forks, 2] / MM).mean())
+        assert 0.0 < (h - lift.h_min) - rise < 2.5 * stretch, (h, rise)     # mm
+        rises.append((h, rise))
+    # between heights the forks rise exactly as the command (the stretch does not change)
+    (h0, r0), *rest = rises
+    for h, r in rest:
+        assert r - r0 == pytest.approx(h - h0, abs=0.2)
 
 
 def _first_frequency(name, h, m):

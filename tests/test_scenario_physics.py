@@ -8,7 +8,8 @@
   the mast's (absolute) mechanical energy;
 * a lift trapezoid reaches its height at its speed limit with the chains taut;
 * every library scenario runs for every built-in mast at its highest height
-  and rated load with finite metrics.
+  and rated load with finite metrics, one sway frequency, and the signs the
+  motion gives (first swing against the acceleration, floor pitch tilting back).
 """
 import math
 
@@ -184,4 +185,26 @@ def test_every_library_scenario_runs_for_every_mast_at_its_highest_height_and_ra
         assert v.oscillation == (v.frequency is not None) == (v.damping_ratio is not None)
         if v.oscillation:
             assert 0.05 < v.frequency < 20.0 and 0.0 <= v.damping_ratio < 1.0
+        # the floor frame differs only where the chassis pitches; a pitch back tilts it back
+        if name in ("floor-slope", "floor-step"):
+            assert v.peak_floor <= v.peak_deflection + 1e-9, (name, m)
+        else:
+            assert v.peak_floor == pytest.approx(v.peak_deflection, abs=1e-9), (name, m)
     assert np.isfinite(res.trace_table()[1]).all()
+    # one sway mode: every oscillating channel at the same frequency
+    freqs = [v.frequency for v in res.metrics.values() if v.oscillation]
+    assert freqs and max(freqs) < 1.02 * min(freqs), (name, freqs)
+    # signs (measured on every mast): the load's first swing lags the base's acceleration
+    load = res.metrics["load"]
+    t, d = res.time, res.deflection["load"]
+    early = d[(t > res.window[0]) & (t < res.window[0] + 0.6)]
+    first = float(early[np.argmax(np.abs(early))]) if early.size else 0.0
+    want = {"reach-out": -1, "reach-in": +1, "brake": +1}.get(name)
+    if want is not None:
+        assert want * first > 1.0, (name, first)                  # mm, not noise
+    if name in ("sway-test", "brake", "lift-stop"):               # pulled forward / braking / more g
+        assert load.peak_deflection > 0.0
+    if name == "lower-stop":                                      # less g: the forward lean eases
+        assert load.peak_deflection < 0.0
+    if name in ("floor-slope", "floor-step"):                     # front axle up: tilted back
+        assert load.peak_floor < 0.0
