@@ -14,6 +14,7 @@ nav:
   - Linear models, FMUs, shaping: export.md
   - What the results promise: guarantees.md
   - The model: model.md
+  - Physics notes: physics-notes.md
   - Python API: api.md
   - API reference: reference.md
   - Layout: layout.md
