@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import tomllib
+from functools import lru_cache
 from importlib import resources
 
 from mastsway.errors import MastswayInputError
@@ -20,10 +21,15 @@ def mast_names() -> list[str]:
 
 
 def builtin_mast_text(name: str | None) -> tuple[str, str]:
-    """(TOML text, source label) of a built-in mast; None is the default (thesis) mast."""
+    """(TOML text, source label) of a built-in mast or catalogue build; None is the default (thesis) mast."""
     name = name or DEFAULT_MAST
     if name not in mast_names():
-        raise MastswayInputError(f"--mast {name!r}: unknown mast (built in: {', '.join(mast_names())})")
+        from mastsway.model.catalogue import build_names
+
+        if name in build_names():
+            return build_text(name), f"catalogue build {name}"
+        raise MastswayInputError(f"--mast {name!r}: unknown mast (built in: {', '.join(mast_names())}; "
+                                 f"catalogue builds: `mastsway masts`)")
     text = resources.files("mastsway").joinpath(f"data/masts/{name}.toml").read_text()
     return text, f"built-in mast {name}"
 
@@ -41,3 +47,17 @@ def catalogue() -> list[dict]:
                     "heights": [float(h) for h in mast.get("heights", [lift["h_max"]])],
                     "description": mast.get("description", "")})
     return out
+
+
+@lru_cache(maxsize=256)
+def build_text(name: str) -> str:
+    """The generated model file of catalogue build ``name`` (what ``mastsway masts --show`` prints)."""
+    from mastsway.model.catalogue import generated_model
+    from mastsway.model.derive import dumps
+
+    data = generated_model(name)
+    return (f"# mastsway model file: catalogue build {name}, GENERATED from its [build] description by\n"
+            f"# mastsway/model/build.py (rules: its docstring and docs/catalogue.md).  [capacity] is its\n"
+            f"# chart (mastsway/model/catalogue.py), [joint_model] the calibrated constants of the\n"
+            f"# physical joint model (mastsway/model/joint_model.py), its default parameter set.\n\n"
+            + dumps(data))

@@ -27,9 +27,9 @@ MAST_TYPES = ("duplex-tele", "triplex-tele", "triplex-hilo", "quad-tele", "quad-
 SECTIONS = {"mast", "units", "gravity", "bodies", "rollers", "joints", "clearance", "lift",
             "chains", "motions", "pull", "script", "markers", "parameters",
             "parameter_analysis", "parameter_spaces", "criterion", "test_matrix",
-            "mast_catalog", "solver"}
+            "mast_catalog", "solver", "build", "capacity", "joint_model"}
 REQUIRED = SECTIONS - {"mast", "rollers", "parameter_analysis", "parameter_spaces",
-                       "criterion", "test_matrix", "mast_catalog"}
+                       "criterion", "test_matrix", "mast_catalog", "build", "capacity", "joint_model"}
 _PARAM_RE = re.compile(r"^(kappa|c)[1-9][0-9]*$")
 _STEP_RE = re.compile(r"^\s*(STEP5?)\s*\(\s*time\s*,([^,]+),([^,]+),([^,]+),(.+)\)\s*$")
 
@@ -98,6 +98,8 @@ def load_model(path: str | Path | None = None, sets: tuple[str, ...] | list[str]
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise MastswayInputError(f"{source}: malformed TOML: {exc}") from None
+    if "build" in data and "bodies" not in data:     # a build description: generate its model
+        data = _generated(data, source)
     if isinstance(data.get("solver"), dict):
         for key, value in SOLVER_DEFAULTS.items():
             data["solver"].setdefault(key, value)
@@ -108,6 +110,22 @@ def load_model(path: str | Path | None = None, sets: tuple[str, ...] | list[str]
         apply_set(model, item)
     validate(model)
     return model
+
+
+def _generated(description: dict, source: str) -> dict:
+    """The model of a file holding only a [build] (and optionally [mast] name, [joint_model])."""
+    from mastsway.model.build import generate
+    from mastsway.model.catalogue import complete
+
+    extra = set(description) - {"build", "mast", "joint_model"}
+    if extra:
+        raise MastswayInputError(f"{source}: [{sorted(extra)[0]}] beside a [build] without [bodies]: a build "
+                                 f"description holds [build] (and [mast] name, [joint_model]) only")
+    name = description.get("mast", {}).get("name") if isinstance(description.get("mast"), dict) else None
+    data = generate(description["build"], source, name)
+    if "joint_model" in description:
+        data["joint_model"] = description["joint_model"]
+    return complete(data)
 
 
 def apply_set(model: MastModel, item: str) -> None:
@@ -247,6 +265,16 @@ def validate(model: MastModel) -> None:
     _check_pull(c)
     _check_markers(c)
     _check_parameters(c, model)
+    if "build" in model.data:
+        from mastsway.model.build import check_build
+
+        check_build(model.data["build"], c.src)
+    if "joint_model" in model.data:
+        from mastsway.model.joint_model import check_constants
+
+        check_constants(model.data["joint_model"], c.src)
+    if "capacity" in model.data:
+        _check_capacity(c)
     if c.get("criterion", required=False) is not None:
         c.number("criterion.window_s", 0.0, strict=True)
     for key in ("rtol", "fit_rtol", "fit_accuracy", "atol_angle", "atol_slide", "atol_rate", "max_step", "static_tol"):
@@ -488,7 +516,9 @@ def _check_parameters(c: _Checker, model: MastModel) -> None:
         else:
             check_set(f"parameters.{name}", value)
     default = c.get("mast.default_parameters", required=False) or "table_6_1"
-    if default.replace("-", "_").replace(".", "_") not in params:
+    if default == "physical" and "build" not in c.data:
+        c.fail("mast.default_parameters", default, "the physical joint model needs a [build]")
+    if default != "physical" and default.replace("-", "_").replace(".", "_") not in params:
         c.fail("mast.default_parameters", default, f"no such set in [parameters] ({', '.join(params)})")
     names = model.parameter_names
     for name, value in model.parameter_overrides.items():
@@ -497,6 +527,17 @@ def _check_parameters(c: _Checker, model: MastModel) -> None:
                                      f"(known: {', '.join(names)})")
         if value < 0:
             raise MastswayInputError(f"--set {name}={value:g}: must be >= 0")
+
+
+def _check_capacity(c: _Checker) -> None:
+    chart = c.get("capacity.chart")
+    if not (isinstance(chart, list) and chart and all(
+            isinstance(r, list) and len(r) == 2 and all(_is_number(x) and math.isfinite(x) and x >= 0 for x in r)
+            for r in chart)):
+        c.fail("capacity.chart", chart, "expected [[height_mm, load_kg], ...] with numbers >= 0")
+    heights = [r[0] for r in chart]
+    if heights != sorted(heights):
+        c.fail("capacity.chart", chart, "heights must ascend")
 
 
 def copy_model(model: MastModel) -> MastModel:

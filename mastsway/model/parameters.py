@@ -100,9 +100,10 @@ def is_parameter_name(name: str) -> bool:
 
 
 def named_sets(model: MastModel) -> list[str]:
-    """The parameter sets of the model file, as named on the command line (table-6.1, ...)."""
+    """The parameter sets of the model file, as named on the command line (table-6.1, ...), and
+    ``physical`` (:mod:`mastsway.model.joint_model`) for a mast build."""
     return [k.replace("_", "-").replace("table-6-1", "table-6.1").replace("table-7-2", "table-7.2")
-            for k in model.data["parameters"]]
+            for k in model.data["parameters"]] + (["physical"] if "build" in model.data else [])
 
 
 def _key(name: str) -> str:
@@ -135,6 +136,10 @@ def resolve_parameters(model: MastModel, name: str | None, height: float, load: 
         from mastsway.model.parameter_set import read_parameter_set
 
         base = read_parameter_set(name, model.parameter_names).parameters()
+    elif _key(name or default) == "physical":
+        from mastsway.model.joint_model import joint_parameters
+
+        base = joint_parameters(model.data, height, load)
     else:
         key = _key(name or default)
         if key not in model.data["parameters"]:
