@@ -189,19 +189,46 @@ COMMANDS = [simulate, static, modes]
 
 @click.command()
 @click.option("--json", "as_json", is_flag=True, help="Print JSON: a list of masts.")
-def masts(as_json):
-    """List the built-in masts (name, type, class, stages, heights, rated load)."""
-    from mastsway.model.library import catalogue
+@click.option("--show", "show", default=None, metavar="NAME",
+              help="Print the model file of one mast: a catalogue build's generated model, or a kept file.")
+def masts(as_json, show):
+    """List the mast catalogue: every build of Table 1.1 (docs/catalogue.md), then the kept
+    built-in masts. Each build's h_max is its catalogue height; capacity is its chart."""
+    from mastsway.model.catalogue import build_names, entry
+    from mastsway.model.library import builtin_mast_text, catalogue
 
-    entries = catalogue()
-    if as_json:
-        click.echo(json.dumps(entries, indent=2))
+    if show:
+        click.echo(builtin_mast_text(show)[0], nl=False)
         return
-    click.echo(f"{'name':<22}{'type':<14}{'class':<9}{'stages':>6}{'h_min':>8}{'h_max':>8}{'rated':>7}  heights [m]")
-    for e in entries:
+    builds = [entry(n) for n in build_names()]
+    kept = [{**{k: e[k] for k in ("name", "type", "class", "stages", "h_min", "h_max", "rated_load")},
+             "h_f": _kept_h_f(e["name"]), "capacity": None, "kept": True, "heights": e["heights"],
+             "description": e["description"]} for e in catalogue()]
+    if as_json:
+        click.echo(json.dumps(builds + kept, indent=2))
+        return
+    click.echo(f"{'build':<28}{'type':<14}{'class':<9}{'stages':>6}{'h_max':>7}{'h_f':>6}{'closed':>7}"
+               f"{'rated':>7}{'at h_max':>9}")
+    for e in builds:
+        at_top = e["capacity"][-1][1]
+        h_f = "-" if e["h_f"] is None else f"{e['h_f']:g}"
+        click.echo(f"{e['name']:<28}{e['type']:<14}{e['class']:<9}{e['stages']:>6}{e['h_max']:>7g}{h_f:>6}"
+                   f"{e['closed_height']:>7g}{e['rated_load']:>7g}{at_top:>9g}")
+    click.echo(f"\n{len(builds)} builds (heights mm, loads kg; 'at h_max': the capacity chart's load there).")
+    click.echo("Kept built-in masts (model files, Table 6.1 defaults):")
+    for e in kept:
         heights = ", ".join(f"{h / 1000:g}" for h in e["heights"])
-        click.echo(f"{e['name']:<22}{e['type'] or '-':<14}{e['class'] or '-':<9}{e['stages']:>6}"
-                   f"{e['h_min']:>8g}{e['h_max']:>8g}{e['rated_load']:>7g}  {heights}")
+        click.echo(f"  {e['name']:<22}{e['type'] or '-':<14}{e['class'] or '-':<9}{e['stages']:>3}"
+                   f"{e['h_max']:>8g}{e['rated_load']:>7g}  heights [m] {heights}")
+
+
+def _kept_h_f(name: str):
+    import tomllib
+
+    from mastsway.model.library import builtin_mast_text
+
+    lift = tomllib.loads(builtin_mast_text(name)[0])["lift"]
+    return float(lift["h_f"]) if lift.get("scheme", "hilo") == "hilo" else None
 
 
 COMMANDS.append(masts)

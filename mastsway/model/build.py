@@ -347,8 +347,7 @@ def generate(build: dict, source: str = "build description", name: str | None = 
         d["parameters"] = {"table_6_1": d["parameters"]["table_6_1"]}
         for key in THESIS_ONLY:
             d.pop(key, None)
-    d["build"] = b
-    return d
+    return {"mast": mast, "build": b, **{k: v for k, v in d.items() if k != "mast"}}
 
 
 class LiftRollers:

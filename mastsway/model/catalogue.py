@@ -38,6 +38,7 @@ it carried in the sway tests.
 from __future__ import annotations
 
 import math
+import warnings
 from functools import lru_cache
 
 from mastsway.model.build import (OVERLAP_MARGIN, SECTIONS, TEMPLATE_LENGTH, THESIS_BUILD, build_name,
@@ -190,3 +191,15 @@ def entry(name: str) -> dict:
             "h_min": 0.0, "h_max": b["h_max"], "h_f": b.get("h_f"), "rated_load": b["rated_load"],
             "capacity": capacity_chart(b["rated_load"], b["h_max"]),
             "closed_height": b["closed_height"]}
+
+
+class CapacityWarning(UserWarning):
+    """A load above the capacity chart at that height (the mast is still simulated)."""
+
+
+def warn_above_chart(source: str, chart: list, height: float, load: float) -> None:
+    """Warn (``warnings``) when ``load`` kg at ``height`` mm is above the chart."""
+    allowed = allowed_load(chart, height)
+    if allowed is not None and load > allowed + 1e-9:
+        warnings.warn(f"{source}: load {load:g} kg at {height:g} mm is above the capacity chart "
+                      f"({allowed:g} kg there); simulated anyway", CapacityWarning, stacklevel=3)

@@ -280,6 +280,10 @@ def build_system(model: MastModel, height: float, load: float) -> MastSystem:
         raise MastswayInputError(f"--height {height:g}: not a finite number")
     d = model.data
     strokes = strokes_for_height(model, height)
+    if "capacity" in d:
+        from mastsway.model.catalogue import warn_above_chart
+
+        warn_above_chart(model.source, d["capacity"]["chart"], height, load)
     frames, joints = _frames(d)
     joint_names = [n for n, j in joints if j["type"] != "translational"]
     free_slides = [n for n, j in joints if j.get("slide") == "free"]
