@@ -32,9 +32,10 @@ from mastsway.simulation.sway_test import SwayTest
 
 THESIS_BUILD_NAME = "triplex-hilo-1.6t-11000"
 CONFIGURATIONS = [(h, m) for h in (7000.0, 9500.0, 11000.0) for m in (500.0, 1000.0)]
-RTOL = 1e-5                 #: integrator tolerance of the calibration's sway tests
+RTOL = 1e-4                 #: integrator tolerance of the calibration's sway tests
 WINDOW = 6.0                #: s after release (the criterion's window)
 MARKER = "mast_frame"
+VERBOSE = False
 LOG_SCALED = ("roller_stiffness", "bending_length", "damping_time", "kappa_tilt")
 #: the search box of the constants (units: mastsway.model.joint_model.UNITS)
 BOUNDS = ({"roller_stiffness": 1e3, "bending_length": 0.05, "damping_time": 1e-4, "damping_exponent": -2.0,
@@ -90,6 +91,8 @@ def vector_of(constants: dict) -> np.ndarray:
 
 def residuals(cal: Calibration, targets: dict, constants: dict, configurations) -> np.ndarray:
     out = []
+    if VERBOSE:
+        print({k: f"{constants[k]:.4g}" for k in CALIBRATED}, flush=True)
     for hm in configurations:
         try:
             got, want = cal.physical(*hm, constants), targets[hm]
@@ -101,7 +104,7 @@ def residuals(cal: Calibration, targets: dict, constants: dict, configurations) 
 
 
 def fit(cal: Calibration, targets: dict, configurations, start: dict | None = None,
-        max_nfev: int = 20) -> tuple[dict, object]:
+        max_nfev: int = 15) -> tuple[dict, object]:
     x0 = vector_of(start or {**INITIAL, **FIXED})
     lo = vector_of({**BOUNDS[0], **FIXED})
     hi = vector_of({**BOUNDS[1], **FIXED})
@@ -118,7 +121,7 @@ def calibrate() -> dict:
     rows = []
     for hm in CONFIGURATIONS:
         rest = [c for c in CONFIGURATIONS if c != hm]
-        loo, _ = fit(cal, targets, rest, constants, max_nfev=6)
+        loo, _ = fit(cal, targets, rest, constants, max_nfev=4)
         rows.append({"height": hm[0], "load": hm[1], "table_7_2": targets[hm].as_list(),
                      "physical": cal.physical(*hm, constants).as_list(),
                      "leave_one_out": cal.physical(*hm, loo).as_list(),
@@ -144,6 +147,8 @@ def _toml(result: dict) -> str:
 
 
 def main() -> None:
+    global VERBOSE
+    VERBOSE = True
     result = calibrate()
     path = Path(str(resources.files("mastsway").joinpath("data/joint_model.toml")))
     tmp = path.with_name(path.name + ".part")
@@ -154,3 +159,14 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+
+
+def markdown_table(stored: dict) -> str:
+    """The calibration report of docs/catalogue.md from the stored data file's tables."""
+    lines = ["| h [m] | load [kg] | f 7.2 / phys / LOO [Hz] | zeta 7.2 / phys / LOO | peak 7.2 / phys / LOO [mm] |",
+             "|---|---|---|---|---|"]
+    for r in stored["calibration"]:
+        t, p, o = r["table_7_2"], r["physical"], r["leave_one_out"]
+        lines.append(f"| {r['height'] / 1000:g} | {r['load']:g} | {t[0]:.3f} / {p[0]:.3f} / {o[0]:.3f} | "
+                     f"{t[1]:.4f} / {p[1]:.4f} / {o[1]:.4f} | {t[2]:.2f} / {p[2]:.2f} / {o[2]:.2f} |")
+    return "\n".join(lines)
