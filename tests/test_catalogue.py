@@ -273,3 +273,17 @@ def test_every_command_in_docs_catalogue_runs(tmp_path, monkeypatch):
         result = CliRunner().invoke(main, shlex.split(cmd)[1:])
         assert result.exit_code == 0, (cmd, result.output)
     assert (tmp_path / "fleet" / "table.csv").exists() and (tmp_path / "fleet" / "duplex-tele-2.0t-hd-4800.png").exists()
+
+
+@pytest.mark.parametrize("name", ["triplex-tele-2.0t-hd-4800", "duplex-tele-1.6t-7500"])
+def test_a_scenario_runs_on_a_build_of_each_type_at_h_max_and_its_chart_load(name):
+    from mastsway.scenarios.run import run_scenario
+    from mastsway.scenarios.spec import load_scenario
+
+    model = load_model(None, [], mast=name)
+    h = model.data["lift"]["h_max"]
+    m = allowed_load(model.data["capacity"]["chart"], h)
+    system = build_system(model, h, m)
+    res = run_scenario(load_scenario("brake"), system, resolve_parameters(model, None, h, m))
+    for marker, v in res.metrics.items():
+        assert math.isfinite(v.peak_deflection) and abs(v.peak_deflection) > 0.0, marker
