@@ -1,11 +1,11 @@
 """Benchmark the catalogue (issue 29): one sway test per build, and a fleet chart's wall time.
 
-    python benchmarks/bench_catalogue.py [--repeat 3] [--workers 2] [--fleet-type duplex-tele]
+    python benchmarks/bench_catalogue.py [--repeat 3] [--workers 2] [--fleet-type duplex-tele] [--fleet-class '2.0t HD']
 
 Per build of the catalogue, at its h_max with its capacity chart's load there and its
 default (physical) parameters: the median time of the sway test's free sway after the
 shared raise (SwayTest.run, fit tolerance, 10 s) and the first frequency.  Then the wall
-time of ``mastsway chart`` over the builds of one type (default heights and loads) on a
+time of ``mastsway chart`` over the builds of one type and class (default heights and loads) on a
 local pool of ``--workers`` processes, from an empty folder.
 """
 from __future__ import annotations
@@ -32,6 +32,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--fleet-type", default="duplex-tele")
+    ap.add_argument("--fleet-class", default="2.0t HD")
     args = ap.parse_args()
     print(f"{'build':<28}{'h [mm]':>8}{'m [kg]':>8}{'ndof':>6}{'sway [ms]':>11}{'f1 [Hz]':>9}")
     times = []
@@ -51,13 +52,14 @@ def main() -> None:
     times.sort()
     print(f"{len(times)} builds: median sway test {times[len(times) // 2] * 1e3:.1f} ms, "
           f"slowest {times[-1] * 1e3:.1f} ms")
-    names = [n for n, b in catalogue_builds().items() if b["type"] == args.fleet_type]
+    names = [n for n, b in catalogue_builds().items()
+             if b["type"] == args.fleet_type and b["class"] == args.fleet_class]
     cells = fleet.plan(names)
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
         fleet.run_chart(cells, out, args.workers)
         wall = time.perf_counter() - start
-    print(f"fleet chart {args.fleet_type}: {len(names)} builds, {len(cells)} cells, {args.workers} workers: "
+    print(f"fleet chart {args.fleet_type} {args.fleet_class}: {len(names)} builds, {len(cells)} cells, {args.workers} workers: "
           f"{wall:.1f} s wall ({wall / len(cells) * 1e3:.0f} ms a cell)")
 
 
