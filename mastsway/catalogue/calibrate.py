@@ -6,7 +6,8 @@ joint model (:mod:`mastsway.model.joint_model`); the mast-frame marker's
 frequency f (Hz), damping ratio zeta (-) and peak deflection (mm, the largest
 |x| after release) are compared.  scipy's ``least_squares`` fits the
 calibrated constants (log scale; the damping exponent linear) to the 18
-residuals log(f / f_7.2), log(zeta / zeta_7.2), log(peak / peak_7.2).
+residuals log(f / f_7.2), 0.3 log(zeta / zeta_7.2), log(peak / peak_7.2)
+(Table 7.2's damping is weakly identified), starting from the stored constants.
 Leave-one-out: the fit repeated without each configuration, that
 configuration then predicted.
 
@@ -15,6 +16,7 @@ configuration then predicted.
 from __future__ import annotations
 
 import math
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -24,7 +26,7 @@ from scipy.optimize import least_squares
 
 from mastsway.errors import NoEquilibriumError
 from mastsway.measurements.characteristics import characterize_marker
-from mastsway.model.joint_model import CALIBRATED, FIXED, INITIAL, joint_parameters
+from mastsway.model.joint_model import CALIBRATED, FIXED, INITIAL, default_constants, joint_parameters
 from mastsway.model.loader import load_model
 from mastsway.model.parameters import resolve_parameters
 from mastsway.model.system import build_system
@@ -36,6 +38,11 @@ RTOL = 1e-4                 #: integrator tolerance of the calibration's sway te
 WINDOW = 6.0                #: s after release (the criterion's window)
 MARKER = "mast_frame"
 VERBOSE = False
+#: weight of the damping ratio's residuals: Table 7.2's zeta is weakly identified (its c3 spans
+#: 8e8 to 2e11 N mm s/rad, and zeta at 11 m, 500 kg is a fifth of its neighbours')
+ZETA_WEIGHT = 0.3
+MAIN_NFEV = 30              #: evaluations of the fit on all six, from the stored constants
+LOO_NFEV = 8                #: evaluations of each leave-one-out fit
 LOG_SCALED = ("roller_stiffness", "bending_length", "damping_time", "kappa_tilt")
 #: the search box of the constants (units: mastsway.model.joint_model.UNITS)
 BOUNDS = ({"roller_stiffness": 1e3, "bending_length": 0.05, "damping_time": 1e-4, "damping_exponent": -2.0,
@@ -99,7 +106,8 @@ def residuals(cal: Calibration, targets: dict, constants: dict, configurations) 
         except NoEquilibriumError:          # a constant too soft for the mast to stand: far off
             out += [5.0, 5.0, 5.0]
             continue
-        out += [math.log(got.f / want.f), math.log(got.zeta / want.zeta), math.log(got.peak / want.peak)]
+        out += [math.log(got.f / want.f), ZETA_WEIGHT * math.log(got.zeta / want.zeta),
+                math.log(got.peak / want.peak)]
     return np.array(out)
 
 
@@ -113,15 +121,21 @@ def fit(cal: Calibration, targets: dict, configurations, start: dict | None = No
     return constants_of(res.x), res
 
 
+def _leave_out(hm, targets: dict, constants: dict) -> dict:
+    """The constants fitted without configuration ``hm`` (from the full fit's)."""
+    rest = [c for c in CONFIGURATIONS if c != hm]
+    return fit(Calibration(), targets, rest, constants, max_nfev=LOO_NFEV)[0]
+
+
 def calibrate() -> dict:
     """Fit on all six configurations and leave each out once; the figures of every configuration."""
     cal = Calibration()
     targets = {hm: cal.table_7_2(*hm) for hm in CONFIGURATIONS}
-    constants, res = fit(cal, targets, CONFIGURATIONS)
+    constants, res = fit(cal, targets, CONFIGURATIONS, default_constants(), max_nfev=MAIN_NFEV)
     rows = []
-    for hm in CONFIGURATIONS:
-        rest = [c for c in CONFIGURATIONS if c != hm]
-        loo, _ = fit(cal, targets, rest, constants, max_nfev=4)
+    with ProcessPoolExecutor(max_workers=2) as pool:    # the six leave-one-out fits, in parallel
+        loos = list(pool.map(_leave_out, CONFIGURATIONS, [targets] * 6, [constants] * 6))
+    for hm, loo in zip(CONFIGURATIONS, loos):
         rows.append({"height": hm[0], "load": hm[1], "table_7_2": targets[hm].as_list(),
                      "physical": cal.physical(*hm, constants).as_list(),
                      "leave_one_out": cal.physical(*hm, loo).as_list(),

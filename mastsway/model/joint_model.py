@@ -11,10 +11,12 @@ the operating point (fork height h mm, load m kg):
   roller overlap d(h) (eq. 3.4).  A roller's contact stiffness grows with its
   force as a Hertz contact does, k_r = k_0 (F / F_0)^(1/3) (N/mm, F_0 =
   10 kN); two rollers d apart resist a rotation with k_r d^2 / 2.  In series
-  with it the two profiles bend, compliance lambda (L_o / EI_o + L_i / EI_i)
-  / 2 (L mm, EI N mm^2 of the outer and inner section):
+  with it the two profiles bend over their lengths beyond the overlap,
+  compliance lambda ((L_o - d) / EI_o + (L_i - d) / EI_i) / 2 (L mm, EI
+  N mm^2 of the outer and inner section): the guides grow less stiff as the
+  overlap shrinks (thesis section 8.2).
 
-      1 / kappa = 2 / (k_r d^2) + lambda (L_o / EI_o + L_i / EI_i) / 2
+      1 / kappa = 2 / (k_r d^2) + lambda ((L_o - d) / EI_o + (L_i - d) / EI_i) / 2
 
   Damping: roller friction, growing with the roller force,
   c = tau (F / F_0)^q kappa.
@@ -114,7 +116,8 @@ def joint_parameters(data: dict, height: float, load: float, constants: dict | N
             force = roller_force(data, name, height, load)
             k_r = k["roller_stiffness"] * (force / k["reference_force"]) ** k["hertz_exponent"]
             o, i = sections.index(joint["parent"]), sections.index(joint["child"])
-            bending = k["bending_length"] * 0.5 * (b["length"][o] / b["EI"][o] + b["length"][i] / b["EI"][i])
+            free = [max(b["length"][j] - d, 0.0) for j in (o, i)]      # each profile's length beyond the overlap
+            bending = k["bending_length"] * 0.5 * (free[0] / b["EI"][o] + free[1] / b["EI"][i])
             kap = 1.0 / (2.0 / (k_r * d * d) + bending)
             kappa.append(kap)
             c.append(k["damping_time"] * (force / k["reference_force"]) ** k["damping_exponent"] * kap)
