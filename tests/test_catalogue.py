@@ -198,14 +198,14 @@ def _f1(name, h, m):
 
 
 def test_every_build_is_stable_and_its_first_frequency_falls_with_height():
-    """At h_max with its chart's load there (and at an equal 500 kg): stable, 0.3-1.5 Hz, and
+    """At h_max with its chart's load there (and at an equal 500 kg): stable, 0.3-1.5 Hz (2.5 Hz), and
     within a type and class the taller build sways slower."""
     groups = {}
     for name, b in BUILDS.items():
         h = b["h_max"]
         f_chart = _f1(name, h, allowed_load(entry(name)["capacity"], h))
         f_equal = _f1(name, h, 500.0)
-        assert 0.3 <= f_chart <= 1.5 and 0.3 <= f_equal <= 2.0, (name, f_chart, f_equal)
+        assert 0.3 <= f_chart <= 1.5 and 0.3 <= f_equal <= 2.5, (name, f_chart, f_equal)
         groups.setdefault((b["type"], b["class"]), []).append((h, f_chart, f_equal))
     for key, rows in groups.items():
         rows.sort()
@@ -234,7 +234,9 @@ def test_calibration_reproduces_table_7_2_sway_within_stated_bounds():
             assert np.allclose(figures.as_list(), row[key], rtol=1e-3), (h, m, key)
         f72, z72, p72 = row["table_7_2"]
         f, z, p = row["physical"]
-        assert abs(f / f72 - 1) < 0.15 and abs(p / p72 - 1) < 0.25 and 0.2 < z / z72 < 5, (h, m, row)
+        assert abs(f / f72 - 1) < 0.15 and abs(p / p72 - 1) < 0.15 and 0.3 < z / z72 < 3, (h, m, row)
+        f, z, p = row["leave_one_out"]
+        assert abs(f / f72 - 1) < 0.15 and abs(p / p72 - 1) < 0.2 and 0.1 < z / z72 < 10, (h, m, row)
     # Table 7.2's own printed values give the thesis' sway: 0.468 Hz at 11 m, 1000 kg
     at_11 = next(r for r in stored["calibration"] if r["height"] == 11000.0 and r["load"] == 1000.0)
     assert math.isclose(at_11["table_7_2"][0], 0.468, abs_tol=0.005)

@@ -11,7 +11,7 @@ residuals log(f / f_7.2), 0.3 log(zeta / zeta_7.2), log(peak / peak_7.2)
 Leave-one-out: the fit repeated without each configuration, that
 configuration then predicted.
 
-    python -m mastsway.catalogue.calibrate      # writes mastsway/data/joint_model.toml (~2 min)
+    python -m mastsway.catalogue.calibrate      # writes mastsway/data/joint_model.toml (~6 min, 2 cores)
 """
 from __future__ import annotations
 
