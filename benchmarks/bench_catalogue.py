@@ -17,14 +17,15 @@ import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-from mastsway.catalogue import fleet  # noqa: E402
-from mastsway.model.catalogue import allowed_load, catalogue_builds, entry  # noqa: E402
-from mastsway.model.loader import load_model  # noqa: E402
-from mastsway.model.parameters import resolve_parameters  # noqa: E402
-from mastsway.model.system import build_system  # noqa: E402
-from mastsway.simulation.modes import natural_modes  # noqa: E402
-from mastsway.simulation.sway_test import SwayTest  # noqa: E402
-from timing import median_time  # noqa: E402  (benchmarks/timing.py)
+from timing import median_time
+
+from mastsway.catalogue import fleet
+from mastsway.model.catalogue import allowed_load, catalogue_builds, entry
+from mastsway.model.loader import load_model
+from mastsway.model.parameters import resolve_parameters
+from mastsway.model.system import build_system
+from mastsway.simulation.modes import natural_modes
+from mastsway.simulation.sway_test import SwayTest
 
 
 def main() -> None:
@@ -45,7 +46,7 @@ def main() -> None:
         params = resolve_parameters(model, None, h, m)
         test = SwayTest(system)
         test.run(params)                       # the shared raise, once
-        t = median_time(lambda: test.run(params), args.repeat)
+        t = median_time(lambda test=test, params=params: test.run(params), args.repeat)
         times.append(t)
         f1 = natural_modes(system, params).frequencies[0]
         print(f"{name:<28}{h:>8g}{m:>8g}{system.ndof:>6}{t * 1e3:>11.1f}{f1:>9.3f}")

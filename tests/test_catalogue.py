@@ -12,10 +12,25 @@ from click.testing import CliRunner
 
 from mastsway.cli import main
 from mastsway.errors import MastswayInputError
-from mastsway.model.build import (CHAIN_POINTS, OVERLAP_MARGIN, SECTIONS, THESIS_BUILD, _lift_rises,
-                                  generate, template_data)
-from mastsway.model.catalogue import (CLASSES, TABLE_1_1, CapacityWarning, allowed_load, capacity_chart,
-                                      catalogue_builds, entry, generated_model)
+from mastsway.model.build import (
+    CHAIN_POINTS,
+    OVERLAP_MARGIN,
+    SECTIONS,
+    THESIS_BUILD,
+    _lift_rises,
+    generate,
+    template_data,
+)
+from mastsway.model.catalogue import (
+    CLASSES,
+    TABLE_1_1,
+    CapacityWarning,
+    allowed_load,
+    capacity_chart,
+    catalogue_builds,
+    entry,
+    generated_model,
+)
 from mastsway.model.joint_model import joint_parameters
 from mastsway.model.library import build_text, builtin_mast_text
 from mastsway.model.lift import LiftScheme

@@ -26,7 +26,13 @@ from scipy.optimize import least_squares
 
 from mastsway.errors import NoEquilibriumError
 from mastsway.measurements.characteristics import characterize_marker
-from mastsway.model.joint_model import CALIBRATED, FIXED, INITIAL, default_constants, joint_parameters
+from mastsway.model.joint_model import (
+    CALIBRATED,
+    FIXED,
+    INITIAL,
+    default_constants,
+    joint_parameters,
+)
 from mastsway.model.loader import load_model
 from mastsway.model.parameters import resolve_parameters
 from mastsway.model.system import build_system
@@ -147,8 +153,8 @@ def calibrate() -> dict:
 def _toml(result: dict) -> str:
     lines = ["# mastsway joint model: constants calibrated by `python -m mastsway.catalogue.calibrate`",
              "# against the sway tests of Table 7.2 (mast frame f, zeta, peak; docs/catalogue.md).",
-             "# figures are [f Hz, zeta -, peak mm] of the sway test, rtol "
-             f"{RTOL:g}, {WINDOW:g} s after release.", "[constants]"]
+             f"# figures are [f Hz, zeta -, peak mm] of the sway test, rtol {RTOL:g}, {WINDOW:g} s after release.",
+             "[constants]"]
     lines += [f"{k} = {v!r}" for k, v in result["constants"].items()]
     lines += ["", "[fit]", f"cost = {result['cost']!r}", f"nfev = {result['nfev']}"]
     for r in result["rows"]:

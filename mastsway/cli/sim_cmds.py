@@ -198,7 +198,13 @@ def masts(as_json, show):
     from mastsway.model.library import builtin_mast_text, catalogue
 
     if show:
-        click.echo(builtin_mast_text(show)[0], nl=False)
+        from mastsway.errors import MastswayInputError
+
+        try:
+            text = builtin_mast_text(show)[0]
+        except MastswayInputError:
+            raise MastswayInputError(f"--show {show!r}: unknown mast (see `mastsway masts`)") from None
+        click.echo(text, nl=False)
         return
     builds = [entry(n) for n in build_names()]
     kept = [{**{k: e[k] for k in ("name", "type", "class", "stages", "h_min", "h_max", "rated_load")},

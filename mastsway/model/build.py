@@ -52,7 +52,6 @@ Each problem is one :class:`~mastsway.errors.MastswayInputError` line naming
 """
 from __future__ import annotations
 
-import copy
 import math
 import tomllib
 from importlib import resources
@@ -290,9 +289,9 @@ def generate(build: dict, source: str = "build description", name: str | None = 
     d["pull"]["point"] = [pull[0] + shift[0], pull[1], pull[2] + shift[1]]
 
     stage_joints = [(n, j) for n, j in d["joints"].items() if j.get("slide") == "stage"]
-    old_rollers = LiftRollers.of(d)
+    old_rollers = _template_rollers(d)
     d["rollers"] = {}
-    for i, (jn, joint) in enumerate(stage_joints):
+    for i, (_, joint) in enumerate(stage_joints):
         upper, lower = b["rollers"][i]
         mid_old = sum(old_rollers[i]) / 2
         loc = joint["location"]
@@ -306,9 +305,9 @@ def generate(build: dict, source: str = "build description", name: str | None = 
         d["lift"]["d_max"] = d_max[0]
     else:
         d["lift"].pop("d_max", None)
-        for (jn, joint), r in zip(stage_joints, b["rollers"]):
+        for (_, joint), r in zip(stage_joints, b["rollers"]):
             joint["rollers"] = list(r)
-    for jn, joint in d["joints"].items():
+    for joint in d["joints"].values():
         if joint.get("type") == "translational":
             loc = joint["location"]
             joint["location"] = [loc[0], loc[1], z_on(joint["child"], loc[2])]
@@ -350,22 +349,19 @@ def generate(build: dict, source: str = "build description", name: str | None = 
     return {"mast": mast, "build": b, **{k: v for k, v in d.items() if k != "mast"}}
 
 
-class LiftRollers:
+def _template_rollers(data: dict) -> list[list[float]]:
     """The template's roller pairs [upper z on the parent, lower z on the stage] per stage joint, mm."""
-
-    @staticmethod
-    def of(data: dict) -> list[list[float]]:
-        out = []
-        for joint in data["joints"].values():
-            if joint.get("slide") != "stage":
-                continue
-            if "rollers" in joint:
-                out.append(list(joint["rollers"]))
-                continue
-            r = data["rollers"]
-            upper = r["mast_frame_top_z"] if joint["parent"] == "mast_frame" else r[f"{joint['parent']}_upper_z"]
-            out.append([upper, r[f"{joint['child']}_lower_z"]])
-        return out
+    out = []
+    for joint in data["joints"].values():
+        if joint.get("slide") != "stage":
+            continue
+        if "rollers" in joint:
+            out.append(list(joint["rollers"]))
+            continue
+        r = data["rollers"]
+        upper = r["mast_frame_top_z"] if joint["parent"] == "mast_frame" else r[f"{joint['parent']}_upper_z"]
+        out.append([upper, r[f"{joint['child']}_lower_z"]])
+    return out
 
 
 def class_slug(klass: str) -> str:
@@ -376,7 +372,3 @@ def class_slug(klass: str) -> str:
 def build_name(build: dict) -> str:
     """``<type>-<class>-<h_max>``, e.g. ``triplex-hilo-2.0t-8500``."""
     return f"{build['type']}-{class_slug(build['class'])}-{build['h_max']:.0f}"
-
-
-def copy_build(build: dict) -> dict:
-    return copy.deepcopy(build)

@@ -41,8 +41,15 @@ import math
 import warnings
 from functools import lru_cache
 
-from mastsway.model.build import (OVERLAP_MARGIN, SECTIONS, TEMPLATE_LENGTH, THESIS_BUILD, build_name,
-                                  generate)
+from mastsway.model.build import (
+    CHAIN_POINTS,
+    OVERLAP_MARGIN,
+    SECTIONS,
+    TEMPLATE_LENGTH,
+    THESIS_BUILD,
+    build_name,
+    generate,
+)
 
 CLASSES = {   # class: rated load kg, mass ratio, stiffness (EI) ratio
     "1.6t": (1600.0, 1.0, 1.0),
@@ -64,8 +71,6 @@ FREE_LIFT_HEAD = 1100.0         #: mm, closed height - h_f of the thesis mast
 DERATING_HEIGHT = 7000.0        #: mm, rated load up to here
 CHART_STEP = 500.0              #: mm
 LOAD_STEP = 50.0                #: kg
-#: the legacy built-in masts and the build each corresponds to (the thesis mast's model equals its build's)
-LEGACY = {"triplex-hilo-1.6t": "triplex-hilo-1.6t-11000"}
 
 
 def _thesis_sections(kind: str) -> dict:
@@ -94,8 +99,6 @@ def design(kind: str, klass: str, h_max: float) -> dict:
     lengths = [_ceil10(TEMPLATE_LENGTH[name] * s) for name in sections]
     scale = {name: lengths[i] / TEMPLATE_LENGTH[name] for i, name in enumerate(sections)}
     rollers = [[4407.0 * scale[sections[i]], 116.0 * scale[sections[i + 1]]] for i in range(S)]
-    from mastsway.model.build import CHAIN_POINTS
-
     points = {n: (z * scale[body] if body in scale else z * scale["inner_guide"] if body == "init_lift_piston"
                   else z) for n, (body, z) in CHAIN_POINTS[kind].items()}
     thesis = _thesis_sections(kind)
@@ -108,7 +111,7 @@ def design(kind: str, klass: str, h_max: float) -> dict:
     if kind.endswith("hilo"):
         build["h_f"] = lengths[0] - FREE_LIFT_HEAD
     if kind == "triplex-hilo" and klass == "1.6t" and h_max == THESIS_HEIGHT:
-        assert build == {k: v for k, v in THESIS_BUILD.items()}, "the design rules must give the thesis build"
+        assert build == THESIS_BUILD, "the design rules must give the thesis build"
     return build
 
 
