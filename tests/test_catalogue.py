@@ -271,6 +271,9 @@ def test_fleet_chart_resumes_and_skips_loads_above_the_chart(tmp_path, monkeypat
     rows = fleet.run_chart(cells, tmp_path)
     assert calls == cells[1:] and len(rows) == 2                  # the first cell was not run again
     assert len(fleet.read_cells(tmp_path / "cells.csv")) == 2
+    other = tmp_path / "dask"                             # the Dask path (run in this process)
+    assert fleet.run_chart(cells[:1], other, scheduler="serial") == fleet.read_cells(other / "cells.csv")
+    assert fleet.read_cells(other / "cells.csv")[0] == fleet.read_cells(tmp_path / "cells.csv")[0]
     t = np.linspace(0, 1, 11)
     assert fleet.settling_time(t, np.array([20.0] * 3 + [5.0] * 8), 10.0) == pytest.approx(0.3)
     assert fleet.settling_time(t, np.zeros(11), 10.0) == 0.0

@@ -11,8 +11,8 @@ catalogue build) and its natural modes.  Per cell:
 * ``peak_mm``: the largest |x| of the top marker after release, mm;
 * ``f1_hz``: the first natural frequency about the pre-pull equilibrium, Hz.
 
-Cells whose load is above the chart are not run (blank in the maps).  Every
-finished cell is appended to ``cells.csv`` (the file rewritten atomically), so
+Cells whose load is above the chart are not run (blank in the maps).  Cells run on a local
+process pool or on Dask (as ``sweep`` does).  Every finished cell is appended to ``cells.csv`` (the file rewritten atomically), so
 a run that is stopped resumes where it was: cells already there are skipped.
 The maps (``<build>.png``: three heat maps over height x load) and
 ``table.csv`` (one row per build at its h_max and its chart's load there) are
@@ -121,8 +121,10 @@ def _csv(rows: list[dict], columns=COLUMNS) -> str:
 
 
 def run_chart(cells: list[Cell], out: str | Path, workers: int = 1, band: float = 10.0,
-              progress=None) -> list[dict]:
-    """Run every cell not yet in ``out``/cells.csv (a local process pool of ``workers``); the rows."""
+              progress=None, scheduler: str | None = None) -> list[dict]:
+    """Run every cell not yet in ``out``/cells.csv; the rows.  On a local process pool of
+    ``workers``, or on Dask (``scheduler``: "local", "tcp://HOST:PORT" or "serial", as
+    :func:`mastsway.campaign.distributed.run_tasks` takes it)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "cells.csv"
@@ -136,7 +138,14 @@ def run_chart(cells: list[Cell], out: str | Path, workers: int = 1, band: float 
         if progress:
             progress(row)
 
-    if workers <= 1:
+    if scheduler is not None:
+        from mastsway.campaign.distributed import run_tasks
+
+        tasks = {f"{c.build}|{c.height!r}|{c.load!r}": (c, band) for c in todo}
+        if tasks:
+            run_tasks(run_cell, tasks, None if scheduler == "local" else scheduler,
+                      on_result=lambda _id, row: record(row), n_workers=max(1, workers))
+    elif workers <= 1:
         for c in todo:
             record(run_cell(c, band))
     else:

@@ -33,9 +33,12 @@ def _floats(text: str | None, option: str, default):
               help="Loads, kg (default 0,500,...,2500); those above a build's chart are skipped.")
 @click.option("--band", type=float, default=10.0, show_default=True, help="Settling band half-width, mm.")
 @click.option("--workers", type=int, default=None, help="Local worker processes (default: up to 2).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run the cells on Dask distributed: 'local' (a local cluster of --workers) or "
+                   "tcp://HOST:PORT (an existing cluster); default: --workers processes here.")
 @click.option("--no-maps", is_flag=True, help="Only the CSV files, no heat maps.")
 @click.option("--json", "as_json", is_flag=True, help="Print the catalogue table as JSON.")
-def chart(out, masts, kind, klass, heights, loads, band, workers, no_maps, as_json):
+def chart(out, masts, kind, klass, heights, loads, band, workers, scheduler, no_maps, as_json):
     """Fleet chart: the sway test over builds x heights x loads; settling time into +-band,
     peak deflection and first frequency as heat maps per build, and one table over the builds.
     Rerun with the same --out to resume."""
@@ -61,7 +64,7 @@ def chart(out, masts, kind, klass, heights, loads, band, workers, no_maps, as_js
     if any(not 0 < f <= 1 for f in fractions):
         raise MastswayInputError(f"--heights {heights!r}: fractions of h_max must lie in (0, 1]")
     cells = fleet.plan(names, fractions, _floats(loads, "--loads", fleet.DEFAULT_LOADS))
-    rows = fleet.run_chart(cells, out, workers or fleet.default_workers(), band)
+    rows = fleet.run_chart(cells, out, workers or fleet.default_workers(), band, scheduler=scheduler)
     table = fleet.catalogue_table(rows)
     write_text(f"{out}/table.csv", fleet._csv(table), "--out")
     if not no_maps:
