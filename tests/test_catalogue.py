@@ -307,3 +307,16 @@ def test_a_scenario_runs_on_a_build_of_each_type_at_h_max_and_its_chart_load(nam
     res = run_scenario(load_scenario("brake"), system, resolve_parameters(model, None, h, m))
     for marker, v in res.metrics.items():
         assert math.isfinite(v.peak_deflection) and abs(v.peak_deflection) > 0.0, marker
+
+
+def test_bad_joint_model_and_capacity_tables_name_the_field(tmp_path):
+    from mastsway.model.parameters import named_sets
+
+    model = load_model(None, [], mast="triplex-tele-1.6t-8000")
+    assert named_sets(model) == ["table-6.1", "physical"] and "physical" not in named_sets(load_model(None, []))
+    with pytest.raises(MastswayInputError, match=r"joint_model\.roller_stiffness = -1\.0: must be > 0 \(N/mm\)"):
+        load_model(None, ["joint_model.roller_stiffness=-1"], mast="triplex-tele-1.6t-8000")
+    with pytest.raises(MastswayInputError, match=r"capacity\.chart = .*heights must ascend"):
+        load_model(None, ["capacity.chart=[[8000, 1000], [7000, 1400]]"], mast="triplex-tele-1.6t-8000")
+    soft = load_model(None, ["joint_model.bending_length=7.5"], mast="triplex-tele-1.6t-8000")
+    assert resolve_parameters(soft, None, 8000.0, 500.0).kappa[1] < resolve_parameters(model, None, 8000.0, 500.0).kappa[1]
