@@ -7,6 +7,7 @@ nav:
   - Getting started: getting-started.md
   - Commands: commands.md
   - The mast family: masts.md
+  - The catalogue of builds: catalogue.md
   - From a recording to parameters: workflow.md
   - The tuner and its security: tuner.md
   - Campaigns: campaigns.md
