@@ -19,12 +19,19 @@ Use :func:`write_text` / :func:`write_bytes` for one file, or
         trace.to_csv(out.path("sway.csv"))     # writes a temporary sibling
         fig.savefig(out.path("sway.png"))
     # here both are in place; after an exception neither was touched
+
+or :func:`staged_file` for one file written by a library that wants a path
+(``savefig``, ``np.savez``, a zip builder).  Nothing here opens a target path
+itself: the temporary file is created with ``O_EXCL`` (never through a link)
+and only :func:`os.replace` touches the target's name.
 """
 from __future__ import annotations
 
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 from mastsway.errors import MastswayInputError
 
@@ -86,11 +93,26 @@ class StagedOutputs:
     :meth:`path` hands out a temporary sibling of each target to write to;
     leaving the block normally moves every one into place (``os.replace``),
     leaving it by an exception deletes them and leaves the targets untouched.
+    :meth:`folder` creates an output folder that is removed again (when it is
+    still empty) if the block fails, so a failed command leaves nothing behind.
     """
 
     def __init__(self, option: str = "output"):
         self.option = option
         self._staged: list[tuple[Path, Path]] = []
+        self._created: list[Path] = []
+
+    def folder(self, path: str | Path, option: str | None = None) -> Path:
+        """Create the folder ``path`` (and missing parents) for this group's files."""
+        folder = Path(path)
+        missing = [p for p in (folder, *folder.parents) if not p.exists()]
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise MastswayInputError(f"{option or self.option} {path}: cannot create the folder "
+                                     f"({_reason(exc)})") from None
+        self._created += missing                    # innermost first: the order to remove them in
+        return folder
 
     def path(self, target: str | Path, option: str | None = None) -> Path:
         """The temporary file to write instead of ``target`` (same folder, same suffix)."""
@@ -107,12 +129,34 @@ class StagedOutputs:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         staged, self._staged = self._staged, []
+        created, self._created = self._created, []
         if exc_type is None:
-            for tmp, target in staged:
-                os.replace(tmp, target)
-            return
+            try:
+                for tmp, target in staged:
+                    os.replace(tmp, target)
+                return
+            except OSError as error:     # e.g. a folder appeared at a target's name meanwhile
+                failure = MastswayInputError(f"{self.option} {target}: cannot write ({_reason(error)})")
+        else:
+            failure = None
         for tmp, _ in staged:
             tmp.unlink(missing_ok=True)
+        for folder in created:
+            try:
+                folder.rmdir()                        # only if still empty
+            except OSError:
+                break
+        if failure is not None:
+            raise failure from None
+
+
+@contextmanager
+def staged_file(target: str | Path, option: str = "output") -> Iterator[Path]:
+    """The temporary file to write instead of ``target``, moved into place when the block
+    ends normally and deleted when it fails (for writers that want a path: ``savefig``,
+    ``np.savez``, ``scipy.io.savemat``, an FMU builder)."""
+    with StagedOutputs(option) as out:
+        yield out.path(target)
 
 
 def write_text(path: str | Path, text: str, option: str = "output") -> Path:

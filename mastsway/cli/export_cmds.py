@@ -169,6 +169,7 @@ def shape(height, load, model_file, sets, params, axis, distance, v_max, a_max, 
     from mastsway.model.loader import load_model
     from mastsway.model.parameters import Parameters, resolve_parameters
     from mastsway.model.system import build_system
+    from mastsway.outputs import StagedOutputs, check_output_file
 
     names = parse_signals(shapers, ("zv", "zvd"), "--shapers")
     if (frequency is None) != (damping is None):
@@ -176,8 +177,11 @@ def shape(height, load, model_file, sets, params, axis, distance, v_max, a_max, 
     if (vary is None) != (values is None):
         raise MastswayInputError("shape: give --vary and --values together (or neither)")
     folder = Path(out)
-    if not folder.resolve().parent.is_dir():
+    if folder.exists() and not folder.is_dir():
+        raise MastswayInputError(f"--out {out}: is a file, expected a folder")
+    if not folder.absolute().parent.is_dir():
         raise MastswayInputError(f"--out {out}: folder {folder.parent} does not exist")
+    check_output_file(folder / "shaping.json" if folder.is_dir() else folder, "--out")
     model = load_model(model_file, list(sets))
     system = build_system(model, height, load)
     parameters = resolve_parameters(model, params, height, load)
@@ -195,12 +199,13 @@ def shape(height, load, model_file, sets, params, axis, distance, v_max, a_max, 
         off.append((vary, v, build_system(model, h, m), par))
     mode = (frequency, damping) if frequency is not None else None
     result = study(system, parameters, command, names, mode, window, off_design=off)
-    folder.mkdir(exist_ok=True)
     summary = json_safe(result.as_json())
-    (folder / "shaping.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    plot_shaping(result, folder / "shaping.png")
-    if off:
-        plot_robustness(result, folder / "robustness.png")
+    with StagedOutputs("--out") as staged:      # all files or none, never through a link
+        staged.folder(folder)
+        staged.text(folder / "shaping.json", json.dumps(summary, indent=2) + "\n")
+        plot_shaping(result, staged.path(folder / "shaping.png"))
+        if off:
+            plot_robustness(result, staged.path(folder / "robustness.png"))
     if as_json:
         click.echo(json.dumps(summary, indent=2))
         return

@@ -13,36 +13,40 @@ import numpy as np
 
 from mastsway.errors import MastswayInputError
 from mastsway.jsonsafe import json_safe
+from mastsway.outputs import check_output_file, staged_file
 
 SUFFIXES = (".npz", ".mat", ".json")
 
 
 def check_suffix(path: str | Path, option: str = "--out") -> None:
-    """One-line error unless ``path`` ends in a known suffix and its folder exists."""
+    """One-line error unless ``path`` ends in a known suffix and its folder exists and is writable."""
     path = Path(path)
     if path.suffix.lower() not in SUFFIXES:
         raise MastswayInputError(f"{option} {path}: unknown file type {path.suffix!r} "
                                  f"(known: {', '.join(SUFFIXES)})")
-    if not path.resolve().parent.is_dir():
-        raise MastswayInputError(f"{option} {path}: folder {path.parent} does not exist")
+    check_output_file(path, option)
 
 
-def write_arrays(path: str | Path, arrays: dict[str, np.ndarray], metadata: dict) -> None:
-    """Write ``arrays`` (name -> ndarray) and ``metadata`` to ``path``."""
-    check_suffix(path)
+def write_arrays(path: str | Path, arrays: dict[str, np.ndarray], metadata: dict, option: str = "--out") -> None:
+    """Write ``arrays`` (name -> ndarray) and ``metadata`` to ``path``, atomically
+    (:func:`mastsway.outputs.staged_file`: never through a link at ``path``)."""
+    check_suffix(path, option)
     path = Path(path)
     suffix = path.suffix.lower()
     meta = json.dumps(json_safe(metadata))
-    if suffix == ".npz":
-        np.savez(path, metadata=np.array(meta), **arrays)
-    elif suffix == ".mat":
-        import scipy.io
+    with staged_file(path, option) as tmp:
+        if suffix == ".npz":
+            with tmp.open("wb") as fh:          # a file object: numpy appends no suffix
+                np.savez(fh, metadata=np.array(meta), **arrays)
+        elif suffix == ".mat":
+            import scipy.io
 
-        scipy.io.savemat(path, {**arrays, "metadata": meta}, do_compression=True)
-    else:
-        doc = {**json_safe(metadata), "arrays": list(arrays),
-               **{k: json_safe(np.asarray(v).tolist()) for k, v in arrays.items()}}
-        path.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+            with tmp.open("wb") as fh:
+                scipy.io.savemat(fh, {**arrays, "metadata": meta}, do_compression=True)
+        else:
+            doc = {**json_safe(metadata), "arrays": list(arrays),
+                   **{k: json_safe(np.asarray(v).tolist()) for k, v in arrays.items()}}
+            tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
 
 
 def read_arrays(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:

@@ -29,6 +29,7 @@ from mastsway.errors import MastswayInputError
 from mastsway.model.loader import load_model
 from mastsway.model.parameters import Parameters, resolve_parameters
 from mastsway.model.system import build_system
+from mastsway.outputs import check_output_file, staged_file
 
 CONFIG = "mastsway_fmu.json"
 MODEL_FILE = "model.toml"
@@ -72,16 +73,16 @@ def build_fmu(out: str | Path, height: float, load: float, model_file: str | Non
     out = Path(out)
     if out.suffix != ".fmu":
         raise MastswayInputError(f"--out {out}: an FMU file name must end in .fmu")
-    if not out.resolve().parent.is_dir():
-        raise MastswayInputError(f"--out {out}: folder {out.parent} does not exist")
+    check_output_file(out, "--out")
     config = fmu_config(model_file, sets, height, load, params, rtol)
     config["model_file"] = MODEL_FILE
-    with tempfile.TemporaryDirectory(prefix="mastsway_fmu_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="mastsway_fmu_") as tmp, staged_file(out, "--out") as fmu_file:
         tmp = Path(tmp)
         shutil.copy(pkg_resources.files("mastsway").joinpath(f"export/fmu_template/{SLAVE}"), tmp / SLAVE)
         (tmp / MODEL_FILE).write_text(_model_text(model_file))
         (tmp / CONFIG).write_text(json.dumps(config, indent=1))
-        FmuBuilder.build_FMU(tmp / SLAVE, dest=out, project_files=[tmp / MODEL_FILE, tmp / CONFIG])
+        # an existing .fmu file as dest: the builder writes that file (our exclusive temporary one)
+        FmuBuilder.build_FMU(tmp / SLAVE, dest=fmu_file, project_files=[tmp / MODEL_FILE, tmp / CONFIG])
     return out
 
 

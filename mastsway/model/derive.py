@@ -131,11 +131,13 @@ def header(name: str) -> str:
 
 
 def main() -> None:
+    from mastsway.outputs import write_text
+
     folder = Path(str(resources.files("mastsway").joinpath("data/masts")))
     base = tomllib.loads((folder / f"{BASE}.toml").read_text())
     for name, (klass, rated, mr, sr, z, heights) in CLASSES.items():
         data = derive(base, klass, rated, mr, sr, z, heights, name)
-        (folder / f"{name}.toml").write_text(header(name) + dumps(data))
+        write_text(folder / f"{name}.toml", header(name) + dumps(data))
         print(f"wrote {folder / name}.toml")
 
 
