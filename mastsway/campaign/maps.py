@@ -161,14 +161,14 @@ class ParameterMap:
 def load_map(path: str | Path) -> ParameterMap:
     """Read a map file written by :meth:`ParameterMap.save`."""
     path = Path(path)
+    from mastsway.inputs import read_text
+
+    if not path.exists():
+        raise MastswayInputError(f"--map {path}: file does not exist")
     try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MastswayInputError(f"--map {path}: file does not exist") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise MastswayInputError(f"--map {path}: not a JSON map file ({exc})") from None
-    except OSError as exc:
-        raise MastswayInputError(f"--map {path}: cannot read: {exc.strerror or type(exc).__name__}") from None
+        d = json.loads(read_text(path, what="map file"))
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise MastswayInputError(f"--map {path}: not a JSON map file ({type(exc).__name__})") from None
     if not isinstance(d, dict) or d.get("format") != MAP_FORMAT:
         raise MastswayInputError(f"--map {path}: format is not {MAP_FORMAT!r}")
     if d.get("version") != MAP_VERSION:

@@ -416,9 +416,11 @@ def _results_json(path: Path, keys: Sequence[str]) -> dict:
 
     from mastsway.errors import MastswayInputError
 
+    from mastsway.inputs import read_text
+
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        data = json.loads(read_text(path, what="results file"))
+    except (MastswayInputError, json.JSONDecodeError, RecursionError) as exc:
         raise MastswayInputError(f"{path}: cannot be read as JSON ({type(exc).__name__}; damaged or cut off? "
                                  f"rerun `mastsway campaign run`)") from None
     if not isinstance(data, dict) or any(k not in data for k in keys):

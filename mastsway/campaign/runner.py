@@ -39,6 +39,7 @@ from mastsway.campaign.tasks import simulate_sway
 from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import PERSISTENT_FAILURES
 from mastsway.campaign.fitting import THESIS_SPACES
+from mastsway.inputs import read_text
 from mastsway.outputs import StagedOutputs, check_output_folder, write_text
 
 #: bump when a fit's result changes for the same inputs: stored fits are redone (2: a fit whose
@@ -59,10 +60,10 @@ def read_fit(path: Path) -> dict:
     """A stored fit ``fits/<key>.json``; one line naming the file when it is damaged, cut off or
     not a fit (its contents are not echoed)."""
     try:
-        d = json.loads(path.read_text(encoding="utf-8"))
+        d = json.loads(read_text(path, what="campaign fit"))
         row_from_json(d)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError,
-            IndexError) as exc:
+    except (MastswayInputError, json.JSONDecodeError, RecursionError, KeyError, TypeError, ValueError,
+            AttributeError, IndexError) as exc:
         raise MastswayInputError(f"{path}: not a readable campaign fit ({type(exc).__name__}; damaged or cut "
                                  f"off? delete it and rerun `mastsway campaign run`)") from None
     return d

@@ -123,9 +123,11 @@ def load_campaign(path: str | Path) -> Campaign:
     path = Path(path)
     if not path.is_file():
         raise MastswayInputError(f"campaign {path}: file does not exist")
+    from mastsway.inputs import read_text
+
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        data = tomllib.loads(read_text(path, what=f"campaign file"))
+    except tomllib.TOMLDecodeError as exc:
         raise MastswayInputError(f"campaign {path}: not valid TOML ({str(exc).splitlines()[0]})") from None
     return parse_campaign(data, path)
 

@@ -42,10 +42,9 @@ def _model_text(model_file: str | None) -> str:
         from mastsway.model.library import builtin_mast_text
 
         return builtin_mast_text(None if model_file is None else str(model_file)[5:])[0]
-    try:
-        return Path(model_file).read_text()
-    except OSError as exc:
-        raise MastswayInputError(f"{model_file}: cannot read model file ({exc.strerror})") from None
+    from mastsway.inputs import read_text
+
+    return read_text(model_file, what="model file")
 
 
 def fmu_config(model_file: str | None, sets, height: float, load: float, params: str | None,

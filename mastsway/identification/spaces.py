@@ -283,15 +283,22 @@ def load_space(spec: str | Path, model: MastModel, height: float, load: float) -
     else:
         path = Path(spec)
         source = str(path)
+        from mastsway.inputs import read_text
+
         try:
-            data = tomllib.loads(path.read_text())
-        except OSError as exc:
-            raise MastswayInputError(f"--space {source}: cannot read ({exc.strerror or exc})") from None
+            data = tomllib.loads(read_text(path, what="parameter-space file"))
         except tomllib.TOMLDecodeError as exc:
             raise MastswayInputError(f"--space {source}: malformed TOML: {exc}") from None
         entries = data["parameter_spaces"] if "parameter_spaces" in data else [data]
-        if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
-            raise MastswayInputError(f"{source}: parameter_spaces must be an array of tables")
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise MastswayInputError(f"{source}: parameter_spaces must be an array of tables")
+    for i, e in enumerate(entries):
+        for key in ("height", "load"):
+            value = e.get(key)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                      or not math.isfinite(value)):
+                raise MastswayInputError(f"{source}: parameter_spaces[{i}].{key} = {value!r}: expected a number "
+                                         f"({'mm' if key == 'height' else 'kg'})")
     entry = _select(entries, height, load, source)
     where = source if len(entries) == 1 else f"{source} [{height:g} mm, {load:g} kg]"
     return parse_space(entry, where)
@@ -310,6 +317,8 @@ def _select(entries: list[dict], height: float, load: float, source: str) -> dic
 def parse_space(entry: dict, source: str) -> ParameterSpace:
     """A :class:`ParameterSpace` from one TOML table (see the module docstring)."""
     fixed = {}
+    if not isinstance(entry.get("fixed") or {}, dict):
+        raise MastswayInputError(f"{source}: fixed = {entry['fixed']!r}: expected a table of parameter values")
     for name, value in (entry.get("fixed") or {}).items():
         _known(name, source, "fixed")
         if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:

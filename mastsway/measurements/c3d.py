@@ -35,11 +35,17 @@ def read_c3d(path: str | Path) -> Recording:
     """Read the 3D points of a C3D file (positions mm, time s)."""
     import ezc3d
 
+    from mastsway.inputs import MiB, TABLE_LIMIT
+
     path = Path(path)
     try:
         size = path.stat().st_size
     except OSError as exc:
         raise MastswayInputError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if not path.is_file():
+        raise MastswayInputError(f"{path}: not a regular file: not a C3D recording")
+    if size > TABLE_LIMIT:
+        raise MastswayInputError(f"{path}: larger than {TABLE_LIMIT / MiB:g} MiB: too large for a recording")
     if size < 512:
         raise MastswayInputError(f"{path}: truncated C3D file ({size} bytes, header is 512)")
     try:

@@ -51,10 +51,9 @@ def read_qtm_tsv(path: str | Path) -> Recording:
 
 def read_text(path: Path) -> str:
     """The text of ``path`` (UTF-8 with or without BOM, else Windows-1252)."""
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise MastswayInputError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    from mastsway.inputs import TABLE_LIMIT, read_bytes
+
+    raw = read_bytes(path, TABLE_LIMIT, "recording")
     if not raw.strip():
         raise MastswayInputError(f"{path}: the file is empty")
     try:

@@ -80,6 +80,21 @@ class Recording:
     rotations: dict[str, np.ndarray] = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        """Names from the file are made printable (control characters such as terminal escape
+        codes become their escapes, e.g. ``\\x1b``): they reach terminals, plots and reports."""
+        from mastsway.inputs import printable
+
+        if all(n.isprintable() for n in (*self.markers, *self.bodies, *(e.name for e in self.events))):
+            return
+        self.markers = [printable(n) for n in self.markers]
+        self.bodies = [printable(n) for n in self.bodies]
+        self.positions = {printable(n): v for n, v in self.positions.items()}
+        self.rotations = {printable(n): v for n, v in self.rotations.items()}
+        self.events = [Event(printable(e.name), e.time, e.frame) for e in self.events]
+        if isinstance(self.meta.get("residuals"), dict):
+            self.meta = {**self.meta, "residuals": {printable(n): v for n, v in self.meta["residuals"].items()}}
+
     @property
     def n_frames(self) -> int:
         """Number of frames (rows)."""

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mastsway.errors import MastswayInputError
+from mastsway.inputs import read_text
 
 BUILTIN = "built-in thesis mast"
 # the thesis mast's parameter names (Triplex: four revolute joints); a model's own are
@@ -90,10 +91,7 @@ def load_model(path: str | Path | None = None, sets: tuple[str, ...] | list[str]
         text, source = builtin_mast_text(mast)
     else:
         source = str(path)
-        try:
-            text = Path(path).read_text()
-        except OSError as exc:
-            raise MastswayInputError(f"{source}: cannot read model file ({exc.strerror})") from None
+        text = read_text(path, what="model file")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -137,7 +135,9 @@ def apply_set(model: MastModel, item: str) -> None:
     if _is_number(old) and not (_is_number(value) and math.isfinite(value)):
         raise MastswayInputError(f"--set {name}={raw}: not a finite number")
     if isinstance(old, list) and not isinstance(value, list):
-        raise MastswayInputError(f"--set {name}={raw}: expected a list like {old!r}")
+        raise MastswayInputError(f"--set {name}={raw}: expected a list like {_short(old)}")
+    if isinstance(old, str) and not isinstance(value, str):
+        value = raw                      # a text field takes the text as given (checked by validate)
     node[parts[-1]] = float(value) if _is_number(old) and not isinstance(old, bool) else value
 
 
@@ -191,6 +191,8 @@ class _Checker:
         return v
 
     def body(self, dotted: str, name):
+        if not isinstance(name, str):
+            self.fail(dotted, name, "expected the name of a body")
         if name not in self.data["bodies"]:
             self.fail(dotted, name, f"unknown body (known: {', '.join(self.data['bodies'])})")
 
@@ -225,6 +227,13 @@ def validate(model: MastModel) -> None:
             raise MastswayInputError(f"{c.src}: unknown section [{key}]")
     for key in sorted(REQUIRED):
         c.get(key)
+    for key, value in model.data.items():
+        if not isinstance(value, list if key == "parameter_spaces" else dict):
+            c.fail(key, value, "expected an array of tables" if key == "parameter_spaces" else "expected a table")
+    for key in ("bodies", "joints", "chains", "parameters"):
+        for name, value in model.data[key].items():
+            if not isinstance(value, list if key == "parameters" else dict) and not isinstance(value, dict):
+                c.fail(f"{key}.{name}", value, "expected a table")
     units = c.get("units")
     for k, want in (("length", "mm"), ("mass", "kg"), ("force", "N"), ("time", "s")):
         if units.get(k) != want:
@@ -249,6 +258,12 @@ def validate(model: MastModel) -> None:
     _check_parameters(c, model)
     if c.get("criterion", required=False) is not None:
         c.number("criterion.window_s", 0.0, strict=True)
+        marker = c.get("criterion.marker", required=False)
+        if marker is not None and not isinstance(marker, (str, dict)):
+            c.fail("criterion.marker", marker, "expected a marker name or a table of weights")
+    for name, values in (c.get("parameter_analysis", required=False) or {}).items():
+        if not (isinstance(values, list) and all(_is_number(v) and math.isfinite(v) for v in values)):
+            c.fail(f"parameter_analysis.{name}", values, "expected a list of finite numbers")
     for key in ("rtol", "fit_rtol", "fit_accuracy", "atol_angle", "atol_slide", "atol_rate", "max_step", "static_tol"):
         c.number(f"solver.{key}", 0.0, strict=True)
     if c.get("solver.fit_max_step", required=False) is not None:
@@ -487,7 +502,10 @@ def _check_parameters(c: _Checker, model: MastModel) -> None:
                         c.fail(f"parameters.{name}[{i}].{key}", entry.get(key), "not a finite number")
         else:
             check_set(f"parameters.{name}", value)
-    default = c.get("mast.default_parameters", required=False) or "table_6_1"
+    default = c.get("mast.default_parameters", required=False)
+    default = "table_6_1" if default is None or default == "" else default
+    if not isinstance(default, str):
+        c.fail("mast.default_parameters", default, f"expected the name of a set in [parameters] ({', '.join(params)})")
     if default.replace("-", "_").replace(".", "_") not in params:
         c.fail("mast.default_parameters", default, f"no such set in [parameters] ({', '.join(params)})")
     names = model.parameter_names

@@ -63,11 +63,11 @@ def read_parameter_set(path: str | Path, names: Iterable[str] = PARAMETER_NAMES)
     """Read and check a parameter-set file; ``names``: the model's parameter names."""
     names = tuple(names)
     path = Path(path)
+    from mastsway.inputs import read_text
+
     try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise MastswayInputError(f"--params {path}: cannot read ({exc.strerror or exc})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        data = tomllib.loads(read_text(path, what="parameter-set file"))
+    except tomllib.TOMLDecodeError as exc:
         raise MastswayInputError(f"--params {path}: malformed TOML: {exc}") from None
     meta = data.get("parameter_set", {})
     table = data.get("parameters")

@@ -15,7 +15,9 @@ ever passed to ``eval``):
 
 Anything else (another function, an unknown name, ``**``, comparisons,
 attribute access ...) is a :class:`~mastsway.errors.MastswayInputError` naming
-the field.  An :class:`Expression` evaluates ``(value, rate, accel)`` exactly by
+the field, and so is an expression longer than :data:`MAX_LENGTH` characters
+or nested deeper than :data:`MAX_DEPTH`, a number (or constant part) larger
+than :data:`MAX_MAGNITUDE` in size, and a step narrower than :data:`MIN_STEP_WIDTH`.  An :class:`Expression` evaluates ``(value, rate, accel)`` exactly by
 forward-mode differentiation (second-order jets), knows its breakpoints (the
 x0, x1 of its steps) and turns into a :class:`~mastsway.physics.profiles.Profile`
 (exact for sums of STEP/STEP5 and polynomials of degree <= 5 in time between
@@ -34,6 +36,14 @@ from mastsway.physics.profiles import Profile
 
 FUNCTIONS = ("STEP", "STEP5")
 TIME = "time"
+#: the longest expression text, characters
+MAX_LENGTH = 4000
+#: the deepest nesting of operations and calls
+MAX_DEPTH = 64
+#: the largest magnitude of a number or constant part (file units: mm, rad, s)
+MAX_MAGNITUDE = 1e12
+#: the narrowest STEP/STEP5 (x1 - x0), s: a narrower one is an impulse the mast model cannot represent
+MIN_STEP_WIDTH = 1e-3
 
 
 # ------------------------------------------------------------------ jets --
@@ -166,16 +176,29 @@ class _Parser:
         self.text, self.where, self.constants = text, where, constants
 
     def fail(self, reason: str):
-        raise MastswayInputError(f"{self.where} = {self.text!r}: {reason}")
+        shown = repr(self.text) if len(self.text) <= 80 else repr(self.text[:60]) + "..."
+        raise MastswayInputError(f"{self.where} = {shown}: {reason}")
 
     def parse(self) -> _Node:
         if not isinstance(self.text, str) or not self.text.strip():
             self.fail("expected an expression in time, e.g. \"STEP5(time, 8, 0, 9.5, 500)\"")
+        if len(self.text) > MAX_LENGTH:
+            self.fail(f"longer than {MAX_LENGTH} characters")
         try:
             tree = ast.parse(self.text.strip(), mode="eval")
         except SyntaxError as exc:
             self.fail(f"cannot parse ({exc.msg})")
+        except (RecursionError, MemoryError, ValueError):
+            self.fail(f"nested too deeply (at most {MAX_DEPTH} levels)")
+        if _depth(tree.body) > MAX_DEPTH:
+            self.fail(f"nested too deeply (at most {MAX_DEPTH} levels)")
         return self.fold(self.node(tree.body))
+
+    def bounded(self, value: float, what: str) -> float:
+        value = float(value) if abs(value) < 1e308 else float("inf")
+        if not np.isfinite(value) or abs(value) > MAX_MAGNITUDE:
+            self.fail(f"{what} {value:g} is not a finite number of size <= {MAX_MAGNITUDE:g}")
+        return value
 
     def fold(self, node: _Node) -> _Node:
         """Evaluate a time-independent sub-tree to one constant."""
@@ -185,13 +208,13 @@ class _Parser:
             value = float(np.asarray(node.jet(np.zeros(1)).v)[0])
         if not np.isfinite(value):
             self.fail("a constant part is not finite (division by zero?)")
-        return _Const(value)
+        return _Const(self.bounded(value, "a constant part"))
 
     def node(self, n: ast.AST) -> _Node:
         if isinstance(n, ast.Constant):
             if isinstance(n.value, bool) or not isinstance(n.value, (int, float)):
                 self.fail(f"{n.value!r} is not a number")
-            return _Const(n.value)
+            return _Const(self.bounded(n.value, "the number"))
         if isinstance(n, ast.Name):
             if n.id.lower() == TIME:
                 return _Time()
@@ -226,7 +249,22 @@ class _Parser:
         x0, h0, x1, h1 = (a.value for a in args)
         if not x1 > x0:
             self.fail(f"{kind} needs x0 < x1 (got x0 = {x0:g}, x1 = {x1:g})")
+        if x1 - x0 < MIN_STEP_WIDTH:
+            self.fail(f"{kind} from x0 = {x0:.9g} s to x1 = {x1:.9g} s is narrower than {MIN_STEP_WIDTH:g} s "
+                      f"(an impulse the mast model cannot represent)")
         return _Step(kind, x0, h0, x1, h1)
+
+
+def _depth(tree: ast.AST) -> int:
+    """How deeply ``tree`` nests (iteratively: a deep tree must not exhaust the stack here)."""
+    deepest, todo = 0, [(tree, 1)]
+    while todo:
+        node, depth = todo.pop()
+        deepest = max(deepest, depth)
+        if depth <= MAX_DEPTH:
+            todo.extend((child, depth + 1) for child in ast.iter_child_nodes(node)
+                        if not isinstance(child, (ast.operator, ast.unaryop, ast.expr_context)))
+    return deepest
 
 
 # ------------------------------------------------------------- expression --

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from mastsway.errors import MastswayInputError
-from mastsway.physics.expressions import Expression
+from mastsway.physics.expressions import MAX_MAGNITUDE, Expression
 from mastsway.physics.profiles import NCOEF, Profile
 from mastsway.scenarios.series import read_series
 
@@ -221,6 +221,8 @@ class ChannelBuilder:
             value = float(expr.evaluate(0.0)[0][0])
         if not np.isfinite(value):
             raise MastswayInputError(f"{self.source}: {where} = {value!r}: not finite")
+        if abs(value) > MAX_MAGNITUDE:
+            raise MastswayInputError(f"{self.source}: {where} = {value!r}: larger than {MAX_MAGNITUDE:g} in size")
         return float(value)
 
     def positive(self, value, where: str, unit: str) -> float:
@@ -235,7 +237,7 @@ class ChannelBuilder:
         if isinstance(spec, str):
             return Expression.parse(spec, f"{self.source}: {where}", self.constants).to_profile(self.t_end)
         if isinstance(spec, (int, float)) and not isinstance(spec, bool):
-            return Profile.constant(float(spec))
+            return Profile.constant(self.number(spec, where))
         if not isinstance(spec, dict):
             raise MastswayInputError(f"{self.source}: {where} = {spec!r}: expected an expression "
                                      f"string or a table (csv, trapezoid, brake)")

@@ -200,10 +200,14 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 def read_scenario(path: Path, name: str | None = None, source: str | None = None) -> Scenario:
     """Read and check a scenario file (structure; values are checked when bound)."""
     source = source or str(path)
+    from mastsway.inputs import read_text
+
     try:
-        data = tomllib.loads(Path(path).read_text())
-    except OSError as exc:
-        raise MastswayInputError(f"{source}: cannot read scenario file ({exc.strerror})") from None
+        text = read_text(path, what="scenario file")
+    except MastswayInputError as exc:
+        raise MastswayInputError(str(exc).replace(str(path), source, 1)) from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise MastswayInputError(f"{source}: malformed TOML: {exc}") from None
     check = _Check(source)
