@@ -11,6 +11,34 @@ from mastsway.trace import SwayTrace  # noqa: E402
 COLORS = {"mast_frame": "tab:blue", "middle_guide": "tab:orange", "inner_guide": "tab:green"}
 
 
+def literal_text(fig) -> None:
+    """Draw every title, axis label, legend entry and annotation of ``fig`` as written: names
+    from files (a marker called ``$\\undefinedmacro$``) are never parsed as math text (which
+    would fail or mislead); tick labels keep their own formatting."""
+    from matplotlib.text import Text
+
+    ticks = set()
+    for ax in fig.axes:
+        for axis in ax._axis_map.values() if hasattr(ax, "_axis_map") else (ax.xaxis, ax.yaxis):
+            ticks.update(id(t) for t in axis.findobj(Text) if t is not axis.label)
+    for text in fig.findobj(Text):
+        if id(text) not in ticks:
+            text.set_usetex(False)
+            text.set_parse_math(False)
+
+
+def tight_layout(fig) -> None:
+    """``fig.tight_layout()`` (which measures, so parses, every text) after :func:`literal_text`."""
+    literal_text(fig)
+    fig.tight_layout()
+
+
+def save_figure(fig, path, **kwargs) -> None:
+    """``fig.savefig(path, **kwargs)`` with :func:`literal_text` applied first."""
+    literal_text(fig)
+    fig.savefig(path, **kwargs)
+
+
 def plot_sway(trace: SwayTrace, path, title: str = "", compare: SwayTrace | None = None) -> None:
     """Deflection (mm) of each marker against time since release (s).
 
@@ -39,6 +67,6 @@ def plot_sway(trace: SwayTrace, path, title: str = "", compare: SwayTrace | None
             ax.legend(loc="upper right")
         ax.set_xlabel("time since release [s]")
         fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    tight_layout(fig)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)

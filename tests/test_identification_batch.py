@@ -1,5 +1,6 @@
 """Batch evaluation and the crash-safe store."""
 import dataclasses
+import json
 import os
 
 import numpy as np
@@ -144,8 +145,12 @@ def test_store_is_compact_and_recognises_the_first_format(tmp_path):
     the first layout (user_version 0, raw float64) is read and extended in that layout."""
     import sqlite3
 
-    evs = [batch.Evaluation(f"k{i}", "cfg", {"kappa1": float(i)}, True, "", stored_form(_trace(seed=i)))
-           for i in range(40)]
+    def params(i):
+        return {**{f"kappa{j}": float(i + j) for j in range(1, 5)}, **{f"c{j}": 1.0 for j in range(1, 5)}}
+
+    evs = [batch.Evaluation(batch.candidate_key("cfg", params(i)), "cfg", params(i), True, "",
+                            stored_form(_trace(seed=i))) for i in range(40)]
+    old_key, k1 = batch.candidate_key("cfg", params(0)), evs[1].key
     with EvaluationStore(tmp_path / "new.sqlite") as st:
         assert st.format == store_module.FORMAT
         for ev in evs:
@@ -157,19 +162,20 @@ def test_store_is_compact_and_recognises_the_first_format(tmp_path):
     con.executescript(store_module.SCHEMA)
     tr = evs[0].trace
     con.execute("INSERT INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                ("old", "cfg", "{}", 1, "", 0.0, 0.0, '["mast_frame", "middle_guide", "inner_guide"]',
+                (old_key, "cfg", json.dumps(params(0)), 1, "", 0.0, 0.0,
+                 '["mast_frame", "middle_guide", "inner_guide"]',
                  len(tr.time), np.vstack([tr.time, *tr.deflection.values()]).astype("<f8").tobytes()))
     con.commit()
     con.close()
     with EvaluationStore(old) as st:
         assert st.format == store_module.FORMAT_RAW
         st.put(evs[1])
-        got = st.get_many(["old", "k1"])
-    for key, ev in (("old", evs[0]), ("k1", evs[1])):
+        got = st.get_many([old_key, k1])
+    for key, ev in ((old_key, evs[0]), (k1, evs[1])):
         assert np.array_equal(got[key].trace.deflection["inner_guide"], ev.trace.deflection["inner_guide"])
     with sqlite3.connect(old) as con:
         assert con.execute("PRAGMA user_version").fetchone()[0] == 0
-        assert len(con.execute("SELECT data FROM evaluations WHERE key='k1'").fetchone()[0]) == 4 * 362 * 8
+        assert len(con.execute("SELECT data FROM evaluations WHERE key=?", (k1,)).fetchone()[0]) == 4 * 362 * 8
         con.execute(f"PRAGMA user_version={store_module.FORMAT + 1}")
     with pytest.raises(batch.MastswayInputError, match="newer mastsway"):
         EvaluationStore(old)

@@ -21,6 +21,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+from mastsway.plotting import save_figure, tight_layout  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mastsway.campaign.maps import LooSummary, ParameterMap  # noqa: E402
@@ -101,7 +103,7 @@ class ReportData:
 def png_base64(fig) -> str:
     """The figure as a base64 PNG string; closes the figure."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=80, bbox_inches="tight")
+    save_figure(fig, buf, format="png", dpi=80, bbox_inches="tight")
     plt.close(fig)
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
@@ -176,7 +178,7 @@ def characteristics_figure(chars: Sequence[Characteristics], marker: str):
         axes[r, 0].legend(fontsize=6)
     fig.suptitle(f"{marker}: f, zeta, A against height and load (eqs. 8.1-8.4); measured black, "
                  f"simulated red (hollow, dashed)", fontsize=9)
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 

@@ -57,16 +57,65 @@ def row_from_json(d: dict) -> CampaignRow:
 
 
 def read_fit(path: Path) -> dict:
-    """A stored fit ``fits/<key>.json``; one line naming the file when it is damaged, cut off or
-    not a fit (its contents are not echoed)."""
+    """A stored fit ``fits/<key>.json``; one line naming the file (and the field of the wrong type)
+    when it is damaged, cut off or not a fit (its contents are not echoed)."""
     try:
         d = json.loads(read_text(path, what="campaign fit"))
-        row_from_json(d)
-    except (MastswayInputError, json.JSONDecodeError, RecursionError, KeyError, TypeError, ValueError,
-            AttributeError, IndexError) as exc:
+    except (MastswayInputError, json.JSONDecodeError, RecursionError) as exc:
         raise MastswayInputError(f"{path}: not a readable campaign fit ({type(exc).__name__}; damaged or cut "
                                  f"off? delete it and rerun `mastsway campaign run`)") from None
+    wrong = fit_type_error(d)
+    if wrong:
+        raise MastswayInputError(f"{path}: not a readable campaign fit: {wrong} (delete it and rerun "
+                                 f"`mastsway campaign run`)")
     return d
+
+
+def _number(x, null: bool = False) -> bool:
+    return (x is None and null) or (isinstance(x, (int, float)) and not isinstance(x, bool))
+
+
+def _numbers(x, null: bool = False, length: int | None = None) -> bool:
+    return isinstance(x, list) and (length is None or len(x) == length) and all(_number(v, null) for v in x)
+
+
+def fit_type_error(d) -> str | None:
+    """What is of the wrong type in a stored fit (``"height = '11 m': expected a number"``), or None."""
+    def shown(field: str, value, want: str) -> str:
+        text = json.dumps(value)
+        return f"{field} = {text if len(text) <= 40 else text[:37] + '...'}: expected {want}"
+
+    if not isinstance(d, dict):
+        return shown("the file", d, "a JSON object")
+    if not isinstance(d.get("key"), str):
+        return shown("key", d.get("key"), "a text")
+    for name in ("height", "load", "criterion"):
+        if not _number(d.get(name)):
+            return shown(name, d.get(name), "a number")
+    if "rms" in d and not _number(d["rms"]):
+        return shown("rms", d["rms"], "a number")
+    if not (isinstance(d.get("parameters"), dict) and all(_number(v) for v in d["parameters"].values())):
+        return shown("parameters", d.get("parameters"), "a table of numbers")
+    intervals = d.get("intervals", {})
+    if not (isinstance(intervals, dict) and all(_numbers(v, length=2) for v in intervals.values())):
+        return shown("intervals", intervals, "a table of [low, high] numbers")
+    for name in ("at_bound", "undetermined"):
+        if not (isinstance(d.get(name, []), list) and all(isinstance(v, str) for v in d.get(name, []))):
+            return shown(name, d.get(name), "a list of parameter names")
+    traces = d.get("traces")
+    if traces:
+        for side in ("measured", "simulated"):
+            tr = traces.get(side) if isinstance(traces, dict) else None
+            if not (isinstance(tr, dict) and _numbers(tr.get("time"), null=True)
+                    and all(_numbers(v, null=True, length=len(tr["time"])) for v in tr.values())):
+                return shown(f"traces.{side}", tr, "a table of time and marker columns of equal length")
+    chars = d.get("characteristics")
+    if chars:
+        for side in ("measured", "simulated"):
+            ch = chars.get(side) if isinstance(chars, dict) else None
+            if not (isinstance(ch, dict) and all(_numbers(v, null=True, length=3) for v in ch.values())):
+                return shown(f"characteristics.{side}", ch, "a table of [f, zeta, A] per marker")
+    return None
 
 
 def _file_digest(path: Path | None) -> str | None:

@@ -52,8 +52,9 @@ def _setup(model_file, sets, height, load, params, duration):
     from mastsway.model.parameters import resolve_parameters
     from mastsway.model.system import build_system
 
-    if not duration > 0:
-        raise MastswayInputError(f"--duration {duration:g}: must be > 0 s")
+    from mastsway.budget import check_seconds
+
+    check_seconds(duration, f"--duration {duration:g}")
     config = SimConfig(float(height), float(load), float(duration),
                        None if model_file is None else str(model_file), tuple(sets))
     model = config.model()

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mastsway.budget import check_seconds
 from mastsway.errors import MastswayInputError
 from mastsway.export.driven import DrivenRun, relative_marker_x
 from mastsway.export.shaping import Shaper, design, vibration_ratio
@@ -138,9 +139,14 @@ def study(system: MastSystem, parameters: Parameters, command: Command, names=("
     source = "given" if mode is not None else "linear model, first mode"
     f, zeta = mode if mode is not None else sway_mode(system, parameters)
     shapers: list[Shaper] = [design(n, f, zeta) for n in names]
+    if window is not None:
+        check_seconds(window, f"shape: window = {window:g} s")
     window = window if window is not None else 3.0 / f
     base = command.profile()
     profiles = [("unshaped", base)] + [(s.name, s.shape(base)) for s in shapers]
+    longest = LEAD + max(p.t_end for _, p in profiles) + window
+    check_seconds(longest, f"shape: the commands and the residual window ({window:.3g} s) of a "
+                           f"{f:.3g} Hz mode last {longest:.3g} s")
     runs = [run_command(system, parameters, command, p, n, window, rtol) for n, p in profiles]
     result = ShapingStudy(system.height, system.load, command, f, zeta, source, shapers, runs)
     marker = result.marker

@@ -34,6 +34,8 @@ from mastsway.outputs import check_output_file, staged_file
 CONFIG = "mastsway_fmu.json"
 MODEL_FILE = "model.toml"
 SLAVE = "MastswayMast.py"
+#: the loosest integrator tolerance an FMU accepts (as the model file's solver.rtol)
+MAX_RTOL = 1e-2
 
 
 def _model_text(model_file: str | None) -> str:
@@ -50,6 +52,9 @@ def _model_text(model_file: str | None) -> str:
 def fmu_config(model_file: str | None, sets, height: float, load: float, params: str | None,
                rtol: float | None) -> dict:
     """The JSON configuration an FMU carries (validated by building the system once)."""
+    if rtol is not None and not (isinstance(rtol, (int, float)) and 0 < rtol <= MAX_RTOL):
+        raise MastswayInputError(f"--rtol {rtol:g}: the integrator's relative tolerance must be a number > 0 "
+                                 f"and <= {MAX_RTOL:g} (the model's [solver].rtol obeys the same bound)")
     model = load_model(model_file, list(sets))
     system = build_system(model, height, load)
     parameters = resolve_parameters(model, params, height, load)

@@ -5,7 +5,7 @@ import numpy as np
 
 from mastsway.export.commands import ShapingStudy
 from mastsway.export.shaping import vibration_ratio
-from mastsway.plotting import COLORS, plt
+from mastsway.plotting import COLORS, plt, save_figure, tight_layout
 
 
 def plot_shaping(result: ShapingStudy, path) -> None:
@@ -30,8 +30,8 @@ def plot_shaping(result: ShapingStudy, path) -> None:
     axes[1, 0].set_ylabel("x deflection from final equilibrium [mm]")
     fig.suptitle(f"{result.command.axis} {result.command.distance:g} mm at h = {result.height:g} mm, "
                  f"m = {result.load:g} kg; shapers on {result.frequency:.3f} Hz, zeta {result.damping_ratio:.3f}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    tight_layout(fig)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -57,6 +57,6 @@ def plot_robustness(result: ShapingStudy, path) -> None:
         ax.set_ylabel(f"residual sway, % of unshaped ({result.marker.replace('_', ' ')})")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    tight_layout(fig)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)

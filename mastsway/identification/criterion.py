@@ -36,6 +36,7 @@ import math
 import numpy as np
 from scipy import interpolate, optimize
 
+from mastsway.budget import check_seconds
 from mastsway.errors import MastswayInputError
 from mastsway.trace import MODEL_MARKERS, SwayTrace
 
@@ -89,6 +90,7 @@ class Criterion:
         weights = parse_markers(markers)
         if not (window > 0 and math.isfinite(window)):
             raise MastswayInputError(f"--window {window:g}: must be a number of seconds > 0")
+        check_seconds(window, f"--window {window:g}")
         if not 0 <= max_shift < window:
             raise MastswayInputError(f"--max-shift {max_shift:g}: must be >= 0 and below the window")
         return cls(tuple(weights.items()), float(window), float(max_shift), bool(fit_offset))

@@ -6,6 +6,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+from mastsway.plotting import save_figure  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import cm, colors  # noqa: E402
 
@@ -50,7 +52,7 @@ def plot_fit(measurement: SwayTrace, simulated: SwayTrace, path, weights: dict[s
     axes[-1, 0].set_xlabel("time since release [s]")
     if title:
         fig.suptitle(title, fontsize=11)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -104,7 +106,7 @@ def plot_grid(grid, path, final: dict[str, float] | None = None, final_J: float 
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(title or f"Criterion over the grid ({grid.n} candidates"
                  + (f", {grid.simulated} simulated in full" if stopped.any() else "") + ")", fontsize=11)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -146,14 +148,14 @@ def plot_sweep(sweep, base_trace: SwayTrace, path, markers: list[str], title: st
     failed = sum(not e.ok for e in sweep.evaluations)
     fig.suptitle(title or f"One-at-a-time: {_pretty(sweep.parameter)}"
                  + (f" ({failed} failed)" if failed else ""), fontsize=11)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
 def plot_sensitivity(result, path, title: str = "") -> None:
     """:func:`sensitivity_figure` saved as PNG."""
     fig = sensitivity_figure(result, title)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

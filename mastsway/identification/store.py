@@ -24,6 +24,7 @@ import json
 import sqlite3
 import struct
 import time
+import warnings
 import zlib
 from pathlib import Path
 from typing import Iterable
@@ -57,6 +58,10 @@ PAGE_SIZE = 65536         #: bytes; a ~2.5 kB row would take a whole default 4 k
 _HEADER = struct.Struct("<BBdd")   # deflection coding, time coding, first and last time
 _FIXED, _FLOAT = 0, 1      # deflection coding
 _EVEN, _LISTED = 0, 1      # time coding
+MAX_SAMPLES = 10_000_000  #: the most samples a stored trace may claim (a damaged row claims any number)
+MAX_MARKERS = 64
+#: what a row that cannot be decoded raises (a damaged or foreign file)
+_DAMAGE = (ValueError, TypeError, KeyError, AttributeError, IndexError, OverflowError, zlib.error, struct.error)
 
 
 class EvaluationStore:
@@ -64,6 +69,7 @@ class EvaluationStore:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
+        self._stale: set[str] = set()     # keys of damaged rows, replaced when simulated again
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.db = sqlite3.connect(str(self.path), isolation_level=None, timeout=30.0)
@@ -115,12 +121,24 @@ class EvaluationStore:
         rows = [self._row(ev) for ev in evaluations]
         if not rows:
             return 0
+        stale = [r for r in rows if r[0] in self._stale]
+        fresh = [r for r in rows if r[0] not in self._stale]
         before = self.db.total_changes
-        with self.db:             # BEGIN ... COMMIT (rolled back on an error)
-            self.db.execute("BEGIN")
-            self.db.executemany("INSERT OR IGNORE INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                                rows)
+        try:
+            with self.db:             # BEGIN ... COMMIT (rolled back on an error)
+                self.db.execute("BEGIN")
+                self.db.executemany("INSERT OR IGNORE INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                                    fresh)
+                self.db.executemany("INSERT OR REPLACE INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                                    stale)
+        except sqlite3.DatabaseError as exc:
+            raise self._damaged(exc) from None
+        self._stale.difference_update(r[0] for r in stale)
         return self.db.total_changes - before
+
+    def _damaged(self, exc: Exception) -> MastswayInputError:
+        return MastswayInputError(f"--store {self.path}: the evaluation store is damaged ({exc}); "
+                                  f"move it away or give another --store")
 
     def _row(self, evaluation) -> tuple:
         trace = evaluation.trace
@@ -139,18 +157,48 @@ class EvaluationStore:
         from mastsway.identification.batch import Evaluation
 
         keys = list(dict.fromkeys(keys))
-        out = {}
+        out, damaged = {}, []
         for i in range(0, len(keys), 500):
             chunk = keys[i:i + 500]
-            rows = self.db.execute(
-                "SELECT key, config, parameters, ok, message, seconds, markers, n, data "
-                f"FROM evaluations WHERE key IN ({','.join('?' * len(chunk))})", chunk)
-            for key, config, params, ok, message, seconds, markers, n, data in rows:
-                trace = decode_trace(json.loads(markers), n, data, self.format) \
-                    if data is not None else None
-                out[key] = Evaluation(key, config, json.loads(params), bool(ok), message,
-                                      trace, seconds, cached=True)
+            try:
+                rows = self.db.execute(
+                    "SELECT key, config, parameters, ok, message, seconds, markers, n, data "
+                    f"FROM evaluations WHERE key IN ({','.join('?' * len(chunk))})", chunk).fetchall()
+            except sqlite3.DatabaseError as exc:
+                raise self._damaged(exc) from None
+            for row in rows:
+                try:
+                    out[row[0]] = self._evaluation(row, Evaluation)
+                except (*_DAMAGE, MastswayInputError):
+                    damaged.append(row[0])
+        if damaged:
+            self._stale.update(damaged)
+            warnings.warn(f"{self.path}: {len(damaged)} stored evaluation(s) are damaged or do not belong "
+                          f"to their key; they are simulated again and replaced", stacklevel=2)
         return out
+
+    def _evaluation(self, row, evaluation_type):
+        """The Evaluation of a stored row, checked against its key (the hash of its configuration and
+        parameters: a row whose fields were altered or swapped is not used); raises one of _DAMAGE."""
+        from mastsway.identification.batch import candidate_key
+
+        key, config, params, ok, message, seconds, markers, n, data = row
+        params = json.loads(params)
+        if not (isinstance(config, str) and isinstance(params, dict)
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in params.values())):
+            raise ValueError("fields of the wrong type")
+        if candidate_key(config, params) != key:
+            raise ValueError("the row does not belong to its key")
+        trace = None
+        if data is not None:
+            markers = json.loads(markers)
+            if not (isinstance(markers, list) and all(isinstance(m, str) for m in markers)
+                    and isinstance(data, bytes)):
+                raise ValueError("fields of the wrong type")
+            trace = decode_trace(markers, n, data, self.format)
+        if not isinstance(message, str) or not isinstance(seconds, (int, float)):
+            raise ValueError("fields of the wrong type")
+        return evaluation_type(key, config, params, bool(ok), message, trace, float(seconds), cached=True)
 
     def count(self, config: str | None = None) -> int:
         """Rows stored (for one configuration fingerprint, or all)."""
@@ -200,13 +248,20 @@ def encode_trace(trace: SwayTrace, fmt: int = FORMAT) -> bytes:
 
 
 def decode_trace(markers: list[str], n: int, data: bytes, fmt: int = FORMAT) -> SwayTrace:
-    """The trace of :func:`encode_trace` (s after release, mm per marker)."""
+    """The trace of :func:`encode_trace` (s after release, mm per marker); ValueError (or
+    ``zlib.error``, ``struct.error``) for bytes that do not hold ``n`` samples of ``markers``."""
     k = len(markers)
+    if not (isinstance(n, int) and 0 <= n <= MAX_SAMPLES and 0 < k <= MAX_MARKERS):
+        raise ValueError(f"{k} markers x {n} samples: not a stored trace")
     if fmt == FORMAT_RAW:
         arr = np.frombuffer(data, dtype="<f8").reshape(k + 1, n)
         return SwayTrace(arr[0].copy(), {m: arr[i + 1].copy() for i, m in enumerate(markers)},
                          source="simulation")
-    raw = zlib.decompress(data)
+    most = _HEADER.size + 8 * n * (k + 1)             # the largest encoding of n samples of k markers
+    inflate = zlib.decompressobj()
+    raw = inflate.decompress(data, most + 1)
+    if inflate.unconsumed_tail or not inflate.eof:
+        raise ValueError("the compressed trace is longer than its samples")
     coding, time_coding, first, last = _HEADER.unpack_from(raw)
     pos = _HEADER.size
     if time_coding == _EVEN:
@@ -220,4 +275,6 @@ def decode_trace(markers: list[str], n: int, data: bytes, fmt: int = FORMAT) -> 
         x = np.cumsum(np.cumsum(d2, axis=1), axis=1) / STEPS_PER_MM
     else:
         x = np.frombuffer(raw, "<f8", k * n, pos).reshape(k, n).copy()
+    if pos + (4 * k * n if coding == _FIXED else 8 * k * n) != len(raw) or coding not in (_FIXED, _FLOAT):
+        raise ValueError("the trace's bytes do not match its samples")
     return SwayTrace(t, {m: x[i] for i, m in enumerate(markers)}, source="simulation")

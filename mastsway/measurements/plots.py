@@ -6,6 +6,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+from mastsway.plotting import save_figure  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mastsway.measurements.characteristics import SwayCharacteristics  # noqa: E402
@@ -63,7 +65,7 @@ def plot_characteristics(trace: SwayTrace, results: dict[str, SwayCharacteristic
         ax2.legend(fontsize=7, loc="best")
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

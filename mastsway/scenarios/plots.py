@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mastsway.plotting import COLORS  # noqa: E402
+from mastsway.plotting import COLORS, save_figure, tight_layout  # noqa: E402
 from mastsway.scenarios.results import ScenarioResult  # noqa: E402
 
 MOTION_AXES = {"x": ("base x [mm]", 1.0), "z": ("base z [mm]", 1.0), "pitch": ("base pitch [mrad]", 1e3),
@@ -60,8 +60,8 @@ def plot_scenario(res: ScenarioResult, path, title: str = "") -> None:
         a.grid(alpha=0.3)
     axes[0].set_xlim(max(res.time[0], t0 - 1.0), res.time[-1])
     fig.suptitle(title or f"{res.scenario}: h = {res.height / 1000:g} m, load = {res.load:g} kg")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    tight_layout(fig)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -151,7 +151,7 @@ def animate_scenario(res: ScenarioResult, path, fps: float = 10.0, max_frames: i
                              color=COLORS.get(name, {"load": "tab:red", "forks": "0.35"}.get(name, "0.2")))[0]
                for name in lines(frames[0])}
     clock = ax.text(0.97, 0.02, "", transform=ax.transAxes, ha="right", fontsize=8, animated=True)
-    fig.tight_layout()
+    tight_layout(fig)
     fig.canvas.draw()
     background = fig.canvas.copy_from_bbox(fig.bbox)
     images = []
