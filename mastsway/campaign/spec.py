@@ -121,7 +121,7 @@ class Campaign:
 def load_campaign(path: str | Path) -> Campaign:
     """Read and validate a campaign TOML file; every problem is one-line MastswayInputError."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise MastswayInputError(f"campaign {path}: file does not exist")
     from mastsway.inputs import read_text
 

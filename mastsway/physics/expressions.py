@@ -38,8 +38,8 @@ FUNCTIONS = ("STEP", "STEP5")
 TIME = "time"
 #: the longest expression text, characters
 MAX_LENGTH = 4000
-#: the deepest nesting of operations and calls
-MAX_DEPTH = 64
+#: the deepest nesting of operations and calls (a sum of n terms nests n deep)
+MAX_DEPTH = 200
 #: the largest magnitude of a number or constant part (file units: mm, rad, s)
 MAX_MAGNITUDE = 1e12
 #: the narrowest STEP/STEP5 (x1 - x0), s: a narrower one is an impulse the mast model cannot represent
@@ -226,7 +226,7 @@ class _Parser:
             arg = self.node(n.operand)
             return _Unary(arg) if isinstance(n.op, ast.USub) else arg
         if isinstance(n, ast.BinOp) and type(n.op) in _Binary.OPS:
-            return _Binary(type(n.op), self.node(n.left), self.node(n.right))
+            return self.fold(_Binary(type(n.op), self.node(n.left), self.node(n.right)))
         if isinstance(n, ast.Call):
             return self.call(n)
         if isinstance(n, ast.BinOp):
@@ -317,7 +317,12 @@ class Expression:
         bp = self.breakpoints
         x = np.unique(np.concatenate([[t_start, t_end], bp[(bp > t_start) & (bp < t_end)]]))
         while True:
-            prof = self._hermite(x)
+            with np.errstate(all="ignore"):
+                prof = self._hermite(x)
+            if not np.all(np.isfinite(prof.coefs)):
+                shown = repr(self.text) if len(self.text) <= 80 else repr(self.text[:60]) + "..."
+                raise MastswayInputError(f"{shown}: its values or rates are not finite numbers between "
+                                         f"{t_start:g} and {t_end:g} s")
             mid = 0.5 * (x[:-1] + x[1:])
             exact = self.evaluate(mid)[0]
             scale = max(float(np.ptp(self.evaluate(x)[0])), 1.0) * tol
