@@ -144,10 +144,12 @@ def task_token(start: ParameterMap, members: Sequence[JointMember]) -> str:
 def _stored_fit(path: Path, token: str) -> JointFit | None:
     """The joint fit stored at ``path`` if it was made from the inputs ``token`` names; None when
     absent, from other inputs, or damaged (then it is simply fitted again)."""
+    from mastsway.inputs import read_text
+
     try:
-        d = json.loads(path.read_text(encoding="utf-8"))
+        d = json.loads(read_text(path, what="joint fit"))
         return JointFit.from_json(d) if isinstance(d, dict) and d.get("token") == token else None
-    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError):
+    except (MastswayInputError, RecursionError, ValueError, KeyError, TypeError, AttributeError, IndexError):
         return None
 
 

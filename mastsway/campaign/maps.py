@@ -175,7 +175,7 @@ def load_map(path: str | Path) -> ParameterMap:
         raise MastswayInputError(f"--map {path}: version = {d.get('version')!r}: this mastsway reads {MAP_VERSION}")
     try:
         return ParameterMap.from_json(d)
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as exc:
         raise MastswayInputError(f"--map {path}: malformed map file ({type(exc).__name__}: {exc})") from None
 
 

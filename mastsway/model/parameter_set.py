@@ -71,7 +71,9 @@ def read_parameter_set(path: str | Path, names: Iterable[str] = PARAMETER_NAMES)
         raise MastswayInputError(f"--params {path}: malformed TOML: {exc}") from None
     meta = data.get("parameter_set", {})
     table = data.get("parameters")
-    if not isinstance(meta, dict) or meta.get("format", FORMAT) != FORMAT:
+    if not isinstance(meta, dict):
+        raise MastswayInputError(f"{path}: parameter_set = {meta!r}: expected a table [parameter_set]")
+    if meta.get("format", FORMAT) != FORMAT:
         raise MastswayInputError(f"{path}: parameter_set.format = {meta.get('format')!r}: "
                                  f"expected {FORMAT}")
     if not isinstance(table, dict):
