@@ -19,7 +19,7 @@ MiB = 1 << 20
 #: model, scenario, campaign, parameter-set and space files (TOML), fit and map files (JSON)
 SETTINGS_LIMIT = 8 * MiB
 #: recordings (QTM TSV, CSV, C3D), motion series
-TABLE_LIMIT = 512 * MiB
+TABLE_LIMIT = 256 * MiB
 
 
 def read_bytes(path: str | Path, limit: int = SETTINGS_LIMIT, what: str = "file") -> bytes:

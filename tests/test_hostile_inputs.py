@@ -408,3 +408,36 @@ def test_names_with_math_text_are_drawn_literally(tmp_path):
     plot_sway(trace, tmp_path / "a.png", title=r"$\undefinedmacro$ recording")
     plot_sway(trace, tmp_path / "b.png", title=r"$\undefinedmacro$", compare=trace)
     assert (tmp_path / "a.png").read_bytes()[:4] == b"\x89PNG" and (tmp_path / "b.png").stat().st_size > 1000
+
+
+SCRIPT = '[script]\nsteps = ["SIMULATE/STATIC", "SIMULATE/DYNAMIC, DURATION=2, DTOUT=0.01"]\n'
+
+
+@pytest.mark.parametrize("text, shown", [
+    ("base = 5\n" + SCRIPT, "base = 5: expected a table [base]"),
+    ("lift = [1]\n" + SCRIPT, "lift = [1]: expected a table [lift]"),
+    ("[script]\nsteps = 5\n", "script.steps = 5: expected a non-empty list"),
+    ('[script]\nsteps = ["SIMULATE/STATIC", 5]\n', "script.steps[1] = 5: a step must be a string"),
+    ('[parameters]\nspeed = [1]\n' + SCRIPT + '[base]\nx = "speed * time"\n',
+     "parameters.speed = [1]: expected a number or an expression"),
+])
+def test_scenario_value_of_the_wrong_type_is_one_line(tmp_path, text, shown):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    one_line_error(invoke(["simulate", *POINT, "--scenario", path]), "bad.toml: ", shown)
+
+
+@pytest.mark.parametrize("text, shown", [
+    ('[[configuration]]\nheight = "11 m"\nload = 1000\nmeasurement = "r.csv"\n',
+     "configuration[0].height = '11 m': must be a number"),
+    ("campaign = 5\n", "[campaign] must be a table"),
+    ("configuration = [5]\n", "configuration[0]: must be a table"),
+    ('[fit]\nwindow = [1]\n[[configuration]]\nheight = 11000\nload = 1000\nmeasurement = "r.csv"\n',
+     "fit.window = [1]: must be a number"),
+])
+def test_campaign_value_of_the_wrong_type_is_one_line(tmp_path, text, shown):
+    (tmp_path / "r.csv").write_text("time,mast_frame\n0,1\n0.01,2\n")
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    one_line_error(invoke(["campaign", "run", path, "--out", tmp_path / "out"]), "bad.toml: ", shown)
+    assert not (tmp_path / "out").exists()
