@@ -189,9 +189,13 @@ def test_model_value_of_the_wrong_type_is_one_line_naming_file_and_field(tmp_pat
     one_line_error(invoke(["static", *POINT, "--model", path]), "bad.toml: ", shown)
 
 
-def test_set_of_a_text_field_to_a_number_names_the_field():
-    one_line_error(invoke(["static", *POINT, "--set", "mast.default_parameters=5"]),
-                   "mast.default_parameters = '5': no such set in [parameters]")
+@pytest.mark.parametrize("item, shown", [
+    ("mast.default_parameters=5", "mast.default_parameters = '5': no such set in [parameters]"),
+    ("pull.profile=STEP5(time, 1, 0, 1.0000001, F)", "pull.profile = 'STEP5(time, 1, 0, 1.0000001, F)': t1 - t0"),
+    ("motions.main=STEP5(time, 0, 0, 1e300, x_m/2)", "motions.main = 'STEP5(time, 0, 0, 1e300, x_m/2)': t0, h0"),
+])
+def test_set_of_a_text_field_names_the_field(item, shown):
+    one_line_error(invoke(["static", *POINT, "--set", item]), shown)
 
 
 @pytest.mark.parametrize("entry, shown", [

@@ -31,6 +31,10 @@ SECTIONS = {"mast", "units", "gravity", "bodies", "rollers", "joints", "clearanc
             "mast_catalog", "solver"}
 REQUIRED = SECTIONS - {"mast", "rollers", "parameter_analysis", "parameter_spaces",
                        "criterion", "test_matrix", "mast_catalog"}
+#: the narrowest STEP5 of a model file's motions and pull, s (as physics.expressions.MIN_STEP_WIDTH)
+MIN_STEP_WIDTH = 1e-3
+#: the largest time or height of a STEP5 there (file units)
+MAX_STEP_VALUE = 1e12
 _PARAM_RE = re.compile(r"^(kappa|c)[1-9][0-9]*$")
 _STEP_RE = re.compile(r"^\s*(STEP5?)\s*\(\s*time\s*,([^,]+),([^,]+),([^,]+),(.+)\)\s*$")
 
@@ -448,6 +452,7 @@ def _check_motions(c: _Checker) -> None:
         parsed = parse_step(text)
         if not parsed or parsed[0] != "STEP5" or parsed[4].replace(" ", "") != expr or parsed[3] <= parsed[1]:
             c.fail(f"motions.{name}", text, f"expected STEP5(time, t0, 0, t1, {expr}) with t1 > t0")
+        _check_step_numbers(c, f"motions.{name}", text, parsed)
     locks = c.get("motions.locks")
     joints = c.data["joints"]
     revolute = [n for n, j in joints.items() if j.get("type") != "translational"]
@@ -469,6 +474,16 @@ def _check_pull(c: _Checker) -> None:
     parsed = parse_step(c.get("pull.profile"))
     if not parsed or parsed[0] != "STEP5" or parsed[4] != "F" or parsed[3] <= parsed[1]:
         c.fail("pull.profile", c.get("pull.profile"), "expected STEP5(time, t0, 0, t1, F)")
+    _check_step_numbers(c, "pull.profile", c.get("pull.profile"), parsed)
+
+
+def _check_step_numbers(c: _Checker, field: str, text, parsed) -> None:
+    _, t0, h0, t1, _ = parsed
+    if not all(math.isfinite(v) and abs(v) <= MAX_STEP_VALUE for v in (t0, h0, t1)):
+        c.fail(field, text, f"t0, h0 and t1 must be finite numbers of size <= {MAX_STEP_VALUE:g}")
+    if t1 - t0 < MIN_STEP_WIDTH:
+        c.fail(field, text, f"t1 - t0 = {t1 - t0:.3g} s: at least {MIN_STEP_WIDTH:g} s (a narrower step is an "
+                            f"impulse the mast model cannot represent)")
 
 
 def _check_markers(c: _Checker) -> None:
