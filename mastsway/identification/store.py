@@ -61,7 +61,8 @@ _EVEN, _LISTED = 0, 1      # time coding
 MAX_SAMPLES = 10_000_000  #: the most samples a stored trace may claim (a damaged row claims any number)
 MAX_MARKERS = 64
 #: what a row that cannot be decoded raises (a damaged or foreign file)
-_DAMAGE = (ValueError, TypeError, KeyError, AttributeError, IndexError, OverflowError, zlib.error, struct.error)
+_DAMAGE = (ValueError, TypeError, KeyError, AttributeError, IndexError, OverflowError, RecursionError, zlib.error,
+           struct.error)
 
 
 class EvaluationStore:
@@ -107,8 +108,11 @@ class EvaluationStore:
 
     def add_config(self, fingerprint: str, description: dict) -> None:
         """Record what a configuration fingerprint stands for (for people reading the file)."""
-        self.db.execute("INSERT OR IGNORE INTO configs VALUES (?, ?)",
-                        (fingerprint, json.dumps(description, sort_keys=True)))
+        try:
+            self.db.execute("INSERT OR IGNORE INTO configs VALUES (?, ?)",
+                            (fingerprint, json.dumps(description, sort_keys=True)))
+        except sqlite3.DatabaseError as exc:
+            raise self._damaged(exc) from None
 
     def put(self, evaluation) -> bool:
         """Store one :class:`~mastsway.identification.batch.Evaluation` and commit;
@@ -202,10 +206,13 @@ class EvaluationStore:
 
     def count(self, config: str | None = None) -> int:
         """Rows stored (for one configuration fingerprint, or all)."""
-        if config is None:
-            return self.db.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0]
-        return self.db.execute("SELECT COUNT(*) FROM evaluations WHERE config = ?",
-                               (config,)).fetchone()[0]
+        try:
+            if config is None:
+                return self.db.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0]
+            return self.db.execute("SELECT COUNT(*) FROM evaluations WHERE config = ?",
+                                   (config,)).fetchone()[0]
+        except sqlite3.DatabaseError as exc:
+            raise self._damaged(exc) from None
 
     def keys(self) -> list[str]:
         return [r[0] for r in self.db.execute("SELECT key FROM evaluations ORDER BY rowid")]
