@@ -445,3 +445,17 @@ def test_campaign_value_of_the_wrong_type_is_one_line(tmp_path, text, shown):
     path.write_text(text)
     one_line_error(invoke(["campaign", "run", path, "--out", tmp_path / "out"]), "bad.toml: ", shown)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("text, words", [
+    ("0:1e-300:1e300", "inf values in one range"),
+    ("linspace(1, 2, 99999999999)", "99,999,999,999 values in one range"),
+    ("1:*1.0000000000000002:1e300", "values in one range (more than 10,000,000)"),
+])
+def test_value_ranges_are_bounded_before_they_are_listed(text, words):
+    from mastsway.errors import MastswayInputError
+    from mastsway.identification.spaces import parse_values
+
+    with pytest.raises(MastswayInputError, match=r"^--values kappa1 = ") as info:
+        parse_values(text, "--values kappa1")
+    assert words in str(info.value)

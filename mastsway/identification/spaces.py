@@ -107,7 +107,10 @@ def _parse_string(spec: str, where: str) -> ValueSet:
         start, step, stop = (float(m.group(i)) for i in (1, 2, 3))
         if step == 0:
             raise MastswayInputError(f"{where} = {spec!r}: the step is zero")
-        n = math.floor((stop - start) / step * (1 + 1e-12) + 1e-9) + 1
+        count = (stop - start) / step * (1 + 1e-12) + 1e-9
+        if not math.isfinite(count):
+            _check_n(count, spec, where)
+        n = math.floor(count) + 1
         if n <= 0:
             raise MastswayInputError(
                 f"{where} = {spec!r}: the range is empty (from {start:g} the step {step:+g} "
@@ -141,7 +144,7 @@ def _parse_string(spec: str, where: str) -> ValueSet:
 
 
 def _check_n(n: int, spec: str, where: str) -> int:
-    if n > _MAX_RANGE:
+    if not n <= _MAX_RANGE:                         # also an infinite count (a step of 1e-300)
         raise MastswayInputError(f"{where} = {spec!r}: {n:,} values in one range "
                                  f"(more than {_MAX_RANGE:,}); check the step")
     return n
