@@ -235,8 +235,9 @@ def validate(model: MastModel) -> None:
         if not isinstance(value, list if key == "parameter_spaces" else dict):
             c.fail(key, value, "expected an array of tables" if key == "parameter_spaces" else "expected a table")
     for key in ("bodies", "joints", "chains", "parameters"):
+        allowed = (dict, list) if key == "parameters" else dict     # a parameter set, or a table of them
         for name, value in model.data[key].items():
-            if not isinstance(value, list if key == "parameters" else dict) and not isinstance(value, dict):
+            if not isinstance(value, allowed):
                 c.fail(f"{key}.{name}", value, "expected a table")
     units = c.get("units")
     for k, want in (("length", "mm"), ("mass", "kg"), ("force", "N"), ("time", "s")):
