@@ -21,11 +21,10 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-
-from mastsway.plotting import save_figure, tight_layout  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mastsway.campaign.maps import LooSummary, ParameterMap  # noqa: E402
+from mastsway.plotting import save_figure, tight_layout  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -417,7 +416,6 @@ def _results_json(path: Path, keys: Sequence[str]) -> dict:
     import json
 
     from mastsway.errors import MastswayInputError
-
     from mastsway.inputs import read_text
 
     try:

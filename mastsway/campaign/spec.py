@@ -126,7 +126,7 @@ def load_campaign(path: str | Path) -> Campaign:
     from mastsway.inputs import read_text
 
     try:
-        data = tomllib.loads(read_text(path, what=f"campaign file"))
+        data = tomllib.loads(read_text(path, what="campaign file"))
     except tomllib.TOMLDecodeError as exc:
         raise MastswayInputError(f"campaign {path}: not valid TOML ({str(exc).splitlines()[0]})") from None
     return parse_campaign(data, path)

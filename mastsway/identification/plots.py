@@ -6,11 +6,10 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-
-from mastsway.plotting import save_figure  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import cm, colors  # noqa: E402
 
+from mastsway.plotting import save_figure  # noqa: E402
 from mastsway.trace import MODEL_MARKERS, SwayTrace  # noqa: E402
 
 LABELS = {"mast_frame": "Mast frame", "middle_guide": "Middle guide", "inner_guide": "Inner guide"}

@@ -6,11 +6,10 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-
-from mastsway.plotting import save_figure  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mastsway.measurements.characteristics import SwayCharacteristics  # noqa: E402
+from mastsway.plotting import save_figure  # noqa: E402
 from mastsway.trace import SwayTrace  # noqa: E402
 
 COLORS = {"mast_frame": "tab:blue", "middle_guide": "tab:orange", "inner_guide": "tab:green"}
