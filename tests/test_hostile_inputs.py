@@ -255,6 +255,7 @@ def test_a_recording_beyond_the_table_limit_is_refused(tmp_path, monkeypatch):
     ([*SHAPE[:-2], "--window", "1e7", "--out", "s"], "shape: window = 1e+07 s: more than 600 s"),
     ([*SHAPE[:-6], "--frequency", "1e-9", "--damping", "0.1", "--out", "s"],
      "of a 1e-09 Hz mode last 3.5e+09 s: more than 600 s"),
+    ([*SHAPE[:-6], "--frequency", "1e9", "--damping", "0.1", "--out", "s"], "shape: frequency 1e+09 Hz: at most 100"),
     (["fmu", *POINT, "--rtol", "nan", "--out", "m.fmu"], "--rtol nan: the integrator's relative tolerance"),
     (["fmu", *POINT, "--rtol", "0", "--out", "m.fmu"], "--rtol 0: "),
     (["fmu", *POINT, "--rtol", "-1", "--out", "m.fmu"], "--rtol -1: "),

@@ -29,6 +29,9 @@ from mastsway.errors import MastswayInputError
 from mastsway.physics.profiles import Profile
 
 SHAPERS = ("zv", "zvd")
+#: the fastest mode a shaper is designed for, Hz (impulses half a period apart: 5 ms; a mast's sway modes
+#: lie below ~20 Hz)
+MAX_FREQUENCY = 100.0
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,9 @@ def design(name: str, frequency: float, damping_ratio: float) -> Shaper:
     if not (math.isfinite(frequency) and frequency > 0 and 0 <= damping_ratio < 1):
         raise MastswayInputError(f"shape: the configuration does not oscillate (f = {frequency:g} Hz, "
                                  f"zeta = {damping_ratio:g}): no shaper to design")
+    if frequency > MAX_FREQUENCY:
+        raise MastswayInputError(f"shape: frequency {frequency:g} Hz: at most {MAX_FREQUENCY:g} Hz (a mast's sway "
+                                 f"modes lie below ~20 Hz)")
     root = math.sqrt(1.0 - damping_ratio ** 2)
     half = math.pi / (2 * math.pi * frequency * root)
     k = math.exp(-damping_ratio * math.pi / root)
