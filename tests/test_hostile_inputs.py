@@ -162,7 +162,7 @@ def write_model(path, dotted: str | None = None, value=None, bom: bool = False):
 
     data = tomllib.loads(builtin_mast_text(None)[0])
     if dotted:
-        node, *_ = data, None
+        node = data
         parts = dotted.split(".")
         for part in parts[:-1]:
             node = node[part]
@@ -341,13 +341,13 @@ def test_recording_header_with_terminal_codes_is_never_echoed_raw(tmp_path):
 # ------------------------------------------------------------------ stores, fits, plots --
 def _evaluation(i):
     from mastsway.identification import batch
+    from mastsway.identification.store import stored_form
     from mastsway.trace import SwayTrace
 
     params = {**{f"kappa{j}": 1e9 * (i + j) for j in range(1, 5)}, **{f"c{j}": 1e7 for j in range(1, 5)}}
     t = np.arange(50) / 60.0
     trace = SwayTrace(t, {m: (i + 1) * np.cos(3 * t) for m in ("mast_frame", "middle_guide", "inner_guide")})
-    return batch.Evaluation(batch.candidate_key("cfg", params), "cfg", params, True, "",
-                            __import__("mastsway.identification.store", fromlist=["x"]).stored_form(trace))
+    return batch.Evaluation(batch.candidate_key("cfg", params), "cfg", params, True, "", stored_form(trace))
 
 
 def test_store_rows_that_do_not_belong_to_their_key_are_not_used(tmp_path):
