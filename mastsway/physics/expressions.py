@@ -17,8 +17,8 @@ Anything else (another function, an unknown name, ``**``, comparisons,
 attribute access ...) is a :class:`~mastsway.errors.MastswayInputError` naming
 the field, and so is an expression longer than :data:`MAX_LENGTH` characters
 or nested deeper than :data:`MAX_DEPTH`, a number (or constant part) larger
-than :data:`MAX_MAGNITUDE` in size, and a step narrower than :data:`MIN_STEP_WIDTH`.  An :class:`Expression` evaluates ``(value, rate, accel)`` exactly by
-forward-mode differentiation (second-order jets), knows its breakpoints (the
+than :data:`MAX_MAGNITUDE` in size, and a step narrower than :data:`MIN_STEP_WIDTH`.
+An :class:`Expression` evaluates ``(value, rate, accel)`` exactly by forward-mode differentiation (second-order jets), knows its breakpoints (the
 x0, x1 of its steps) and turns into a :class:`~mastsway.physics.profiles.Profile`
 (exact for sums of STEP/STEP5 and polynomials of degree <= 5 in time between
 breakpoints; a quintic Hermite interpolant within 1e-10 of the range otherwise).
