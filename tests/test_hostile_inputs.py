@@ -213,6 +213,12 @@ def test_a_parameter_space_of_the_wrong_type_is_one_line(tmp_path, entry, shown)
         load_space(space, load_model(), 11000, 1000)
 
 
+def test_a_parameter_set_of_the_wrong_type_is_one_line(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text("parameter_set = 5\n")
+    one_line_error(invoke(["static", *POINT, "--params", path]), "mine.toml: parameter_set = 5: expected a table")
+
+
 def test_a_model_file_with_a_byte_order_mark_reads_as_without(tmp_path):
     from mastsway.model.loader import load_model
 
@@ -229,6 +235,8 @@ def test_a_model_file_with_a_byte_order_mark_reads_as_without(tmp_path):
     (["linearize", "--map", "/dev/zero", "--heights", "11000", "--loads", "1000", "--out", "x.npz"],
      "/dev/zero: larger than 8 MiB: too large for a map file"),
     (["campaign", "run", "/dev/zero"], "/dev/zero: larger than 8 MiB: too large for a campaign file"),
+    (["fit", "rec.csv", *POINT, "--space", "/dev/zero", "--out", "o"],
+     "/dev/zero: larger than 8 MiB: too large for a parameter-space file"),
 ])
 def test_an_endless_file_is_refused_after_a_bounded_read(tmp_path, monkeypatch, args, words):
     monkeypatch.chdir(tmp_path)
