@@ -384,6 +384,39 @@ def test_store_rows_that_do_not_belong_to_their_key_are_not_used(tmp_path):
     assert again[evs[0].key].parameters == evs[0].parameters
 
 
+def test_store_traces_moved_to_another_row_are_not_used(tmp_path):
+    """Format 3 binds each trace to its row's key: traces swapped between two rows whose
+    parameters still hash to their keys are both refused; a format-2 store is read and extended
+    in its own format, its traces unbound."""
+    import sqlite3
+
+    from mastsway.identification import store as store_module
+    from mastsway.identification.store import EvaluationStore
+
+    evs = [_evaluation(i) for i in range(3)]
+    path = tmp_path / "ev.sqlite"
+    with EvaluationStore(path) as st:
+        assert st.format == 3
+        st.put_many(evs)
+    with sqlite3.connect(path) as con:
+        a, b = (con.execute("SELECT data FROM evaluations WHERE key=?", (e.key,)).fetchone()[0] for e in evs[:2])
+        con.execute("UPDATE evaluations SET data=? WHERE key=?", (b, evs[0].key))
+        con.execute("UPDATE evaluations SET data=? WHERE key=?", (a, evs[1].key))
+    with EvaluationStore(path) as st, pytest.warns(UserWarning, match="2 stored evaluation"):
+        assert list(st.get_many([e.key for e in evs])) == [evs[2].key]
+    old = tmp_path / "v2.sqlite"
+    with sqlite3.connect(old) as con:
+        con.executescript(store_module.SCHEMA)
+        con.execute("PRAGMA user_version=2")
+    with EvaluationStore(old) as st:
+        assert st.format == 2
+        st.put_many(evs[:1])
+        got = st.get_many([evs[0].key])[evs[0].key]
+    assert np.array_equal(got.trace.deflection["inner_guide"], evs[0].trace.deflection["inner_guide"])
+    blob = sqlite3.connect(old).execute("SELECT data FROM evaluations").fetchone()[0]
+    assert store_module.decode_trace(evs[0].trace.markers, 50, blob, 2).time.size == 50
+
+
 def test_a_damaged_store_file_is_one_line(tmp_path):
     from mastsway.errors import MastswayInputError
     from mastsway.identification.store import EvaluationStore

@@ -197,7 +197,7 @@ def evaluate_one(config: SimConfig, parameters: Mapping[str, float], key: str | 
                           None, time.perf_counter() - start,
                           transient=not isinstance(exc, PERSISTENT_FAILURES))
     return Evaluation(key, config.fingerprint, params, True, "", trace,
-                      time.perf_counter() - start, encoded=encode_trace(trace))
+                      time.perf_counter() - start, encoded=encode_trace(trace, key=key))
 
 
 def evaluate_chunk(config: SimConfig, items: Sequence[tuple[str, dict]]) -> list[Evaluation]:

@@ -8,18 +8,22 @@ computes only the rest.  Rows hold the simulated trace (time s, deflection mm
 per marker), so that any criterion -- other markers, weights, shift -- can be
 recomputed without simulating again, and failures with their reason.
 
-Store format (``PRAGMA user_version``): 2 (this one) keeps a trace as fixed-point
+Store format (``PRAGMA user_version``): 3 (this one) is format 2 with each trace
+bound to its row: the first 16 bytes of the SHA-256 of the row's key precede the
+samples, so a trace moved to another row (whose configuration and parameters
+hash to that row's key, as every row's are checked to) is not used.  Format 2 keeps a trace as fixed-point
 deflections in steps of :data:`QUANTUM` mm (float32's resolution at the ~80 mm
 a mast sways; :func:`stored_form` rounds every evaluation to it, computed or
 read back alike, so a resumed run gives the very numbers of an uninterrupted
 one), second differences, bytes shuffled, zlib-compressed, and the time as
 its first and last value when it is evenly spaced, in 64 kB pages: ~2.6 kB a
 candidate instead of 12.3 kB (a 4 kB page per 2.5 kB row and three pages per
-float64 row wasted the rest), a 6820-candidate grid in <20 MB.  Format 1 (user_version 0, raw
-float64 rows) is recognised: such a file is read and extended in its own format.
+float64 row wasted the rest), a 6820-candidate grid in <20 MB.  Formats 1 (user_version 0, raw
+float64 rows) and 2 are recognised: such a file is read and extended in its own format.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import sqlite3
 import struct
@@ -49,13 +53,15 @@ CREATE TABLE IF NOT EXISTS evaluations (
 );
 CREATE TABLE IF NOT EXISTS configs (fingerprint TEXT PRIMARY KEY, description TEXT NOT NULL);
 """
-FORMAT = 2                #: the layout new stores are written in (PRAGMA user_version)
+FORMAT = 3                #: the layout new stores are written in (PRAGMA user_version)
+FORMAT_UNBOUND = 2        #: format 3 without the key digest in each trace
 FORMAT_RAW = 1            #: the first layout: float64 rows [time; markers], no version mark
 STEPS_PER_MM = 100_000    #: stored deflections are whole multiples of 1/STEPS_PER_MM mm
 QUANTUM = 1.0 / STEPS_PER_MM   #: mm, their resolution (max rounding error QUANTUM/2)
 _LIMIT = QUANTUM * 2.0 ** 28   #: mm (2.7 m); beyond, float64 (second differences fit int32)
 PAGE_SIZE = 65536         #: bytes; a ~2.5 kB row would take a whole default 4 kB page
 _HEADER = struct.Struct("<BBdd")   # deflection coding, time coding, first and last time
+_DIGEST = 16               # bytes of sha256(key) that bind a format-3 trace to its row
 _FIXED, _FLOAT = 0, 1      # deflection coding
 _EVEN, _LISTED = 0, 1      # time coding
 MAX_SAMPLES = 10_000_000  #: the most samples a stored trace may claim (a damaged row claims any number)
@@ -151,7 +157,7 @@ class EvaluationStore:
             markers = list(trace.deflection)
             n = len(trace.time)
             blob = evaluation.encoded if evaluation.encoded is not None and self.format == FORMAT \
-                else encode_trace(trace, self.format)
+                else encode_trace(trace, self.format, evaluation.key)
         return (evaluation.key, evaluation.config, json.dumps(evaluation.parameters),
                 int(evaluation.ok), evaluation.message, float(evaluation.seconds), time.time(),
                 json.dumps(markers), n, blob)
@@ -199,7 +205,7 @@ class EvaluationStore:
             if not (isinstance(markers, list) and all(isinstance(m, str) for m in markers)
                     and isinstance(data, bytes)):
                 raise ValueError("fields of the wrong type")
-            trace = decode_trace(markers, n, data, self.format)
+            trace = decode_trace(markers, n, data, self.format, key)
         if not isinstance(message, str) or not isinstance(seconds, (int, float)):
             raise ValueError("fields of the wrong type")
         return evaluation_type(key, config, params, bool(ok), message, trace, float(seconds), cached=True)
@@ -233,8 +239,14 @@ def stored_form(trace: SwayTrace) -> SwayTrace:
     return SwayTrace(t, rounded, source=trace.source, meta=dict(trace.meta))
 
 
-def encode_trace(trace: SwayTrace, fmt: int = FORMAT) -> bytes:
-    """The bytes of a trace in store format ``fmt``; lossless for a :func:`stored_form` trace."""
+def key_digest(key: str) -> bytes:
+    """The bytes that bind a format-3 trace to the row ``key``."""
+    return hashlib.sha256(key.encode()).digest()[:_DIGEST]
+
+
+def encode_trace(trace: SwayTrace, fmt: int = FORMAT, key: str = "") -> bytes:
+    """The bytes of a trace in store format ``fmt`` for the row ``key``; lossless for a
+    :func:`stored_form` trace."""
     t = np.asarray(trace.time, float)
     x = np.vstack([np.asarray(v, float) for v in trace.deflection.values()])
     if fmt == FORMAT_RAW:
@@ -243,6 +255,8 @@ def encode_trace(trace: SwayTrace, fmt: int = FORMAT) -> bytes:
     fixed = bool(np.all(np.abs(x) < _LIMIT))
     parts = [_HEADER.pack(_FIXED if fixed else _FLOAT, _EVEN if even else _LISTED,
                           float(t[0]) if len(t) else 0.0, float(t[-1]) if len(t) else 0.0)]
+    if fmt >= FORMAT:
+        parts.append(key_digest(key))
     if not even:
         parts.append(t.astype("<f8").tobytes())
     if fixed:
@@ -254,9 +268,10 @@ def encode_trace(trace: SwayTrace, fmt: int = FORMAT) -> bytes:
     return zlib.compress(b"".join(parts), 6)
 
 
-def decode_trace(markers: list[str], n: int, data: bytes, fmt: int = FORMAT) -> SwayTrace:
+def decode_trace(markers: list[str], n: int, data: bytes, fmt: int = FORMAT, key: str | None = None) -> SwayTrace:
     """The trace of :func:`encode_trace` (s after release, mm per marker); ValueError (or
-    ``zlib.error``, ``struct.error``) for bytes that do not hold ``n`` samples of ``markers``."""
+    ``zlib.error``, ``struct.error``) for bytes that do not hold ``n`` samples of ``markers``,
+    or (format 3, ``key`` given) that were encoded for another row."""
     k = len(markers)
     if not (isinstance(n, int) and 0 <= n <= MAX_SAMPLES and 0 < k <= MAX_MARKERS):
         raise ValueError(f"{k} markers x {n} samples: not a stored trace")
@@ -264,13 +279,17 @@ def decode_trace(markers: list[str], n: int, data: bytes, fmt: int = FORMAT) -> 
         arr = np.frombuffer(data, dtype="<f8").reshape(k + 1, n)
         return SwayTrace(arr[0].copy(), {m: arr[i + 1].copy() for i, m in enumerate(markers)},
                          source="simulation")
-    most = _HEADER.size + 8 * n * (k + 1)             # the largest encoding of n samples of k markers
+    most = _HEADER.size + _DIGEST + 8 * n * (k + 1)   # the largest encoding of n samples of k markers
     inflate = zlib.decompressobj()
     raw = inflate.decompress(data, most + 1)
     if inflate.unconsumed_tail or not inflate.eof:
         raise ValueError("the compressed trace is longer than its samples")
     coding, time_coding, first, last = _HEADER.unpack_from(raw)
     pos = _HEADER.size
+    if fmt >= FORMAT:
+        if key is not None and raw[pos:pos + _DIGEST] != key_digest(key):
+            raise ValueError("the trace was stored for another row")
+        pos += _DIGEST
     if time_coding == _EVEN:
         t = np.linspace(first, last, n)
     else:
