@@ -24,6 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mastsway.campaign.maps import LooSummary, ParameterMap  # noqa: E402
+from mastsway.plotting import save_figure, tight_layout  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,7 @@ class ReportData:
 def png_base64(fig) -> str:
     """The figure as a base64 PNG string; closes the figure."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=80, bbox_inches="tight")
+    save_figure(fig, buf, format="png", dpi=80, bbox_inches="tight")
     plt.close(fig)
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
@@ -176,7 +177,7 @@ def characteristics_figure(chars: Sequence[Characteristics], marker: str):
         axes[r, 0].legend(fontsize=6)
     fig.suptitle(f"{marker}: f, zeta, A against height and load (eqs. 8.1-8.4); measured black, "
                  f"simulated red (hollow, dashed)", fontsize=9)
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
@@ -415,10 +416,11 @@ def _results_json(path: Path, keys: Sequence[str]) -> dict:
     import json
 
     from mastsway.errors import MastswayInputError
+    from mastsway.inputs import read_text
 
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        data = json.loads(read_text(path, what="results file"))
+    except (MastswayInputError, json.JSONDecodeError, RecursionError) as exc:
         raise MastswayInputError(f"{path}: cannot be read as JSON ({type(exc).__name__}; damaged or cut off? "
                                  f"rerun `mastsway campaign run`)") from None
     if not isinstance(data, dict) or any(k not in data for k in keys):

@@ -29,10 +29,13 @@ from mastsway.errors import MastswayInputError
 from mastsway.model.loader import load_model
 from mastsway.model.parameters import Parameters, resolve_parameters
 from mastsway.model.system import build_system
+from mastsway.outputs import check_output_file, staged_file
 
 CONFIG = "mastsway_fmu.json"
 MODEL_FILE = "model.toml"
 SLAVE = "MastswayMast.py"
+#: the loosest integrator tolerance an FMU accepts (as the model file's solver.rtol)
+MAX_RTOL = 1e-2
 
 
 def _model_text(model_file: str | None) -> str:
@@ -41,15 +44,17 @@ def _model_text(model_file: str | None) -> str:
         from mastsway.model.library import builtin_mast_text
 
         return builtin_mast_text(None if model_file is None else str(model_file)[5:])[0]
-    try:
-        return Path(model_file).read_text()
-    except OSError as exc:
-        raise MastswayInputError(f"{model_file}: cannot read model file ({exc.strerror})") from None
+    from mastsway.inputs import read_text
+
+    return read_text(model_file, what="model file")
 
 
 def fmu_config(model_file: str | None, sets, height: float, load: float, params: str | None,
                rtol: float | None) -> dict:
     """The JSON configuration an FMU carries (validated by building the system once)."""
+    if rtol is not None and not (isinstance(rtol, (int, float)) and 0 < rtol <= MAX_RTOL):
+        raise MastswayInputError(f"--rtol {rtol:g}: the integrator's relative tolerance must be a number > 0 "
+                                 f"and <= {MAX_RTOL:g} (the model's [solver].rtol obeys the same bound)")
     model = load_model(model_file, list(sets))
     system = build_system(model, height, load)
     parameters = resolve_parameters(model, params, height, load)
@@ -72,16 +77,16 @@ def build_fmu(out: str | Path, height: float, load: float, model_file: str | Non
     out = Path(out)
     if out.suffix != ".fmu":
         raise MastswayInputError(f"--out {out}: an FMU file name must end in .fmu")
-    if not out.resolve().parent.is_dir():
-        raise MastswayInputError(f"--out {out}: folder {out.parent} does not exist")
+    check_output_file(out, "--out")
     config = fmu_config(model_file, sets, height, load, params, rtol)
     config["model_file"] = MODEL_FILE
-    with tempfile.TemporaryDirectory(prefix="mastsway_fmu_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="mastsway_fmu_") as tmp, staged_file(out, "--out") as fmu_file:
         tmp = Path(tmp)
         shutil.copy(pkg_resources.files("mastsway").joinpath(f"export/fmu_template/{SLAVE}"), tmp / SLAVE)
         (tmp / MODEL_FILE).write_text(_model_text(model_file))
         (tmp / CONFIG).write_text(json.dumps(config, indent=1))
-        FmuBuilder.build_FMU(tmp / SLAVE, dest=out, project_files=[tmp / MODEL_FILE, tmp / CONFIG])
+        # an existing .fmu file as dest: the builder writes that file (our exclusive temporary one)
+        FmuBuilder.build_FMU(tmp / SLAVE, dest=fmu_file, project_files=[tmp / MODEL_FILE, tmp / CONFIG])
     return out
 
 

@@ -8,22 +8,27 @@ computes only the rest.  Rows hold the simulated trace (time s, deflection mm
 per marker), so that any criterion -- other markers, weights, shift -- can be
 recomputed without simulating again, and failures with their reason.
 
-Store format (``PRAGMA user_version``): 2 (this one) keeps a trace as fixed-point
+Store format (``PRAGMA user_version``): 3 (this one) is format 2 with each trace
+bound to its row: the first 16 bytes of the SHA-256 of the row's key precede the
+samples, so a trace moved to another row (whose configuration and parameters
+hash to that row's key, as every row's are checked to) is not used.  Format 2 keeps a trace as fixed-point
 deflections in steps of :data:`QUANTUM` mm (float32's resolution at the ~80 mm
 a mast sways; :func:`stored_form` rounds every evaluation to it, computed or
 read back alike, so a resumed run gives the very numbers of an uninterrupted
 one), second differences, bytes shuffled, zlib-compressed, and the time as
 its first and last value when it is evenly spaced, in 64 kB pages: ~2.6 kB a
 candidate instead of 12.3 kB (a 4 kB page per 2.5 kB row and three pages per
-float64 row wasted the rest), a 6820-candidate grid in <20 MB.  Format 1 (user_version 0, raw
-float64 rows) is recognised: such a file is read and extended in its own format.
+float64 row wasted the rest), a 6820-candidate grid in <20 MB.  Formats 1 (user_version 0, raw
+float64 rows) and 2 are recognised: such a file is read and extended in its own format.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import sqlite3
 import struct
 import time
+import warnings
 import zlib
 from pathlib import Path
 from typing import Iterable
@@ -48,15 +53,22 @@ CREATE TABLE IF NOT EXISTS evaluations (
 );
 CREATE TABLE IF NOT EXISTS configs (fingerprint TEXT PRIMARY KEY, description TEXT NOT NULL);
 """
-FORMAT = 2                #: the layout new stores are written in (PRAGMA user_version)
+FORMAT = 3                #: the layout new stores are written in (PRAGMA user_version)
+FORMAT_UNBOUND = 2        #: format 3 without the key digest in each trace
 FORMAT_RAW = 1            #: the first layout: float64 rows [time; markers], no version mark
 STEPS_PER_MM = 100_000    #: stored deflections are whole multiples of 1/STEPS_PER_MM mm
 QUANTUM = 1.0 / STEPS_PER_MM   #: mm, their resolution (max rounding error QUANTUM/2)
 _LIMIT = QUANTUM * 2.0 ** 28   #: mm (2.7 m); beyond, float64 (second differences fit int32)
 PAGE_SIZE = 65536         #: bytes; a ~2.5 kB row would take a whole default 4 kB page
 _HEADER = struct.Struct("<BBdd")   # deflection coding, time coding, first and last time
+_DIGEST = 16               # bytes of sha256(key) that bind a format-3 trace to its row
 _FIXED, _FLOAT = 0, 1      # deflection coding
 _EVEN, _LISTED = 0, 1      # time coding
+MAX_SAMPLES = 10_000_000  #: the most samples a stored trace may claim (a damaged row claims any number)
+MAX_MARKERS = 64
+#: what a row that cannot be decoded raises (a damaged or foreign file)
+_DAMAGE = (ValueError, TypeError, KeyError, AttributeError, IndexError, OverflowError, RecursionError, zlib.error,
+           struct.error)
 
 
 class EvaluationStore:
@@ -64,6 +76,7 @@ class EvaluationStore:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
+        self._stale: set[str] = set()     # keys of damaged rows, replaced when simulated again
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.db = sqlite3.connect(str(self.path), isolation_level=None, timeout=30.0)
@@ -101,8 +114,11 @@ class EvaluationStore:
 
     def add_config(self, fingerprint: str, description: dict) -> None:
         """Record what a configuration fingerprint stands for (for people reading the file)."""
-        self.db.execute("INSERT OR IGNORE INTO configs VALUES (?, ?)",
-                        (fingerprint, json.dumps(description, sort_keys=True)))
+        try:
+            self.db.execute("INSERT OR IGNORE INTO configs VALUES (?, ?)",
+                            (fingerprint, json.dumps(description, sort_keys=True)))
+        except sqlite3.DatabaseError as exc:
+            raise self._damaged(exc) from None
 
     def put(self, evaluation) -> bool:
         """Store one :class:`~mastsway.identification.batch.Evaluation` and commit;
@@ -115,12 +131,24 @@ class EvaluationStore:
         rows = [self._row(ev) for ev in evaluations]
         if not rows:
             return 0
+        stale = [r for r in rows if r[0] in self._stale]
+        fresh = [r for r in rows if r[0] not in self._stale]
         before = self.db.total_changes
-        with self.db:             # BEGIN ... COMMIT (rolled back on an error)
-            self.db.execute("BEGIN")
-            self.db.executemany("INSERT OR IGNORE INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                                rows)
+        try:
+            with self.db:             # BEGIN ... COMMIT (rolled back on an error)
+                self.db.execute("BEGIN")
+                self.db.executemany("INSERT OR IGNORE INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                                    fresh)
+                self.db.executemany("INSERT OR REPLACE INTO evaluations VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                                    stale)
+        except sqlite3.DatabaseError as exc:
+            raise self._damaged(exc) from None
+        self._stale.difference_update(r[0] for r in stale)
         return self.db.total_changes - before
+
+    def _damaged(self, exc: Exception) -> MastswayInputError:
+        return MastswayInputError(f"--store {self.path}: the evaluation store is damaged ({exc}); "
+                                  f"move it away or give another --store")
 
     def _row(self, evaluation) -> tuple:
         trace = evaluation.trace
@@ -129,7 +157,7 @@ class EvaluationStore:
             markers = list(trace.deflection)
             n = len(trace.time)
             blob = evaluation.encoded if evaluation.encoded is not None and self.format == FORMAT \
-                else encode_trace(trace, self.format)
+                else encode_trace(trace, self.format, evaluation.key)
         return (evaluation.key, evaluation.config, json.dumps(evaluation.parameters),
                 int(evaluation.ok), evaluation.message, float(evaluation.seconds), time.time(),
                 json.dumps(markers), n, blob)
@@ -139,25 +167,58 @@ class EvaluationStore:
         from mastsway.identification.batch import Evaluation
 
         keys = list(dict.fromkeys(keys))
-        out = {}
+        out, damaged = {}, []
         for i in range(0, len(keys), 500):
             chunk = keys[i:i + 500]
-            rows = self.db.execute(
-                "SELECT key, config, parameters, ok, message, seconds, markers, n, data "
-                f"FROM evaluations WHERE key IN ({','.join('?' * len(chunk))})", chunk)
-            for key, config, params, ok, message, seconds, markers, n, data in rows:
-                trace = decode_trace(json.loads(markers), n, data, self.format) \
-                    if data is not None else None
-                out[key] = Evaluation(key, config, json.loads(params), bool(ok), message,
-                                      trace, seconds, cached=True)
+            try:
+                rows = self.db.execute(
+                    "SELECT key, config, parameters, ok, message, seconds, markers, n, data "
+                    f"FROM evaluations WHERE key IN ({','.join('?' * len(chunk))})", chunk).fetchall()
+            except sqlite3.DatabaseError as exc:
+                raise self._damaged(exc) from None
+            for row in rows:
+                try:
+                    out[row[0]] = self._evaluation(row, Evaluation)
+                except (*_DAMAGE, MastswayInputError):
+                    damaged.append(row[0])
+        if damaged:
+            self._stale.update(damaged)
+            warnings.warn(f"{self.path}: {len(damaged)} stored evaluation(s) are damaged or do not belong "
+                          f"to their key; they are simulated again and replaced", stacklevel=2)
         return out
+
+    def _evaluation(self, row, evaluation_type):
+        """The Evaluation of a stored row, checked against its key (the hash of its configuration and
+        parameters: a row whose fields were altered or swapped is not used); raises one of _DAMAGE."""
+        from mastsway.identification.batch import candidate_key
+
+        key, config, params, ok, message, seconds, markers, n, data = row
+        params = json.loads(params)
+        if not (isinstance(config, str) and isinstance(params, dict)
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in params.values())):
+            raise ValueError("fields of the wrong type")
+        if candidate_key(config, params) != key:
+            raise ValueError("the row does not belong to its key")
+        trace = None
+        if data is not None:
+            markers = json.loads(markers)
+            if not (isinstance(markers, list) and all(isinstance(m, str) for m in markers)
+                    and isinstance(data, bytes)):
+                raise ValueError("fields of the wrong type")
+            trace = decode_trace(markers, n, data, self.format, key)
+        if not isinstance(message, str) or not isinstance(seconds, (int, float)):
+            raise ValueError("fields of the wrong type")
+        return evaluation_type(key, config, params, bool(ok), message, trace, float(seconds), cached=True)
 
     def count(self, config: str | None = None) -> int:
         """Rows stored (for one configuration fingerprint, or all)."""
-        if config is None:
-            return self.db.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0]
-        return self.db.execute("SELECT COUNT(*) FROM evaluations WHERE config = ?",
-                               (config,)).fetchone()[0]
+        try:
+            if config is None:
+                return self.db.execute("SELECT COUNT(*) FROM evaluations").fetchone()[0]
+            return self.db.execute("SELECT COUNT(*) FROM evaluations WHERE config = ?",
+                                   (config,)).fetchone()[0]
+        except sqlite3.DatabaseError as exc:
+            raise self._damaged(exc) from None
 
     def keys(self) -> list[str]:
         return [r[0] for r in self.db.execute("SELECT key FROM evaluations ORDER BY rowid")]
@@ -178,8 +239,14 @@ def stored_form(trace: SwayTrace) -> SwayTrace:
     return SwayTrace(t, rounded, source=trace.source, meta=dict(trace.meta))
 
 
-def encode_trace(trace: SwayTrace, fmt: int = FORMAT) -> bytes:
-    """The bytes of a trace in store format ``fmt``; lossless for a :func:`stored_form` trace."""
+def key_digest(key: str) -> bytes:
+    """The bytes that bind a format-3 trace to the row ``key``."""
+    return hashlib.sha256(key.encode()).digest()[:_DIGEST]
+
+
+def encode_trace(trace: SwayTrace, fmt: int = FORMAT, key: str = "") -> bytes:
+    """The bytes of a trace in store format ``fmt`` for the row ``key``; lossless for a
+    :func:`stored_form` trace."""
     t = np.asarray(trace.time, float)
     x = np.vstack([np.asarray(v, float) for v in trace.deflection.values()])
     if fmt == FORMAT_RAW:
@@ -188,6 +255,8 @@ def encode_trace(trace: SwayTrace, fmt: int = FORMAT) -> bytes:
     fixed = bool(np.all(np.abs(x) < _LIMIT))
     parts = [_HEADER.pack(_FIXED if fixed else _FLOAT, _EVEN if even else _LISTED,
                           float(t[0]) if len(t) else 0.0, float(t[-1]) if len(t) else 0.0)]
+    if fmt >= FORMAT:
+        parts.append(key_digest(key))
     if not even:
         parts.append(t.astype("<f8").tobytes())
     if fixed:
@@ -199,16 +268,28 @@ def encode_trace(trace: SwayTrace, fmt: int = FORMAT) -> bytes:
     return zlib.compress(b"".join(parts), 6)
 
 
-def decode_trace(markers: list[str], n: int, data: bytes, fmt: int = FORMAT) -> SwayTrace:
-    """The trace of :func:`encode_trace` (s after release, mm per marker)."""
+def decode_trace(markers: list[str], n: int, data: bytes, fmt: int = FORMAT, key: str | None = None) -> SwayTrace:
+    """The trace of :func:`encode_trace` (s after release, mm per marker); ValueError (or
+    ``zlib.error``, ``struct.error``) for bytes that do not hold ``n`` samples of ``markers``,
+    or (format 3, ``key`` given) that were encoded for another row."""
     k = len(markers)
+    if not (isinstance(n, int) and 0 <= n <= MAX_SAMPLES and 0 < k <= MAX_MARKERS):
+        raise ValueError(f"{k} markers x {n} samples: not a stored trace")
     if fmt == FORMAT_RAW:
         arr = np.frombuffer(data, dtype="<f8").reshape(k + 1, n)
         return SwayTrace(arr[0].copy(), {m: arr[i + 1].copy() for i, m in enumerate(markers)},
                          source="simulation")
-    raw = zlib.decompress(data)
+    most = _HEADER.size + _DIGEST + 8 * n * (k + 1)   # the largest encoding of n samples of k markers
+    inflate = zlib.decompressobj()
+    raw = inflate.decompress(data, most + 1)
+    if inflate.unconsumed_tail or not inflate.eof:
+        raise ValueError("the compressed trace is longer than its samples")
     coding, time_coding, first, last = _HEADER.unpack_from(raw)
     pos = _HEADER.size
+    if fmt >= FORMAT:
+        if key is not None and raw[pos:pos + _DIGEST] != key_digest(key):
+            raise ValueError("the trace was stored for another row")
+        pos += _DIGEST
     if time_coding == _EVEN:
         t = np.linspace(first, last, n)
     else:
@@ -220,4 +301,6 @@ def decode_trace(markers: list[str], n: int, data: bytes, fmt: int = FORMAT) -> 
         x = np.cumsum(np.cumsum(d2, axis=1), axis=1) / STEPS_PER_MM
     else:
         x = np.frombuffer(raw, "<f8", k * n, pos).reshape(k, n).copy()
+    if pos + (4 * k * n if coding == _FIXED else 8 * k * n) != len(raw) or coding not in (_FIXED, _FLOAT):
+        raise ValueError("the trace's bytes do not match its samples")
     return SwayTrace(t, {m: x[i] for i, m in enumerate(markers)}, source="simulation")

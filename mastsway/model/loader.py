@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mastsway.errors import MastswayInputError
+from mastsway.inputs import read_text
 
 BUILTIN = "built-in thesis mast"
 # the thesis mast's parameter names (Triplex: four revolute joints); a model's own are
@@ -30,6 +31,10 @@ SECTIONS = {"mast", "units", "gravity", "bodies", "rollers", "joints", "clearanc
             "mast_catalog", "solver", "build", "capacity", "joint_model"}
 REQUIRED = SECTIONS - {"mast", "rollers", "parameter_analysis", "parameter_spaces",
                        "criterion", "test_matrix", "mast_catalog", "build", "capacity", "joint_model"}
+#: the narrowest STEP5 of a model file's motions and pull, s (as physics.expressions.MIN_STEP_WIDTH)
+MIN_STEP_WIDTH = 1e-3
+#: the largest time or height of a STEP5 there (file units)
+MAX_STEP_VALUE = 1e12
 _PARAM_RE = re.compile(r"^(kappa|c)[1-9][0-9]*$")
 _STEP_RE = re.compile(r"^\s*(STEP5?)\s*\(\s*time\s*,([^,]+),([^,]+),([^,]+),(.+)\)\s*$")
 
@@ -90,10 +95,7 @@ def load_model(path: str | Path | None = None, sets: tuple[str, ...] | list[str]
         text, source = builtin_mast_text(mast)
     else:
         source = str(path)
-        try:
-            text = Path(path).read_text()
-        except OSError as exc:
-            raise MastswayInputError(f"{source}: cannot read model file ({exc.strerror})") from None
+        text = read_text(path, what="model file")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -155,7 +157,9 @@ def apply_set(model: MastModel, item: str) -> None:
     if _is_number(old) and not (_is_number(value) and math.isfinite(value)):
         raise MastswayInputError(f"--set {name}={raw}: not a finite number")
     if isinstance(old, list) and not isinstance(value, list):
-        raise MastswayInputError(f"--set {name}={raw}: expected a list like {old!r}")
+        raise MastswayInputError(f"--set {name}={raw}: expected a list like {_short(old)}")
+    if isinstance(old, str) and not isinstance(value, str):
+        value = raw                      # a text field takes the text as given (checked by validate)
     node[parts[-1]] = float(value) if _is_number(old) and not isinstance(old, bool) else value
 
 
@@ -209,6 +213,8 @@ class _Checker:
         return v
 
     def body(self, dotted: str, name):
+        if not isinstance(name, str):
+            self.fail(dotted, name, "expected the name of a body")
         if name not in self.data["bodies"]:
             self.fail(dotted, name, f"unknown body (known: {', '.join(self.data['bodies'])})")
 
@@ -243,6 +249,14 @@ def validate(model: MastModel) -> None:
             raise MastswayInputError(f"{c.src}: unknown section [{key}]")
     for key in sorted(REQUIRED):
         c.get(key)
+    for key, value in model.data.items():
+        if not isinstance(value, list if key == "parameter_spaces" else dict):
+            c.fail(key, value, "expected an array of tables" if key == "parameter_spaces" else "expected a table")
+    for key in ("bodies", "joints", "chains", "parameters"):
+        allowed = (dict, list) if key == "parameters" else dict     # a parameter set, or a table of them
+        for name, value in model.data[key].items():
+            if not isinstance(value, allowed):
+                c.fail(f"{key}.{name}", value, "expected a table")
     units = c.get("units")
     for k, want in (("length", "mm"), ("mass", "kg"), ("force", "N"), ("time", "s")):
         if units.get(k) != want:
@@ -277,6 +291,12 @@ def validate(model: MastModel) -> None:
         _check_capacity(c)
     if c.get("criterion", required=False) is not None:
         c.number("criterion.window_s", 0.0, strict=True)
+        marker = c.get("criterion.marker", required=False)
+        if marker is not None and not isinstance(marker, (str, dict)):
+            c.fail("criterion.marker", marker, "expected a marker name or a table of weights")
+    for name, values in (c.get("parameter_analysis", required=False) or {}).items():
+        if not (isinstance(values, list) and all(_is_number(v) and math.isfinite(v) for v in values)):
+            c.fail(f"parameter_analysis.{name}", values, "expected a list of finite numbers")
     for key in ("rtol", "fit_rtol", "fit_accuracy", "atol_angle", "atol_slide", "atol_rate", "max_step", "static_tol"):
         c.number(f"solver.{key}", 0.0, strict=True)
     if c.get("solver.fit_max_step", required=False) is not None:
@@ -466,6 +486,7 @@ def _check_motions(c: _Checker) -> None:
         parsed = parse_step(text)
         if not parsed or parsed[0] != "STEP5" or parsed[4].replace(" ", "") != expr or parsed[3] <= parsed[1]:
             c.fail(f"motions.{name}", text, f"expected STEP5(time, t0, 0, t1, {expr}) with t1 > t0")
+        _check_step_numbers(c, f"motions.{name}", text, parsed)
     locks = c.get("motions.locks")
     joints = c.data["joints"]
     revolute = [n for n, j in joints.items() if j.get("type") != "translational"]
@@ -487,6 +508,16 @@ def _check_pull(c: _Checker) -> None:
     parsed = parse_step(c.get("pull.profile"))
     if not parsed or parsed[0] != "STEP5" or parsed[4] != "F" or parsed[3] <= parsed[1]:
         c.fail("pull.profile", c.get("pull.profile"), "expected STEP5(time, t0, 0, t1, F)")
+    _check_step_numbers(c, "pull.profile", c.get("pull.profile"), parsed)
+
+
+def _check_step_numbers(c: _Checker, field: str, text, parsed) -> None:
+    _, t0, h0, t1, _ = parsed
+    if not all(math.isfinite(v) and abs(v) <= MAX_STEP_VALUE for v in (t0, h0, t1)):
+        c.fail(field, text, f"t0, h0 and t1 must be finite numbers of size <= {MAX_STEP_VALUE:g}")
+    if t1 - t0 < MIN_STEP_WIDTH:
+        c.fail(field, text, f"t1 - t0 = {t1 - t0:.3g} s: at least {MIN_STEP_WIDTH:g} s (a narrower step is an "
+                            f"impulse the mast model cannot represent)")
 
 
 def _check_markers(c: _Checker) -> None:
@@ -520,7 +551,10 @@ def _check_parameters(c: _Checker, model: MastModel) -> None:
                         c.fail(f"parameters.{name}[{i}].{key}", entry.get(key), "not a finite number")
         else:
             check_set(f"parameters.{name}", value)
-    default = c.get("mast.default_parameters", required=False) or "table_6_1"
+    default = c.get("mast.default_parameters", required=False)
+    default = "table_6_1" if default is None or default == "" else default
+    if not isinstance(default, str):
+        c.fail("mast.default_parameters", default, f"expected the name of a set in [parameters] ({', '.join(params)})")
     if default == "physical" and "build" not in c.data:
         c.fail("mast.default_parameters", default, "the physical joint model needs a [build]")
     if default != "physical" and default.replace("-", "_").replace(".", "_") not in params:
