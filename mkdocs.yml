@@ -14,6 +14,7 @@ nav:
   - Scenarios: scenarios.md
   - Linear models, FMUs, shaping: export.md
   - What the results promise: guarantees.md
+  - Input and output limits: input-and-output-limits.md
   - The model: model.md
   - Physics notes: physics-notes.md
   - Python API: api.md
