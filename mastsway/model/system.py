@@ -141,11 +141,17 @@ class MastSystem:
         f_loc = self.km.f_loc.copy()
         if base_pivot is not None:
             f_loc[0] = np.asarray(base_pivot, dtype=float) * MM
+        return self.with_profiles(profiles, f_loc)
+
+    def with_profiles(self, profiles: list[Profile], f_loc: np.ndarray | None = None) -> "MastSystem":
+        """The configuration with the kernel's motion profiles replaced as they are (SI, one per
+        row of ``self.profiles``: the strokes in m, base x and z in m, pitch in rad) and, given,
+        the frame locations ``f_loc`` (m)."""
         off, breaks, coef, step5 = pack(profiles)
         moves = any(np.any(p.coefs != 0.0) for p in profiles[K.MOT_BASE_X:K.MOT_BASE_PITCH + 1])
-        km = self.km._replace(f_loc=f_loc, pr_off=off, pr_breaks=breaks, pr_coef=coef, pr_step5=step5,
-                              base_moves=bool(moves))
-        return dataclasses.replace(self, km=km, profiles=profiles)
+        km = self.km._replace(f_loc=self.km.f_loc if f_loc is None else f_loc, pr_off=off, pr_breaks=breaks,
+                              pr_coef=coef, pr_step5=step5, base_moves=bool(moves))
+        return dataclasses.replace(self, km=km, profiles=list(profiles))
 
 
 def _lift_profiles(system: MastSystem, dh: Profile) -> tuple[Profile, Profile]:

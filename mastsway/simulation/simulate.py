@@ -149,6 +149,11 @@ class Simulation:
     def run(self) -> "SimulationResult":
         from mastsway.simulation.results import SimulationResult
 
+        return SimulationResult.from_raw(self.system, self.parameters, self.run_raw()[0])
+
+    def run_raw(self) -> tuple[RawRun, float, np.ndarray, np.ndarray, float]:
+        """Execute the steps: (what they produced, the final script time s, state [q, qd] SI,
+        switches, and the integrator's last step size s), for a caller that goes on from there."""
         sw = initial_switches(self.system)
         t, y, h = 0.0, self.system.initial_state(), 0.0
         raw = RawRun()
@@ -171,7 +176,7 @@ class Simulation:
                 _switch(self.system, sw, step)
                 if step.element == "pull" and step.kind == "deactivate":
                     raw.release_time = t
-        return SimulationResult.from_raw(self.system, self.parameters, raw)
+        return raw, t, y, sw, h
 
 
 def _switch(system: MastSystem, sw: np.ndarray, step: Step) -> None:
