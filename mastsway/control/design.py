@@ -52,7 +52,7 @@ class Weights:
     """LQG tuning: deflection_ref mm, travel_share (of the travel limit), velocity_ref mm/s, rho (-),
     disturbance N (process noise std per sample of the observer)."""
 
-    deflection_ref: float = 10.0
+    deflection_ref: float = 30.0
     travel_share: float = 0.5
     velocity_ref: float = 200.0
     rho: float = 1.0
@@ -143,6 +143,22 @@ def cost(plant: Plant, limits: Limits, weights: Weights, delay_samples: int) -> 
     return Q, np.array([[weights.rho / limits.accel ** 2]])
 
 
+def kalman_predictor(Phi: np.ndarray, G: np.ndarray, C: np.ndarray, q: float, r: float):
+    """(L, eig(Phi - L C)) of the stationary Kalman predictor (``control.dlqe``) for process noise of
+    variance q through G and measurement noise of variance r, solved in balanced coordinates
+    x = S x~ (``scipy.linalg.matrix_balance``; angles, millimetres and their rates differ by
+    orders of magnitude) and mapped back, L = S L~."""
+    import control
+    from scipy.linalg import matrix_balance
+
+    _, (scale, _) = matrix_balance(Phi, permute=False, separate=True)
+    S, Si = np.diag(scale), np.diag(1.0 / scale)
+    Gs = Si @ G
+    W = q * (Gs @ Gs.T)
+    Lt, _, poles = control.dlqe(Si @ Phi @ S, np.eye(Phi.shape[0]), C @ S, 0.5 * (W + W.T), np.array([[r]]))
+    return S @ np.asarray(Lt, float), np.asarray(poles)
+
+
 def design(plant: Plant, sample_rate: float = 100.0, delay: float = 0.01, limits: Limits = Limits(),
            weights: Weights = Weights()) -> Controller:
     """The discrete LQG controller of ``plant`` at ``sample_rate`` Hz with a sensor ``delay`` s."""
@@ -163,10 +179,31 @@ def design(plant: Plant, sample_rate: float = 100.0, delay: float = 0.01, limits
     K, _, fb_poles = control.dlqr(Pf, Gf, Q, R)
     K = np.asarray(K, float)
     V = np.array([[max(plant.sensor.noise_std(sample_rate), 1e-9) ** 2]])
-    L, _, obs_poles = control.dlqe(Phi, Gw, Cm, np.array([[weights.disturbance ** 2]]), V)
+    L, obs_poles = kalman_predictor(Phi, Gw, Cm, weights.disturbance ** 2, float(V[0, 0]))
     L = np.asarray(L, float)
     A = np.block([[Phi - L @ Cm, np.zeros((na, 2))], [np.zeros((2, na)), Pc]])
     G = Gam - L @ Dm
     B = np.block([[L, G, G], [np.zeros((2, 2)), Gc]])
     return Controller(A, B, -K, np.zeros((1, 3)), float(sample_rate), d, K, L,
                       np.asarray(fb_poles), np.asarray(obs_poles))
+
+
+def linear_loop(plant: Plant, controller: Controller, a_cmd: np.ndarray, x0: np.ndarray | None = None):
+    """The sampled linear plant (no limits, no noise) with ``controller`` in the loop for the
+    command accelerations ``a_cmd`` (N,) mm/s^2: (plant states (N+1, n), corrections u (N,) mm/s^2,
+    measurements (N,)).  The reference the nonlinear loop is checked against."""
+    Phi, Gboth, Cm, Dboth = sampled(plant, controller.sample_rate, controller.delay_samples)
+    Gam, Dm = Gboth[:, :1], Dboth[:, :1]
+    N = len(a_cmd)
+    X = np.zeros((N + 1, Phi.shape[0]))
+    if x0 is not None:
+        X[0] = x0
+    xc = np.zeros(controller.A.shape[0])
+    u, y = np.zeros(N), np.zeros(N)
+    for k in range(N):
+        u[k] = float(controller.C[0] @ xc)
+        a = a_cmd[k] + u[k]
+        y[k] = float(Cm[0] @ X[k] + Dm[0, 0] * a)
+        xc = controller.A @ xc + controller.B @ np.array([y[k], a_cmd[k], u[k]])
+        X[k + 1] = Phi @ X[k] + Gam[:, 0] * a
+    return X, u, y

@@ -12,7 +12,8 @@ one-sided; sampled at f_s its standard deviation is density * sqrt(f_s / 2)):
 * ``accel:MARKER``: an accelerometer at a marker point: the point's global x
   acceleration, mm/s^2 (the horizontal axis with its tilt's gravity component
   removed), = carriage acceleration + the marker's acceleration relative to
-  the carriage; linear: y = C_m (A x + B a) + a;
+  the carriage; linear: y = C_m (A^2 x + A B [a, w]) + a (C_m picks positions, so C_m A x is the
+  relative velocity and C_m A^2 x + C_m A B u its acceleration);
 * ``deflection:MARKER``: the marker's x relative to the reach carriage, mm
   (e.g. a calibrated strain bridge or a laser), linear: y = C_m x;
 * ``angle:JOINT``: a joint angle theta_j (j1 -> theta1), rad, a strain-like
@@ -150,5 +151,5 @@ def plant(system: MastSystem, parameters: Parameters, sensor: Sensor) -> Plant:
         if sensor.kind == "deflection":
             C, D = row, np.zeros((1, 2))
         else:
-            C, D = row @ lm.A, row @ lm.B + np.array([[1.0, 0.0]])
+            C, D = row @ lm.A @ lm.A, row @ lm.A @ lm.B + np.array([[1.0, 0.0]])   # C_m x'' + a
     return Plant(lm, sensor, C, D)

@@ -54,15 +54,16 @@ class ScenarioResult:
 
     @classmethod
     def from_simulation(cls, scenario: str, constants: dict, motions: Motions, sim,
-                        band: float = DEFAULT_BAND) -> "ScenarioResult":
-        """Post-process ``sim`` (SimulationResult of the bound system)."""
+                        band: float = DEFAULT_BAND, window: tuple[float, float] | None = None) -> "ScenarioResult":
+        """Post-process ``sim`` (SimulationResult of the bound system); ``window``: the motion's
+        (start, end) s when it is not that of ``motions`` (a controller's correction added to them)."""
         keep = _last_of_equal_times(sim.time)
         t = sim.time[keep]
         absolute = {m: xz[keep] for m, xz in sim.marker_positions.items()}
         if LOAD in sim.body_positions:
             absolute[LOAD] = sim.body_positions[LOAD][keep, :2]
         relative = {m: motions.to_carriage(t, xz) for m, xz in absolute.items()}
-        window = motion_window(motions, sim)
+        window = window if window is not None else motion_window(motions, sim)
         i0 = max(int(np.searchsorted(t, window[0] + 1e-9)) - 1, 0)
         deflection = {m: xz[:, 0] - xz[i0, 0] for m, xz in relative.items()}
         base = np.column_stack(motions.base_pose(t))
