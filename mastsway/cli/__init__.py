@@ -39,7 +39,7 @@ def _register() -> None:
     import importlib
 
     for name in ("sim_cmds", "scenario_cmds", "measure_cmds", "fit_cmds", "campaign_cmds", "tune_cmds",
-                 "export_cmds", "server"):
+                 "export_cmds", "control_cmds", "server"):
         try:
             module = importlib.import_module(f"mastsway.cli.{name}")
         except ModuleNotFoundError as exc:  # a command group not written yet

@@ -52,8 +52,12 @@ def check_writable(path: str | None, option: str) -> None:
               help="With --scenario: animated GIF of the side view (deflections exaggerated).")
 @click.option("--band", "band", type=float, default=10.0, show_default=True,
               help="With --scenario: settling band half-width, mm.")
+@click.option("--controller", "controller", type=click.Path(dir_okay=False), default=None,
+              help="With --scenario: a sway controller (mastsway control design); prints open and closed loop.")
+@click.option("--seed", "seed", type=int, default=0, show_default=True, help="With --controller: sensor noise seed.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def simulate(height, load, model_file, sets, params, out, plot, full, scenario, trace_file, animate, band, as_json):
+def simulate(height, load, model_file, sets, params, out, plot, full, scenario, trace_file, animate, band,
+             controller, seed, as_json):
     """Run the sway-test script and write the sway after release (60 Hz, 10 s),
     or run a scenario (--scenario) and print its sway metrics.
 
@@ -74,7 +78,13 @@ def simulate(height, load, model_file, sets, params, out, plot, full, scenario, 
     if not scenario and not out:
         raise MastswayInputError("--out FILE is required (or run a --scenario)")
     start = time.perf_counter()
+    if controller and (not scenario or out or full or trace_file or animate):
+        raise MastswayInputError("--controller needs --scenario NAME|FILE and takes --plot, --band, --seed, --json")
     system, parameters = _setup(height, load, model_file, sets, params)
+    if controller:
+        from mastsway.cli.control_cmds import simulate_controlled
+
+        return simulate_controlled(system, parameters, scenario, scenario_sets, controller, seed, plot, band, as_json)
     if scenario:
         return simulate_scenario(system, parameters, scenario, scenario_sets, out, plot, full, trace_file,
                                  animate, band, as_json)

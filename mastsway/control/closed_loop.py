@@ -284,3 +284,38 @@ def _correction_profile(act: Actuator) -> Profile:
     coefs[-2, 1:] = act.velocity[:-1]
     coefs[-1, 1:] = act.position[:-1]
     return Profile(np.concatenate([[t[0] - 1.0], t]), coefs)
+
+
+#: s: the open loop of a comparison runs its last step at least this long (lightly damped
+#: masts ring for a minute: the settling time must be seen, not cut off)
+OPEN_LOOP_DURATION = 120.0
+
+
+def with_last_step(scenario, duration: float):
+    """``scenario`` with its last step (a SIMULATE/DYNAMIC) lasting ``duration`` s, same DTOUT."""
+    steps = list(scenario.steps)
+    dtout = [kv.split("=", 1)[1].strip() for kv in str(steps[-1]).split(",")[1:]
+             if kv.strip().upper().startswith("DTOUT")]
+    steps[-1] = f"SIMULATE/DYNAMIC, DURATION={duration:.12g}, DTOUT={dtout[0] if dtout else '0.016666667'}"
+    return replace(scenario, steps=steps)
+
+
+def open_loop(scenario, system, parameters, rtol=None, band: float = DEFAULT_BAND,
+              duration: float = OPEN_LOOP_DURATION) -> LoopRun:
+    """The scenario as ``mastsway simulate --scenario`` runs it (no controller), its last step at
+    least ``duration`` s; the correction is zero."""
+    from mastsway.scenarios.run import run_scenario
+
+    last = scenario.script(system.model)[-1]
+    longer = with_last_step(scenario, max(duration, last.duration)) if last.kind == "dynamic" else scenario
+    res = run_scenario(longer, system, parameters, rtol, band)
+    t = res.time[-2:]
+    return LoopRun(res, Actuator(t, np.zeros(1), np.zeros(1), np.zeros(2), np.zeros(2), np.zeros(1)), False)
+
+
+def compare(scenario, system, parameters, controller: ControllerFile, seed: int | None = 0, rtol=None,
+            band: float = DEFAULT_BAND, open_duration: float = OPEN_LOOP_DURATION) -> dict:
+    """{"open_loop": ..., "closed_loop": ...} (:meth:`LoopRun.summary`) and the runs themselves."""
+    ol = open_loop(scenario, system, parameters, rtol, band, open_duration)
+    cl = closed_loop(scenario, system, parameters, controller, seed=seed, rtol=rtol, band=band)
+    return {"open_loop": ol, "closed_loop": cl}

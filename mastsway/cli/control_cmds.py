@@ -1,0 +1,169 @@
+"""``mastsway control design|check`` and the ``--controller`` branch of ``mastsway simulate``."""
+from __future__ import annotations
+
+import json
+
+import click
+
+from mastsway.cli.options import mast_options
+
+
+def _mast_grid_options(func):
+    """--height/--load (one point) or --map with --heights/--loads, and --model --mast --set --params."""
+    for option in reversed(mast_options[2:]):       # --model --mast --set --params
+        func = option(func)
+    func = click.option("--load", type=float, default=None, help="Load mass M, kg (one design point).")(func)
+    func = click.option("--height", type=float, default=None, help="Fork height H, mm (one design point).")(func)
+    return func
+
+
+def _floats(text, option):
+    from mastsway.cli.export_cmds import _floats as floats
+
+    return floats(text, option)
+
+
+def _model(model_file, mast, sets):
+    from mastsway.errors import MastswayInputError
+    from mastsway.model.loader import load_model
+
+    if mast is not None:
+        if model_file:
+            raise MastswayInputError("--model and --mast: give one of them")
+        model_file = f"mast:{mast}"
+    return load_model(model_file, list(sets))
+
+
+def _points(model, height, load, params, map_file, heights, loads):
+    """[(height, load, Parameters)] of one point or of the --map grid."""
+    from mastsway.errors import MastswayInputError
+    from mastsway.model.parameters import Parameters, resolve_parameters
+
+    if map_file is None:
+        if height is None or load is None:
+            raise MastswayInputError("control design: give --height and --load (or --map with --heights and --loads)")
+        return [(height, load, resolve_parameters(model, params, height, load))]
+    if height is not None or load is not None:
+        raise MastswayInputError("control design --map: give the grid as --heights and --loads, not --height/--load")
+    from mastsway.campaign.maps import load_map
+
+    pmap = load_map(map_file)
+    return [(h, m, Parameters.from_dict(pmap.predict(h, m), resolve_parameters(model, params, h, m)))
+            for h in sorted(set(_floats(heights, "--heights"))) for m in sorted(set(_floats(loads, "--loads")))]
+
+
+@click.group("control")
+def control():
+    """Active sway damping: design a discrete controller, check its robustness."""
+
+
+@control.command("design")
+@_mast_grid_options
+@click.option("--sensor", default="accel:mast_frame", show_default=True, metavar="KIND:WHERE",
+              help="accel:MARKER (global x acceleration, mm/s^2), deflection:MARKER (x relative to the reach "
+                   "carriage, mm) or angle:JOINT (rad).")
+@click.option("--noise", type=float, default=None,
+              help="Sensor noise density, unit/sqrt(Hz) (default: accel 1, deflection 0.05, angle 1e-5).")
+@click.option("--rate", type=float, default=100.0, show_default=True, help="Sample rate, Hz.")
+@click.option("--delay", type=float, default=0.01, show_default=True, help="Sensor delay, s (whole samples).")
+@click.option("--accel-limit", type=float, default=1000.0, show_default=True, help="Correction acceleration limit, mm/s^2.")
+@click.option("--jerk-limit", type=float, default=20000.0, show_default=True, help="Correction jerk limit, mm/s^3.")
+@click.option("--travel-limit", type=float, default=50.0, show_default=True,
+              help="Correction travel around the commanded position, mm.")
+@click.option("--deflection-ref", type=float, default=30.0, show_default=True,
+              help="LQR: the marker deflection (mm) that costs as much as the reference correction.")
+@click.option("--rho", type=float, default=1.0, show_default=True, help="LQR: weight of the correction's acceleration.")
+@click.option("--map", "map_file", type=click.Path(dir_okay=False), default=None,
+              help="Parameter map JSON (campaign maps/): one design per --heights x --loads point.")
+@click.option("--heights", default=None, help="Schedule heights for --map, mm, comma-separated.")
+@click.option("--loads", default=None, help="Schedule loads for --map, kg, comma-separated.")
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="Controller file (.toml).")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+def design_cmd(height, load, model_file, mast, sets, params, sensor, noise, rate, delay, accel_limit, jerk_limit,
+               travel_limit, deflection_ref, rho, map_file, heights, loads, out, as_json):
+    """Design a discrete LQG sway controller (Kalman predictor + LQR, ZOH-sampled, sensor delay
+    as states) on the linear mast; the reach carriage's acceleration is the actuator."""
+    import numpy as np
+
+    from mastsway.control.design import Weights
+    from mastsway.control.plant import Limits
+    from mastsway.control.schedule import design_schedule
+    from mastsway.errors import MastswayInputError
+    from mastsway.outputs import check_output_file
+
+    check_output_file(out, "--out")
+    limits = Limits(accel_limit, jerk_limit, travel_limit)
+    try:
+        weights = Weights(deflection_ref=deflection_ref, rho=rho)
+    except MastswayInputError as exc:
+        raise MastswayInputError(str(exc).replace("design.deflection_ref", "--deflection-ref")
+                                 .replace("design.rho", "--rho")) from None
+    model = _model(model_file, mast, sets)
+    points = _points(model, height, load, params, map_file, heights, loads)
+    cfile = design_schedule(model, points, sensor, noise, rate, delay, limits, weights)
+    cfile.save(out)
+    summary = {"out": out, "mast": cfile.mast_name, "sensor": cfile.sensor.name, "sample_rate_hz": rate,
+               "delay_samples": cfile.delay_samples, "limits": vars(limits),
+               "points": [{"height": p.height, "load": p.load, "first_mode_hz": p.first_mode,
+                           "states": int(p.A.shape[0])} for p in cfile.points]}
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+        return
+    click.echo(f"sway controller for {cfile.mast_name}: {len(cfile.points)} point(s), sensor {cfile.sensor.name}, "
+               f"{rate:g} Hz, delay {cfile.delay_samples} sample(s), limits {accel_limit:g} mm/s^2, "
+               f"{jerk_limit:g} mm/s^3, +-{travel_limit:g} mm -> {out}")
+    for p in cfile.points:
+        click.echo(f"  h = {p.height:g} mm, load = {p.load:g} kg: first mode {p.first_mode:.3f} Hz, "
+                   f"{p.A.shape[0]} controller states, |eig(A)| max {np.abs(np.linalg.eigvals(p.A)).max():.4f}")
+
+
+def simulate_controlled(system, parameters, scenario_arg, scenario_sets, controller_file, seed, plot, band,
+                        as_json) -> None:
+    """``mastsway simulate --scenario NAME --controller ctrl.toml``: open and closed loop side by side."""
+    from mastsway.cli.options import check_script
+    from mastsway.control.closed_loop import compare
+    from mastsway.control.controller_file import read_controller
+    from mastsway.errors import MastswayInputError
+    from mastsway.scenarios import load_scenario
+
+    if not band > 0:
+        raise MastswayInputError(f"--band {band:g}: must be > 0 mm")
+    ctrl = read_controller(controller_file)
+    ctrl.check_mast(system.model)
+    scenario = load_scenario(scenario_arg).with_settings(scenario_sets)
+    check_script(system.model, scenario.script(system.model))
+    runs = compare(scenario, system, parameters, ctrl, seed=seed, band=band)
+    if plot:
+        from mastsway.control.plots import plot_loops
+        from mastsway.outputs import StagedOutputs
+
+        with StagedOutputs() as staged:
+            plot_loops(runs["open_loop"], runs["closed_loop"], staged.path(plot, "--plot"), band,
+                       f"{scenario.name}, h = {system.height:g} mm, load = {system.load:g} kg")
+    out = {"scenario": scenario.name, "height": system.height, "load": system.load, "controller": controller_file,
+           "seed": seed, "band": band, "motion_end": runs["closed_loop"].result.window[1]}
+    out.update({k: r.summary() for k, r in runs.items()})
+    if as_json:
+        from mastsway.jsonsafe import json_safe
+
+        click.echo(json.dumps(json_safe(out), indent=2))
+        return
+    click.echo(f"scenario {scenario.name}, h = {system.height:g} mm, load = {system.load:g} kg, controller "
+               f"{controller_file}: settling into +-{band:g} mm after the motion ends ({out['motion_end']:g} s)")
+    click.echo(f"{'channel':<14}{'peak open':>11}{'closed':>9}{'residual open':>15}{'closed':>9}"
+               f"{'settling open [s]':>19}{'closed':>9}")
+
+    def fmt(x):
+        return "never" if x is None else f"{x:.2f}"
+
+    for m, o in out["open_loop"]["markers"].items():
+        c = out["closed_loop"]["markers"][m]
+        click.echo(f"{m:<14}{o['peak']:>11.2f}{c['peak']:>9.2f}{fmt(o['residual']):>15}{fmt(c['residual']):>9}"
+                   f"{fmt(o['settling_time']):>19}{fmt(c['settling_time']):>9}")
+    a = out["closed_loop"]["actuator"]
+    click.echo(f"correction: peak {a['peak_acceleration']:.0f} mm/s^2, jerk {a['peak_jerk']:.0f} mm/s^3, travel "
+               f"{a['travel']:.1f} mm, final position error {a['final_position_error']:.2f} mm"
+               + (f" -> {plot}" if plot else ""))
+
+
+COMMANDS = [control]
