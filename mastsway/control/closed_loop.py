@@ -104,21 +104,37 @@ class LoopRun:
                 "actuator": self.actuator.summary()}
 
 
+def stopping_distance(v: float, u: float, limits: Limits) -> float:
+    """How far (mm) the carriage still travels in the direction of v >= 0 (mm/s) when it brakes
+    at once from acceleration u (mm/s^2): the acceleration ramps down at the jerk limit to
+    -accel, then holds, until v = 0 (the jerk-limited stop, continuous time)."""
+    A, J = limits.accel, limits.jerk
+    if v <= 0.0 and u <= 0.0:
+        return 0.0
+    t1 = max(u + A, 0.0) / J                       # time of the ramp from u to -A
+    # v(t) = v + u t - J t^2 / 2 on the ramp: does it reach 0 there?
+    disc = u * u + 2.0 * J * v
+    t0 = (u + np.sqrt(disc)) / J if disc >= 0 else np.inf
+    if t0 <= t1:
+        return float(max(v * t0 + 0.5 * u * t0 * t0 - J * t0 ** 3 / 6.0, 0.0))
+    d1 = v * t1 + 0.5 * u * t1 * t1 - J * t1 ** 3 / 6.0
+    v1 = v + u * t1 - 0.5 * J * t1 * t1
+    return float(max(d1 + v1 * v1 / (2.0 * A), 0.0))
+
+
 def limit_correction(u: float, u_prev: float, p: float, v: float, T: float, limits: Limits) -> float:
     """The correction applied over the next sample: ``u`` (mm/s^2) within the sampled jerk
     (|u - u_prev| <= jerk T) and the acceleration limit, then, inside that box, the largest
     (smallest) u after which the carriage can still stop within the travel limit: the position
-    after the sample plus the stopping distance v^2/(2 a_b) + v t_r (a_b: half the acceleration
-    limit; t_r = 2 accel/jerk, the time to reverse the acceleration) stays within +-travel.
-    Where no u in the box keeps that, the box's end nearest to it."""
+    after the sample plus the jerk-limited stopping distance (:func:`stopping_distance`) plus
+    |v| T (the hold's lag behind a continuous ramp) stays within +-travel.  Where no u in the
+    box keeps that, the box's end nearest to it (the drive's acceleration and jerk limits win)."""
     lo = max(-limits.accel, u_prev - limits.jerk * T)
     hi = min(limits.accel, u_prev + limits.jerk * T)
-    a_b, t_r = 0.5 * limits.accel, 2.0 * limits.accel / limits.jerk
 
     def reach(w: float, sign: float) -> float:       # how far towards +-travel the carriage can get
         p1, v1 = p + v * T + 0.5 * w * T * T, v + w * T
-        vs = max(sign * v1, 0.0)
-        return sign * p1 + vs * vs / (2 * a_b) + vs * t_r
+        return sign * p1 + stopping_distance(sign * v1, sign * w, limits) + abs(v1) * T
 
     def bound(sign: float) -> float:               # the extreme u (towards sign) that keeps reach <= travel
         near, far = (lo, hi) if sign > 0 else (hi, lo)
@@ -265,9 +281,8 @@ def closed_loop(scenario, system, parameters, controller: ControllerFile | None 
     raw.step_index.append(np.full(times.size, len(steps) - 1))
     raw.switches.append(sw.copy())
     corr = _correction_profile(actuator)
-    full = Motions((command + corr) if (point is not None) else command,
-                   motions.base_z, motions.base_pitch, motions.lift, motions.base_pivot)
-    moved = full.bind(system) if point is not None else bound
+    full = Motions(command + corr, motions.base_z, motions.base_pitch, motions.lift, motions.base_pivot)
+    moved = full.bind(system)          # with or without a controller: the same post-processing
     from mastsway.simulation.results import SimulationResult
 
     sim = SimulationResult.from_raw(moved, parameters, raw)

@@ -1,0 +1,273 @@
+"""Sway controller: discrete design against the continuous one, the linear closed loop against
+python-control's, the nonlinear closed loop (zero gain, limits, noise), the controller file, bad input."""
+import dataclasses
+import subprocess
+import sys
+import tomllib
+
+import control
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment
+
+from conftest import mast
+from mastsway.control.closed_loop import closed_loop, limit_correction
+from mastsway.control.controller_file import read_controller
+from mastsway.control.design import Weights, correction_dynamics, cost, design, linear_loop, sampled
+from mastsway.control.plant import Limits, parse_sensor, plant
+from mastsway.control.schedule import design_schedule
+from mastsway.errors import MastswayInputError
+from mastsway.scenarios import load_scenario, run_scenario
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "mastsway.cli", *args], capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def thesis():
+    system, parameters = mast()
+    return system, parameters
+
+
+@pytest.fixture(scope="module")
+def ctrl(thesis, tmp_path_factory):
+    system, parameters = thesis
+    path = tmp_path_factory.mktemp("ctrl") / "ctrl.toml"
+    design_schedule(system.model, [(system.height, system.load, parameters)], "accel:mast_frame").save(path)
+    return read_controller(path)
+
+
+def _match(a, b):
+    """Largest |a_i - b_j| over the best pairing of two pole sets."""
+    cost_ = np.abs(a[:, None] - b[None, :])
+    i, j = linear_sum_assignment(cost_)
+    return float(cost_[i, j].max())
+
+
+def test_sampled_plant_poles_are_the_continuous_ones_mapped_by_exp_sT(thesis):
+    system, parameters = thesis
+    p = plant(system, parameters, parse_sensor("accel:mast_frame", system))
+    for rate, delay in ((100.0, 0), (100.0, 2), (250.0, 1)):
+        Phi, _, _, _ = sampled(p, rate, delay)
+        z = np.linalg.eigvals(Phi)
+        want = np.concatenate([np.exp(np.linalg.eigvals(p.A) / rate), np.zeros(delay)])   # delay: poles at 0
+        assert _match(z, want) < 1e-9
+
+
+def _continuous_feedback_poles(p, limits, weights):
+    n = p.A.shape[0]
+    Ac = np.zeros((n + 2, n + 2))
+    Ac[:n, :n] = p.A
+    Ac[n, n + 1] = 1.0
+    Bc = np.vstack([p.B[:, :1], [[0.0], [1.0]]])
+    Q, R = cost(p, limits, weights, 0)
+    K, _, poles = control.lqr(Ac, Bc, Q, R)
+    return np.asarray(poles)
+
+
+def test_discrete_lqr_poles_converge_to_the_continuous_design_mapped_by_exp_sT(thesis):
+    """dlqr on the ZOH plant with the continuous cost: its poles tend to exp(s T) of the continuous
+    LQR's poles s as T -> 0 (first order in T), and the sampled correction's are exact."""
+    system, parameters = thesis
+    p = plant(system, parameters, parse_sensor("deflection:inner_guide", system))
+    limits, weights = Limits(), Weights()
+    s = _continuous_feedback_poles(p, limits, weights)
+    errors = []
+    for rate in (100.0, 1000.0):
+        c = design(p, rate, 0.0, limits, weights)
+        errors.append(_match(c.feedback_poles, np.exp(s / rate)))
+    assert errors[1] < 2e-3
+    assert errors[1] < 0.2 * errors[0]
+    Pc, Gc = correction_dynamics(0.01)
+    assert np.allclose(Pc, control.c2d(control.ss([[0, 1], [0, 0]], [[0], [1]], np.eye(2), 0), 0.01).A)
+    assert np.allclose(Gc, control.c2d(control.ss([[0, 1], [0, 0]], [[0], [1]], np.eye(2), 0), 0.01).B)
+
+
+def _plant_and_controller(thesis, sensor="accel:mast_frame", delay=0.02):
+    system, parameters = thesis
+    p = plant(system, parameters, parse_sensor(sensor, system))
+    return p, design(p, 100.0, delay)
+
+
+def test_linear_closed_loop_equals_python_controls_interconnection(thesis):
+    """The loop that :func:`linear_loop` steps by hand against control.interconnect +
+    forced_response of the same discrete plant and controller; and its poles are those of the
+    LQR and the observer (separation)."""
+    p, c = _plant_and_controller(thesis)
+    T = c.sample_time
+    Phi, G, Cm, Dm = sampled(p, c.sample_rate, c.delay_samples)
+    n = p.A.shape[0]
+    ig = np.zeros((1, Phi.shape[0]))
+    ig[0, :n] = p.performance[p.markers.index("inner_guide")]
+    P = control.ss(Phi, G[:, :1], np.vstack([Cm, ig]), np.zeros((2, 1)), T, inputs=["a"], outputs=["y", "ig"])
+    Kd = control.ss(c.A, c.B, c.C, c.D, T, inputs=["y", "a_cmd", "u_applied"], outputs=["u"])
+    add = control.summing_junction(["a_cmd", "u"], "a", dt=T)
+    copy = control.ss([], [], [], [[1.0]], T, inputs=["u"], outputs=["u_applied"], name="copy")
+    loop = control.interconnect([P, Kd, add, copy], inplist=["a_cmd"], outlist=["ig", "u"])
+    t = np.arange(400) * T
+    a_cmd = np.where((t > 0.2) & (t < 1.2), 400.0, 0.0) - np.where((t > 2.0) & (t < 3.0), 400.0, 0.0)
+    resp = control.forced_response(loop, t, a_cmd)
+    X, u, _ = linear_loop(p, c, a_cmd)
+    mine = X[:-1, :n] @ p.performance[p.markers.index("inner_guide")]
+    assert np.abs(resp.outputs[0] - mine).max() < 1e-9 * np.abs(mine).max()
+    assert np.abs(resp.outputs[1] - u).max() < 1e-9 * np.abs(u).max()
+    assert np.abs(u).max() > 10.0                     # the loop does act
+    poles = np.linalg.eigvals(loop.A)
+    want = np.concatenate([c.feedback_poles, c.observer_poles])
+    # the delay register's repeated poles at 0 are ill-conditioned (a Jordan block): matched loosely
+    assert _match(poles, want) < 1e-3
+    far = lambda z: np.sort_complex(z[np.abs(z) > 0.1])                       # noqa: E731
+    assert far(poles).size == far(want).size and _match(far(poles), far(want)) < 1e-7
+    assert np.abs(poles).max() < 1.0 + 1e-9           # stable (the correction's integrator damped)
+
+
+def test_closed_loop_damps_the_linear_mast_and_a_zero_gain_does_not(thesis):
+    p, c = _plant_and_controller(thesis)
+    t = np.arange(1500) * 0.01
+    a_cmd = np.where((t > 0.2) & (t < 1.2), 400.0, 0.0)
+    ig = p.performance[p.markers.index("inner_guide")]
+    n = p.A.shape[0]
+    closed = np.abs(linear_loop(p, c, a_cmd)[0][:, :n] @ ig)
+    opened = np.abs(linear_loop(p, c.zero(), a_cmd)[0][:, :n] @ ig)
+    assert opened[-200:].max() > 50.0                 # open: still swinging after 13 s
+    assert closed[-200:].max() < 0.02 * opened[-200:].max()
+
+
+def test_controller_file_round_trip_and_plain_toml(ctrl, tmp_path):
+    path = tmp_path / "c.toml"
+    ctrl.save(path)
+    again = read_controller(path)
+    data = tomllib.loads(path.read_text())             # no mastsway needed to read it
+    assert data["format"] == "mastsway-controller" and data["sample_rate_hz"] == 100.0
+    assert np.array(data["points"][0]["A"]).shape == ctrl.points[0].A.shape
+    for name in "ABCD":
+        assert np.array_equal(getattr(again.points[0], name), getattr(ctrl.points[0], name))
+    assert again.sensor == ctrl.sensor and again.limits == ctrl.limits and again.fingerprint == ctrl.fingerprint
+    text = path.read_text()
+    for old, new, field in (("travel_mm = 50.0", "travel_mm = 0.0", "limits.travel_mm"),
+                            ("sample_rate_hz = 100.0", "sample_rate_hz = -1.0", "sample_rate_hz"),
+                            ('format = "mastsway-controller"', 'format = "x"', "format")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(text.replace(old, new))
+        with pytest.raises(MastswayInputError, match=field):
+            read_controller(bad)
+
+
+def test_limit_correction_holds_every_limit():
+    lim = Limits(accel=100.0, jerk=1000.0, travel=5.0)
+    T = 0.01
+    assert limit_correction(50.0, 0.0, 0.0, 0.0, T, lim) == pytest.approx(10.0)      # jerk: 1000 * 0.01
+    assert limit_correction(-500.0, -95.0, 0.0, 0.0, T, lim) == -100.0               # accel
+    assert limit_correction(3.0, 2.0, 0.0, 0.0, T, lim) == 3.0                       # inside: untouched
+    # heading for +travel fast: must brake (u below its jerk box's upper end), both signs
+    u_up = limit_correction(100.0, 0.0, 4.0, 40.0, T, lim)
+    u_down = limit_correction(-100.0, 0.0, -4.0, -40.0, T, lim)
+    assert u_up < 0 and u_down > 0 and u_up == pytest.approx(-u_down)
+
+
+@pytest.fixture(scope="module")
+def early():
+    """reach-out starting 0.2 s after the closed loop's step begins (short runs)."""
+    return load_scenario("reach-out").with_settings(["start=7.2"])
+
+
+def test_zero_gain_closed_loop_is_the_open_loop_to_the_last_digit(thesis, ctrl, early):
+    system, parameters = thesis
+    zero = dataclasses.replace(ctrl.points[0], C=np.zeros_like(ctrl.points[0].C))
+    zero_run = closed_loop(early, system, parameters, ctrl, point=zero, duration=1.5)
+    open_run = closed_loop(early, system, parameters, None, duration=1.5)
+    assert np.abs(zero_run.actuator.y).max() > 50.0   # the observer did see the sway
+    for m in open_run.result.deflection:
+        assert np.array_equal(zero_run.result.deflection[m], open_run.result.deflection[m])
+    assert np.abs(open_run.result.deflection["inner_guide"]).max() > 5.0
+    # the sampled open loop is the scenario as `simulate` runs it, to the integrator's tolerance
+    plain = run_scenario(early, system, parameters)
+    t = open_run.result.time
+    common = t[(t > 7.0) & (t < 8.5)][::5]
+    for m in ("inner_guide", "load"):
+        a = np.interp(common, t, open_run.result.deflection[m])
+        b = np.interp(common, plain.time, plain.deflection[m])
+        assert np.abs(a - b).max() < 0.05
+
+
+def test_saturation_no_sample_beyond_the_limits(thesis, ctrl, early):
+    system, parameters = thesis
+    tight = dataclasses.replace(ctrl, limits=Limits(accel=60.0, jerk=600.0, travel=2.0))
+    act = closed_loop(early, system, parameters, tight, duration=2.0).actuator
+    assert np.abs(act.u_raw).max() > 2 * 60.0          # the controller asked for more
+    assert np.abs(act.u).max() <= 60.0 and np.abs(act.u).max() > 0.99 * 60.0
+    assert np.abs(act.jerk).max() <= 600.0 * (1 + 1e-9)
+    assert act.travel() <= 2.0 and np.abs(act.position).max() > 1.0
+
+
+def test_same_seed_same_noise_and_its_size(thesis, ctrl):
+    """At rest (before the motion) the accelerometer reads only its noise: density sqrt(f_s/2)."""
+    system, parameters = thesis
+    sc = load_scenario("reach-out")
+    zero = dataclasses.replace(ctrl.points[0], C=np.zeros_like(ctrl.points[0].C))
+    a = closed_loop(sc, system, parameters, ctrl, point=zero, seed=7, duration=0.8).actuator.y
+    b = closed_loop(sc, system, parameters, ctrl, point=zero, seed=7, duration=0.8).actuator.y
+    c = closed_loop(sc, system, parameters, ctrl, point=zero, seed=8, duration=0.8).actuator.y
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    assert np.std(a) == pytest.approx(ctrl.sensor.noise_std(100.0), rel=0.25)
+    quiet = closed_loop(sc, system, parameters, ctrl, point=zero, seed=7, duration=0.8, noise=False).actuator.y
+    assert np.abs(quiet).max() < 1e-3
+
+
+@pytest.mark.parametrize("sensor", ["accel:mast_frame", "deflection:inner_guide", "angle:j3"])
+def test_nonlinear_sensor_matches_the_linear_models_sensor(thesis, ctrl, early, sensor):
+    """Zero gain, no noise: the sensor samples in the nonlinear loop against the linear plant's
+    (sampled) measurement for the same command (held at its samples there): within 10 % of the
+    peak over 1.5 s (clearance and the command between samples make the rest)."""
+    system, parameters = thesis
+    cfile = design_schedule(system.model, [(system.height, system.load, parameters)], sensor)
+    zero = dataclasses.replace(cfile.points[0], C=np.zeros_like(cfile.points[0].C))
+    run_ = closed_loop(early, system, parameters, cfile, point=zero, duration=1.5, noise=False)
+    p = plant(system, parameters, cfile.sensor)
+    c = design(p, 100.0, 0.0)
+    a_cmd = early.motions(system).base_x.evaluate(run_.actuator.time[:-1])[2]
+    _, _, y = linear_loop(p, c.zero(), a_cmd)
+    peak = np.abs(y).max()
+    assert peak > 0
+    assert np.abs(run_.actuator.y - y).max() < 0.10 * peak
+
+
+def cli(*args):
+    """The CLI in this process (click's runner): (exit code, stderr)."""
+    from click.testing import CliRunner
+
+    from mastsway.cli import main
+
+    res = CliRunner().invoke(main, list(args))
+    return res.exit_code, res.stderr
+
+
+def test_cli_bad_input_one_line_exit_2(tmp_path):
+    out = str(tmp_path / "c.toml")
+    base = ["control", "design", "--height", "11000", "--load", "1000", "--params", "table-7.2", "--out", out]
+    cases = [(["--sensor", "accel:roof"], "unknown marker (sensor point) 'roof'"),
+             (["--sensor", "angle:j9"], "unknown joint 'j9'"),
+             (["--rate", "0.9"], "Nyquist rate 2 x 0.468 Hz"),
+             (["--travel-limit", "0"], "limits.travel = 0.0"),
+             (["--accel-limit", "-1"], "limits.accel = -1.0")]
+    for extra, text in cases:
+        code, err = cli(*base, *extra)
+        assert code == 2, err
+        assert text in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "c.toml").exists()
+    proc = run(*base, "--jerk-limit", "0")          # and as a process: one line, no traceback
+    assert proc.returncode == 2 and proc.stderr.strip() == (
+        "mastsway: error: limits.jerk = 0.0: must be a number > 0 mm/s^3")
+
+
+def test_controller_for_another_mast_is_refused(tmp_path):
+    out = tmp_path / "duplex.toml"
+    code, err = cli("control", "design", "--mast", "duplex-tele-1.6t", "--height", "5000", "--load", "500",
+                    "--out", str(out))
+    assert code == 0, err
+    code, err = cli("simulate", "--height", "11000", "--load", "1000", "--params", "table-7.2", "--scenario",
+                    "reach-out", "--controller", str(out))
+    assert code == 2
+    assert "designed for mast 'duplex-tele-1.6t', not for 'triplex-hilo-1.6t'" in err
+    assert len(err.strip().splitlines()) == 1
