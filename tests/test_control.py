@@ -71,7 +71,7 @@ def test_discrete_lqr_poles_converge_to_the_continuous_design_mapped_by_exp_sT(t
     LQR's poles s as T -> 0 (first order in T), and the sampled correction's are exact."""
     system, parameters = thesis
     p = plant(system, parameters, parse_sensor("deflection:inner_guide", system))
-    limits, weights = Limits(), Weights()
+    limits, weights = Limits(), Weights(modes=0, filter_hz=0.0)       # the full model, unfiltered
     s = _continuous_feedback_poles(p, limits, weights)
     errors = []
     for rate in (100.0, 1000.0):
@@ -84,17 +84,18 @@ def test_discrete_lqr_poles_converge_to_the_continuous_design_mapped_by_exp_sT(t
     assert np.allclose(Gc, control.c2d(control.ss([[0, 1], [0, 0]], [[0], [1]], np.eye(2), 0), 0.01).B)
 
 
-def _plant_and_controller(thesis, sensor="accel:mast_frame", delay=0.02):
+def _plant_and_controller(thesis, sensor="accel:mast_frame", delay=0.02, weights=Weights()):
     system, parameters = thesis
     p = plant(system, parameters, parse_sensor(sensor, system))
-    return p, design(p, 100.0, delay)
+    return p, design(p, 100.0, delay, weights=weights)
 
 
-def test_linear_closed_loop_equals_python_controls_interconnection(thesis):
+@pytest.mark.parametrize("full", [True, False])
+def test_linear_closed_loop_equals_python_controls_interconnection(thesis, full):
     """The loop that :func:`linear_loop` steps by hand against control.interconnect +
-    forced_response of the same discrete plant and controller; and its poles are those of the
-    LQR and the observer (separation)."""
-    p, c = _plant_and_controller(thesis)
+    forced_response of the same discrete plant and controller; designed on the full model
+    (unfiltered), its poles are those of the LQR and the observer (separation)."""
+    p, c = _plant_and_controller(thesis, weights=Weights(modes=0, filter_hz=0.0) if full else Weights())
     T = c.sample_time
     Phi, G, Cm, Dm = sampled(p, c.sample_rate, c.delay_samples)
     n = p.A.shape[0]
@@ -114,12 +115,14 @@ def test_linear_closed_loop_equals_python_controls_interconnection(thesis):
     assert np.abs(resp.outputs[1] - u).max() < 1e-9 * np.abs(u).max()
     assert np.abs(u).max() > 10.0                     # the loop does act
     poles = np.linalg.eigvals(loop.A)
+    assert np.abs(poles).max() < 1.0 + 1e-9           # stable (the correction's integrator damped)
+    if not full:
+        return
     want = np.concatenate([c.feedback_poles, c.observer_poles])
     # the delay register's repeated poles at 0 are ill-conditioned (a Jordan block): matched loosely
     assert _match(poles, want) < 1e-3
     far = lambda z: np.sort_complex(z[np.abs(z) > 0.1])                       # noqa: E731
     assert far(poles).size == far(want).size and _match(far(poles), far(want)) < 1e-7
-    assert np.abs(poles).max() < 1.0 + 1e-9           # stable (the correction's integrator damped)
 
 
 def test_closed_loop_damps_the_linear_mast_and_a_zero_gain_does_not(thesis):

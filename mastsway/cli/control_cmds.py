@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 
 import click
+import numpy as np
 
 from mastsway.cli.options import mast_options
 
@@ -115,6 +116,80 @@ def design_cmd(height, load, model_file, mast, sets, params, sensor, noise, rate
     for p in cfile.points:
         click.echo(f"  h = {p.height:g} mm, load = {p.load:g} kg: first mode {p.first_mode:.3f} Hz, "
                    f"{p.A.shape[0]} controller states, |eig(A)| max {np.abs(np.linalg.eigvals(p.A)).max():.4f}")
+
+
+@control.command("check")
+@click.argument("controller_file", type=click.Path(dir_okay=False))
+@click.option("--model", "model_file", type=click.Path(dir_okay=False), default=None,
+              help="Mast model TOML (default: the built-in thesis mast).")
+@click.option("--mast", "mast", default=None, metavar="NAME", help="A built-in mast by name (`mastsway masts`).")
+@click.option("--set", "sets", multiple=True, metavar="NAME=VALUE", help="Override a model value.")
+@click.option("--params", default=None, metavar="SET",
+              help="Nominal parameters at every configuration (default: those each point was designed with).")
+@click.option("--map", "map_file", type=click.Path(dir_okay=False), default=None,
+              help="Parameter map JSON: the nominal parameters at every configuration.")
+@click.option("--loads", default=None, help="Loads to check besides the schedule's, kg, comma-separated.")
+@click.option("--vary", type=float, default=0.3, show_default=True,
+              help="Relative change of every kappa and c (alone and together), e.g. 0.3 = +-30 %.")
+@click.option("--scenario", "scenario", default="reach-out", show_default=True, metavar="NAME|FILE",
+              help="The command whose settling is compared (a reach-carriage motion).")
+@click.option("--band", type=float, default=10.0, show_default=True, help="Settling band half-width, mm.")
+@click.option("--json", "as_json", is_flag=True, help="Print every case and the worst as JSON.")
+def check_cmd(controller_file, model_file, mast, sets, params, map_file, loads, vary, scenario, band, as_json):
+    """Robustness: the controller's sampled linear loop over the schedule's heights and loads
+    (and --loads) and over parameter sets at +-vary; reports the worst case and any instability."""
+    from mastsway.control.controller_file import read_controller
+    from mastsway.control.robustness import check, worst
+    from mastsway.errors import MastswayInputError
+    from mastsway.model.parameters import Parameters, resolve_parameters
+    from mastsway.scenarios import load_scenario
+
+    if not (0 < vary < 1):
+        raise MastswayInputError(f"--vary {vary:g}: must lie in (0, 1)")
+    if not band > 0:
+        raise MastswayInputError(f"--band {band:g}: must be > 0 mm")
+    ctrl = read_controller(controller_file)
+    model = _model(model_file, mast, sets)
+    ctrl.check_mast(model)
+    pmap = None
+    if map_file:
+        from mastsway.campaign.maps import load_map
+
+        pmap = load_map(map_file)
+
+    def nominal_at(h, m):
+        if pmap is not None:
+            return Parameters.from_dict(pmap.predict(h, m), resolve_parameters(model, params, h, m))
+        if params is not None:
+            return resolve_parameters(model, params, h, m)
+        return Parameters.from_dict(ctrl.at(h, m).parameters, resolve_parameters(model, None, h, m))
+
+    extra = _floats(loads, "--loads") if loads else []
+    cases = check(model, ctrl, load_scenario(scenario), nominal_at, extra, vary, band)
+    w = worst(cases)
+    unstable = [c for c in cases if not c.stable]
+    if as_json:
+        click.echo(json.dumps({"controller": controller_file, "vary": vary, "scenario": scenario,
+                               "cases": [c.as_dict() for c in cases], "worst": w.as_dict(),
+                               "unstable": [c.as_dict() for c in unstable]}, indent=2))
+        return
+
+    def fmt(x):
+        return "never" if x is None else f"{x:.2f}"
+
+    click.echo(f"{len(cases)} cases ({len(ctrl.heights)} height(s) x loads x {len(cases) // max(1, len(ctrl.heights))}"
+               f" / load sets), scenario {scenario}, band +-{band:g} mm, linear sampled loop without limits")
+    if unstable:
+        click.echo(f"UNSTABLE in {len(unstable)} case(s):")
+        for c in unstable:
+            click.echo(f"  h = {c.height:g} mm, load = {c.load:g} kg, {c.label}: spectral radius {c.spectral_radius:.5f}")
+    ratios = [c.ratio for c in cases if c.ratio is not None]
+    click.echo(f"worst: h = {w.height:g} mm, load = {w.load:g} kg, {w.label}: settling open {fmt(w.settling_open)} s, "
+               f"closed {fmt(w.settling_closed)} s" + (f", {w.ratio:.1f}x sooner" if w.ratio else "")
+               + f"; spectral radius {w.spectral_radius:.5f}")
+    if ratios:
+        click.echo(f"settling ratio open / closed over the stable cases: min {min(ratios):.1f}, "
+                   f"median {float(np.median(ratios)):.1f}")
 
 
 def simulate_controlled(system, parameters, scenario_arg, scenario_sets, controller_file, seed, plot, band,

@@ -41,7 +41,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from mastsway.control.plant import Limits, Plant
+from mastsway.control.plant import Limits, Plant, modal_plant
 from mastsway.errors import MastswayInputError
 
 INPUTS = ("y", "a_cmd", "u_applied")
@@ -50,17 +50,28 @@ INPUTS = ("y", "a_cmd", "u_applied")
 @dataclass(frozen=True)
 class Weights:
     """LQG tuning: deflection_ref mm, travel_share (of the travel limit), velocity_ref mm/s, rho (-),
-    disturbance N (process noise std per sample of the observer)."""
+    disturbance N (process noise std per sample of the observer); modes: how many of the lowest
+    oscillating modes the design model keeps (:func:`mastsway.control.plant.modal_plant`; 0: all);
+    filter_hz: corner of the second-order Butterworth low-pass on the measurement (0: none)."""
 
     deflection_ref: float = 30.0
     travel_share: float = 0.5
     velocity_ref: float = 200.0
     rho: float = 1.0
-    disturbance: float = 200.0
+    disturbance: float = 50.0
+    modes: int = 1
+    filter_hz: float = 1.0
 
     def __post_init__(self):
         for name, value in asdict(self).items():
-            if not (math.isfinite(value) and value > 0):
+            if name == "filter_hz":
+                if not (math.isfinite(value) and value >= 0):
+                    raise MastswayInputError(f"design.filter_hz = {value!r}: must be a number >= 0 Hz (0: none)")
+            elif name == "modes":
+                if not (isinstance(value, (int, float)) and value == int(value) and value >= 0):
+                    raise MastswayInputError(f"design.modes = {value!r}: must be a whole number >= 0 (0: every mode)")
+                object.__setattr__(self, "modes", int(value))
+            elif not (math.isfinite(value) and value > 0):
                 raise MastswayInputError(f"design.{name} = {value!r}: must be a number > 0")
 
 
@@ -143,6 +154,28 @@ def cost(plant: Plant, limits: Limits, weights: Weights, delay_samples: int) -> 
     return Q, np.array([[weights.rho / limits.accel ** 2]])
 
 
+def measurement_filter(corner: float, sample_rate: float):
+    """(A, B, C, D) of the discrete second-order Butterworth low-pass at ``corner`` Hz
+    (``scipy.signal.butter``, bilinear), or None for corner 0."""
+    if not corner:
+        return None
+    from scipy.signal import butter, tf2ss
+
+    if corner >= 0.5 * sample_rate:
+        raise MastswayInputError(f"design.filter_hz = {corner:g}: must lie below half the sample rate")
+    b, a = butter(2, corner, fs=sample_rate)
+    return tuple(np.atleast_2d(np.asarray(m, float)) for m in tf2ss(b, a))
+
+
+def filtered(Phi, G, C, D, F):
+    """The sampled model with its measurement passed through the discrete filter F (its states last)."""
+    Af, Bf, Cf, Df = F
+    n, nf = Phi.shape[0], Af.shape[0]
+    Pa = np.block([[Phi, np.zeros((n, nf))], [Bf @ C, Af]])
+    Ga = np.vstack([G, Bf @ D])
+    return Pa, Ga, np.hstack([Df @ C, Cf]), Df @ D
+
+
 def kalman_predictor(Phi: np.ndarray, G: np.ndarray, C: np.ndarray, q: float, r: float):
     """(L, eig(Phi - L C)) of the stationary Kalman predictor (``control.dlqe``) for process noise of
     variance q through G and measurement noise of variance r, solved in balanced coordinates
@@ -165,26 +198,39 @@ def design(plant: Plant, sample_rate: float = 100.0, delay: float = 0.01, limits
     import control
 
     check_sample_rate(plant, sample_rate)
+    if weights.modes:
+        plant = modal_plant(plant, weights.modes)
     if not (math.isfinite(delay) and delay >= 0):
         raise MastswayInputError(f"delay = {delay!r}: must be a number >= 0 s")
     T = 1.0 / sample_rate
     d = int(round(delay / T))
     Phi, Gboth, Cm, Dboth = sampled(plant, sample_rate, d)
+    F = measurement_filter(weights.filter_hz, sample_rate)
+    if F is not None:                      # the design model sees the filtered measurement
+        Phi, Gboth, Cm, Dboth = filtered(Phi, Gboth, Cm, Dboth, F)
     Gam, Gw, Dm = Gboth[:, :1], Gboth[:, 1:], Dboth[:, :1]
     Pc, Gc = correction_dynamics(T)
     na = Phi.shape[0]
     Pf = np.block([[Phi, np.zeros((na, 2))], [np.zeros((2, na)), Pc]])
     Gf = np.vstack([Gam, Gc])
-    Q, R = cost(plant, limits, weights, d)
+    Q, R = cost(plant, limits, weights, na - plant.A.shape[0])
     K, _, fb_poles = control.dlqr(Pf, Gf, Q, R)
     K = np.asarray(K, float)
-    V = np.array([[max(plant.sensor.noise_std(sample_rate), 1e-9) ** 2]])
-    L, obs_poles = kalman_predictor(Phi, Gw, Cm, weights.disturbance ** 2, float(V[0, 0]))
-    L = np.asarray(L, float)
-    A = np.block([[Phi - L @ Cm, np.zeros((na, 2))], [np.zeros((2, na)), Pc]])
+    V = float(max(plant.sensor.noise_std(sample_rate), 1e-9) ** 2)
+    L, obs_poles = kalman_predictor(Phi, Gw, Cm, weights.disturbance ** 2, V)
     G = Gam - L @ Dm
-    B = np.block([[L, G, G], [np.zeros((2, 2)), Gc]])
-    return Controller(A, B, -K, np.zeros((1, 3)), float(sample_rate), d, K, L,
+    A = np.block([[Phi - L @ Cm, np.zeros((na, 2))], [np.zeros((2, na)), Pc]])
+    B = np.block([[L, G, G], [np.zeros((2, 1)), np.zeros((2, 1)), Gc]])
+    C = -K
+    if F is not None:                      # the filter itself runs first, on the raw measurement
+        Af, Bf, Cf, Df = F
+        nf = Af.shape[0]
+        top = np.hstack([Af, np.zeros((nf, na + 2))])
+        A = np.vstack([top, np.hstack([np.vstack([L @ Cf, np.zeros((2, nf))]), A])])
+        B = np.vstack([np.hstack([Bf, np.zeros((nf, 2))]), B])
+        B[nf:nf + na, :1] = L @ Df
+        C = np.hstack([np.zeros((1, nf)), C])
+    return Controller(A, B, C, np.zeros((1, 3)), float(sample_rate), d, K, L,
                       np.asarray(fb_poles), np.asarray(obs_poles))
 
 
@@ -207,3 +253,17 @@ def linear_loop(plant: Plant, controller: Controller, a_cmd: np.ndarray, x0: np.
         xc = controller.A @ xc + controller.B @ np.array([y[k], a_cmd[k], u[k]])
         X[k + 1] = Phi @ X[k] + Gam[:, 0] * a
     return X, u, y
+
+
+def loop_matrices(plant: Plant, A: np.ndarray, B: np.ndarray, C: np.ndarray, sample_rate: float,
+                  delay_samples: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """(A_cl, B_cl, n_plant) of the sampled linear loop, state [plant x, z; controller x_c],
+    input a_cmd (mm/s^2), no limits: a = a_cmd + u, u = C x_c (the controller of
+    :mod:`mastsway.control.controller_file`).  Stable when every |eig(A_cl)| < 1."""
+    Phi, Gboth, Cm, Dboth = sampled(plant, sample_rate, delay_samples)
+    g, dm = Gboth[:, :1], Dboth[0, 0]
+    By, Ba, Bu = B[:, :1], B[:, 1:2], B[:, 2:3]
+    top = np.hstack([Phi, g @ C])
+    bottom = np.hstack([By @ Cm, A + (By * dm + Bu) @ C])
+    Bcl = np.vstack([g, By * dm + Ba])
+    return np.vstack([top, bottom]), Bcl, Phi.shape[0]

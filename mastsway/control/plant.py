@@ -153,3 +153,54 @@ def plant(system: MastSystem, parameters: Parameters, sensor: Sensor) -> Plant:
         else:
             C, D = row @ lm.A @ lm.A, row @ lm.A @ lm.B + np.array([[1.0, 0.0]])   # C_m x'' + a
     return Plant(lm, sensor, C, D)
+
+
+@dataclass
+class ModalPlant:
+    """The plant cut down to its first ``modes`` oscillating modes (real modal coordinates: for
+    lambda = sigma + i omega with right eigenvector v and left row w, the states Re(w x), Im(w x)
+    obey [[sigma, -omega], [omega, sigma]], and x = 2 (Re v a - Im v b)); the modes left out
+    enter the sensor as their static gain (D += -C_t A_t^-1 B_t).  What the controller is
+    designed on: it then leaves the higher modes alone, which it only knows as a model."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    performance: np.ndarray
+    markers: list
+    sensor: Sensor
+    first_mode: float
+
+    def state_space(self):
+        import control
+
+        return control.ss(self.A, self.B, self.C, self.D, inputs=["base_x", "disturbance"],
+                          outputs=[self.sensor.name])
+
+
+def modal_plant(p: Plant, modes: int) -> ModalPlant:
+    """``p`` with its ``modes`` lowest oscillating modes (see :class:`ModalPlant`)."""
+    lam, V = np.linalg.eig(p.A)
+    W = np.linalg.inv(V)
+    osc = [i for i in np.argsort(np.abs(lam)) if lam[i].imag > 1e-9 * np.abs(lam).max()]
+    if len(osc) < modes:
+        raise MastswayInputError(f"design.modes = {modes}: the mast has {len(osc)} oscillating modes")
+    keep = osc[:modes]
+    rows_a, rows_w, cols = [], [], []
+    for i in keep:
+        s, w = lam[i].real, lam[i].imag
+        rows_a.append(np.array([[s, -w], [w, s]]))
+        rows_w += [W[i].real, W[i].imag]
+        cols += [2 * V[:, i].real, -2 * V[:, i].imag]
+    A = np.zeros((2 * modes, 2 * modes))
+    for k, blk in enumerate(rows_a):
+        A[2 * k:2 * k + 2, 2 * k:2 * k + 2] = blk
+    Wr, Vr = np.array(rows_w), np.column_stack(cols)
+    # what the kept modes leave: the rest of the response, at its static gain
+    rest = [i for i in range(lam.size) if all(abs(lam[i] - lam[k]) > 1e-9 and abs(lam[i] - np.conj(lam[k])) > 1e-9
+                                              for k in keep)]
+    Dt = np.zeros_like(p.D, dtype=complex)
+    for i in rest:
+        Dt -= np.outer(p.C @ V[:, i], W[i] @ p.B) / lam[i]
+    return ModalPlant(A, Wr @ p.B, p.C @ Vr, p.D + Dt.real, p.performance @ Vr, p.markers, p.sensor, p.first_mode)

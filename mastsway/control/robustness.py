@@ -1,0 +1,148 @@
+"""``mastsway control check``: the controller over the schedule's configurations and the
+parameters identification leaves uncertain.
+
+For each configuration (the schedule's heights x its loads and any extra loads)
+and each parameter set -- the nominal one (the map's prediction, or the
+parameters the point was designed with), every kappa_j and c_j alone at
+(1 +- vary) of it, all kappa and c together at (1 +- vary), and the stiff-soft
+crossings (kappa up, c down; kappa down, c up) -- the mast is linearised
+there and the controller point nearest the configuration closes the sampled
+loop (:func:`mastsway.control.design.loop_matrices`, no limits):
+
+* stability: the spectral radius of the closed loop (< 1), and where not;
+* the inner guide's settling into +-band after the scenario's command (its base
+  x acceleration sampled), closed loop, against the open loop of the same
+  plant (its own settling over ``horizon`` s): the ratio open / closed.
+
+The worst case is the least ratio among the stable cases (and any unstable one).
+With ``vary`` the half-width of the 95 % intervals is not known to this check;
+give it as vary (default 0.3: +-30 %).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mastsway.control.controller_file import ControllerFile
+from mastsway.control.design import loop_matrices
+from mastsway.control.plant import plant
+from mastsway.model.parameters import Parameters
+from mastsway.model.system import build_system
+
+
+@dataclass
+class CheckCase:
+    """One configuration and parameter set: height mm, load kg, label, spectral radius, settling
+    open / closed (s after the command, None if never within the horizon), ratio."""
+
+    height: float
+    load: float
+    label: str
+    spectral_radius: float
+    settling_open: float | None
+    settling_closed: float | None
+
+    @property
+    def stable(self) -> bool:
+        return self.spectral_radius < 1.0
+
+    @property
+    def ratio(self) -> float | None:
+        if self.settling_open is None or self.settling_closed is None or not self.stable:
+            return None
+        return self.settling_open / max(self.settling_closed, 1.0 / 100.0)
+
+    def as_dict(self) -> dict:
+        return {"height": self.height, "load": self.load, "parameters": self.label, "stable": self.stable,
+                "spectral_radius": self.spectral_radius, "settling_open": self.settling_open,
+                "settling_closed": self.settling_closed, "ratio": self.ratio}
+
+
+def parameter_sets(nominal: Parameters, vary: float) -> list[tuple[str, Parameters]]:
+    """(label, Parameters): nominal, each kappa_j / c_j at (1 +- vary), all together, crossings."""
+    base = nominal.as_dict()
+    kappas = [k for k in base if k.startswith("kappa")]
+    cs = [k for k in base if k.startswith("c")]
+    sets = [("nominal", {})]
+    for name in base:
+        for sign, tag in ((1, "+"), (-1, "-")):
+            sets.append((f"{name} {tag}{vary:.0%}", {name: base[name] * (1 + sign * vary)}))
+    for ks, cs_, tag in ((1, 1, "all +"), (-1, -1, "all -"), (1, -1, "kappa +, c -"), (-1, 1, "kappa -, c +")):
+        change = {k: base[k] * (1 + ks * vary) for k in kappas}
+        change.update({k: base[k] * (1 + cs_ * vary) for k in cs})
+        sets.append((f"{tag}{vary:.0%}", change))
+    return [(label, Parameters.from_dict(change, nominal)) for label, change in sets]
+
+
+def _settling(x: np.ndarray, t: np.ndarray, t_end: float, band: float) -> float | None:
+    after = t >= t_end - 1e-9
+    xa, ta = x[after], t[after]
+    out = np.flatnonzero(np.abs(xa) > band)
+    if not out.size:
+        return 0.0
+    if out[-1] == xa.size - 1:
+        return None
+    return float(ta[out[-1] + 1] - t_end)
+
+
+def check_case(system, parameters: Parameters, ctrl: ControllerFile, a_cmd: np.ndarray, t: np.ndarray,
+               t_end: float, band: float, label: str) -> CheckCase:
+    """One case of the check (module doc); a_cmd (N,) mm/s^2 at times t (N,) s, command ends at t_end."""
+    point = ctrl.at(system.height, system.load)
+    p = plant(system, parameters, ctrl.sensor)
+    Acl, Bcl, n_p = loop_matrices(p, point.A, point.B, point.C, ctrl.sample_rate, ctrl.delay_samples)
+    radius = float(np.abs(np.linalg.eigvals(Acl)).max())
+    ig = np.zeros(Acl.shape[0])
+    n = p.A.shape[0]
+    ig[:n] = p.performance[p.markers.index("inner_guide")] if "inner_guide" in p.markers else p.performance[-1]
+    closed = _response(Acl, Bcl, ig, a_cmd) if radius < 1.0 else None
+    A_open = Acl.copy()
+    A_open[:n_p, n_p:] = 0.0                       # the loop broken: the plant alone
+    opened = _response(A_open, Bcl, ig, a_cmd)
+    return CheckCase(float(system.height), float(system.load), label, radius,
+                     _settling(opened, t, t_end, band), _settling(closed, t, t_end, band) if closed is not None
+                     else None)
+
+
+def _response(A: np.ndarray, B: np.ndarray, row: np.ndarray, a_cmd: np.ndarray) -> np.ndarray:
+    z = np.zeros(A.shape[0])
+    out = np.empty(a_cmd.size)
+    b = B[:, 0]
+    for k, a in enumerate(a_cmd):
+        out[k] = row @ z
+        z = A @ z + b * a
+    return out
+
+
+def check(model, ctrl: ControllerFile, scenario, nominal_at, loads=(), vary: float = 0.3, band: float = 10.0,
+          horizon: float = 120.0) -> list[CheckCase]:
+    """Every case over the schedule's heights x (its loads and ``loads``) and the parameter sets;
+    ``nominal_at(height, load)`` gives the nominal Parameters there."""
+    heights = ctrl.heights
+    all_loads = sorted(set(ctrl.loads) | {float(m) for m in loads})
+    cases = []
+    for h in heights:
+        for m in all_loads:
+            system = build_system(model, h, m)
+            motions = scenario.motions(system)
+            span = motions.active
+            if span is None or motions.base_x is None:
+                from mastsway.errors import MastswayInputError
+
+                raise MastswayInputError(f"{scenario.source}: control check needs a scenario that moves the "
+                                         f"reach carriage (base x), e.g. reach-out or brake")
+            t = span[0] - 0.5 + np.arange(int(round((horizon + span[1] - span[0] + 0.5) * ctrl.sample_rate))) \
+                / ctrl.sample_rate
+            a_cmd = motions.base_x.evaluate(t)[2]
+            for label, par in parameter_sets(nominal_at(h, m), vary):
+                cases.append(check_case(system, par, ctrl, a_cmd, t, span[1], band, label))
+    return cases
+
+
+def worst(cases: list[CheckCase]) -> CheckCase:
+    """An unstable case if there is one (the largest spectral radius), else the least ratio."""
+    unstable = [c for c in cases if not c.stable]
+    if unstable:
+        return max(unstable, key=lambda c: c.spectral_radius)
+    return min(cases, key=lambda c: (c.ratio if c.ratio is not None else -1.0))
