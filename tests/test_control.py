@@ -274,3 +274,45 @@ def test_controller_for_another_mast_is_refused(tmp_path):
     assert code == 2
     assert "designed for mast 'duplex-tele-1.6t', not for 'triplex-hilo-1.6t'" in err
     assert len(err.strip().splitlines()) == 1
+
+
+DOC = __import__("pathlib").Path(__file__).resolve().parents[1] / "docs" / "control.md"
+
+
+def _doc_commands():
+    import re
+    import shlex
+
+    block = re.search(r"```bash\n(.*?)```", DOC.read_text(), re.S).group(1)
+    return [shlex.split(line)[1:] for line in block.replace("\\\n", " ").splitlines()
+            if line.startswith("mastsway ")]
+
+
+def test_the_docs_commands_run_and_show_the_targets(tmp_path, monkeypatch):
+    """Every command of docs/control.md, as written: the reach-out's inner guide and load settle
+    at least 5x sooner closed loop, within the limits, the carriage within 5 mm of its command."""
+    import re
+
+    commands = _doc_commands()
+    assert [c[:2] for c in commands] == [["control", "design"], ["simulate", "--height"], ["control", "check"],
+                                         ["control", "design"]]
+    monkeypatch.chdir(tmp_path)
+    from click.testing import CliRunner
+
+    from mastsway.cli import main
+
+    outputs = []
+    for args in commands:
+        res = CliRunner().invoke(main, args)
+        assert res.exit_code == 0, (args, res.stderr, res.exception)
+        outputs.append(res.stdout)
+    assert (tmp_path / "loops.png").stat().st_size > 10_000
+    assert len(read_controller(tmp_path / "scheduled.toml").points) == 2
+    rows = {line.split()[0]: line.split() for line in outputs[1].splitlines()[2:6]}
+    for channel in ("inner_guide", "load"):
+        open_s, closed_s = float(rows[channel][5]), float(rows[channel][6])
+        assert closed_s * 5 <= open_s, rows[channel]
+    act = re.search(r"peak (\S+) mm/s\^2, jerk (\S+) mm/s\^3, travel (\S+) mm, final position error (\S+) mm",
+                    outputs[1]).groups()
+    assert float(act[0]) <= 1000 and float(act[1]) <= 20000 and float(act[2]) <= 50 and float(act[3]) <= 5
+    assert "worst: h = 11000 mm, load = 1000 kg" in outputs[2] and "UNSTABLE" not in outputs[2]

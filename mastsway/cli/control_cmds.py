@@ -40,17 +40,21 @@ def _points(model, height, load, params, map_file, heights, loads):
     from mastsway.errors import MastswayInputError
     from mastsway.model.parameters import Parameters, resolve_parameters
 
-    if map_file is None:
+    if heights is None and loads is None and map_file is None:
         if height is None or load is None:
-            raise MastswayInputError("control design: give --height and --load (or --map with --heights and --loads)")
+            raise MastswayInputError("control design: give --height and --load (or --heights and --loads, "
+                                     "with --map or --params)")
         return [(height, load, resolve_parameters(model, params, height, load))]
-    if height is not None or load is not None:
-        raise MastswayInputError("control design --map: give the grid as --heights and --loads, not --height/--load")
+    if height is not None or load is not None or heights is None or loads is None:
+        raise MastswayInputError("control design: a schedule takes --heights and --loads (not --height/--load)")
+    grid = [(h, m) for h in sorted(set(_floats(heights, "--heights"))) for m in sorted(set(_floats(loads, "--loads")))]
+    if map_file is None:                  # the parameter set at every point
+        return [(h, m, resolve_parameters(model, params, h, m)) for h, m in grid]
     from mastsway.campaign.maps import load_map
 
     pmap = load_map(map_file)
     return [(h, m, Parameters.from_dict(pmap.predict(h, m), resolve_parameters(model, params, h, m)))
-            for h in sorted(set(_floats(heights, "--heights"))) for m in sorted(set(_floats(loads, "--loads")))]
+            for h, m in grid]
 
 
 @click.group("control")
@@ -76,8 +80,8 @@ def control():
 @click.option("--rho", type=float, default=1.0, show_default=True, help="LQR: weight of the correction's acceleration.")
 @click.option("--map", "map_file", type=click.Path(dir_okay=False), default=None,
               help="Parameter map JSON (campaign maps/): one design per --heights x --loads point.")
-@click.option("--heights", default=None, help="Schedule heights for --map, mm, comma-separated.")
-@click.option("--loads", default=None, help="Schedule loads for --map, kg, comma-separated.")
+@click.option("--heights", default=None, help="Schedule heights, mm, comma-separated (parameters from --map or --params).")
+@click.option("--loads", default=None, help="Schedule loads, kg, comma-separated.")
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="Controller file (.toml).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def design_cmd(height, load, model_file, mast, sets, params, sensor, noise, rate, delay, accel_limit, jerk_limit,
@@ -177,8 +181,9 @@ def check_cmd(controller_file, model_file, mast, sets, params, map_file, loads, 
     def fmt(x):
         return "never" if x is None else f"{x:.2f}"
 
-    click.echo(f"{len(cases)} cases ({len(ctrl.heights)} height(s) x loads x {len(cases) // max(1, len(ctrl.heights))}"
-               f" / load sets), scenario {scenario}, band +-{band:g} mm, linear sampled loop without limits")
+    configs = sorted({(c.height, c.load) for c in cases})
+    click.echo(f"{len(cases)} cases: {len(configs)} configuration(s) x {len(cases) // len(configs)} parameter sets "
+               f"(+-{vary:.0%}), scenario {scenario}, band +-{band:g} mm; the sampled linear loop, no limits")
     if unstable:
         click.echo(f"UNSTABLE in {len(unstable)} case(s):")
         for c in unstable:

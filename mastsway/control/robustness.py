@@ -14,7 +14,8 @@ loop (:func:`mastsway.control.design.loop_matrices`, no limits):
   x acceleration sampled), closed loop, against the open loop of the same
   plant (its own settling over ``horizon`` s): the ratio open / closed.
 
-The worst case is the least ratio among the stable cases (and any unstable one).
+The worst case is an unstable one, else one whose closed loop never settles, else the least
+ratio (a case whose open loop never settles within the horizon counts as the best).
 With ``vary`` the half-width of the 95 % intervals is not known to this check;
 give it as vary (default 0.3: +-30 %).
 """
@@ -49,7 +50,8 @@ class CheckCase:
 
     @property
     def ratio(self) -> float | None:
-        if self.settling_open is None or self.settling_closed is None or not self.stable:
+        if self.settling_open is None or self.settling_closed is None or not self.stable \
+                or self.settling_open == 0.0:            # open loop never leaves the band: nothing to gain
             return None
         return self.settling_open / max(self.settling_closed, 1.0 / 100.0)
 
@@ -145,4 +147,11 @@ def worst(cases: list[CheckCase]) -> CheckCase:
     unstable = [c for c in cases if not c.stable]
     if unstable:
         return max(unstable, key=lambda c: c.spectral_radius)
-    return min(cases, key=lambda c: (c.ratio if c.ratio is not None else -1.0))
+    def key(c: CheckCase) -> float:
+        if c.ratio is not None:
+            return c.ratio
+        if c.settling_closed is None:
+            return -1.0                          # the closed loop never settles: worst
+        return np.inf                            # the open loop never settles (or never leaves the band)
+
+    return min(cases, key=key)
