@@ -316,3 +316,26 @@ def test_the_docs_commands_run_and_show_the_targets(tmp_path, monkeypatch):
                     outputs[1]).groups()
     assert float(act[0]) <= 1000 and float(act[1]) <= 20000 and float(act[2]) <= 50 and float(act[3]) <= 5
     assert "worst: h = 11000 mm, load = 1000 kg" in outputs[2] and "UNSTABLE" not in outputs[2]
+
+
+def test_check_finds_where_the_nominal_controller_goes_unstable(thesis, ctrl):
+    """The 11 m / 1000 kg controller: the sampled linear loop is stable at its point and under
+    kappa3 -30 %, unstable on the empty mast (first mode 0.85 Hz instead of 0.47 Hz); the check
+    says which case is worst."""
+    from mastsway.control.robustness import check_case, parameter_sets, worst
+    from mastsway.model.parameters import Parameters
+
+    system, parameters = thesis
+    sc = load_scenario("reach-out")
+    t = 7.5 + np.arange(0, 40, 0.01)
+    a_cmd = sc.motions(system).base_x.evaluate(t)[2]
+    sets = dict(parameter_sets(parameters, 0.3))
+    assert len(sets) == 21 and sets["kappa3 -30%"].kappa[2] == pytest.approx(0.7 * parameters.kappa[2])
+    here = check_case(system, parameters, ctrl, a_cmd, t, 11.7, 10.0, "nominal")
+    soft = check_case(system, sets["kappa3 -30%"], ctrl, a_cmd, t, 11.7, 10.0, "kappa3 -30%")
+    empty_system, _ = mast(load=0.0, params="table-6.1")
+    empty = check_case(empty_system, Parameters.from_dict(parameters.as_dict(), parameters), ctrl, a_cmd, t, 11.7,
+                       10.0, "nominal")
+    assert here.stable and soft.stable and not empty.stable
+    assert here.settling_open is None and here.settling_closed < 3.0       # open: not within 40 s
+    assert worst([here, soft, empty]) is empty and worst([here, soft]) in (here, soft)
