@@ -11,7 +11,9 @@ the inner guide's and the load's settling time into +-10 mm after the motion
 ends, open and closed, their ratio (target >= 5), the correction's peak
 acceleration, jerk and travel against the limits, and the carriage's final
 position error (target <= 5 mm).  ``lift-stop`` runs with rise = -1000 mm: at
-11 m (the mast's h_max) the forks can only come down before they stop.
+11 m (the mast's h_max) the forks can only come down before they stop.  ``--shaper zvd`` adds
+reach-out with its command shaped (ZV/ZVD on the linear first mode; the shaped motion ends
+later, by the shaper's duration, and settling counts from its end: see ``motion_end_s``).
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ import time
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 from mastsway.control.closed_loop import compare  # noqa: E402
+from mastsway.control.feedforward import shaped  # noqa: E402
 from mastsway.control.schedule import design_schedule  # noqa: E402
 from mastsway.model.loader import load_model  # noqa: E402
 from mastsway.model.parameters import resolve_parameters  # noqa: E402
@@ -42,6 +45,9 @@ def main() -> None:
     ap.add_argument("--scenarios", default="reach-out,brake,lift-stop")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--shaper", choices=["zv", "zvd"], default=None,
+                    help="Also run each reach-carriage scenario with its command shaped (feedforward), "
+                         "open loop and with the controller")
     args = ap.parse_args()
     model = load_model()
     h, m = 11000.0, 1000.0
@@ -49,13 +55,17 @@ def main() -> None:
     params = resolve_parameters(model, "table-7.2", h, m)
     ctrl = design_schedule(model, [(h, m, params)], "accel:mast_frame")
     rows = []
-    for name in args.scenarios.split(","):
-        sc = load_scenario(name).with_settings(SETTINGS.get(name, []))
+    runs_to_do = [(name, load_scenario(name).with_settings(SETTINGS.get(name, []))) for name in args.scenarios.split(",")]
+    if args.shaper:
+        runs_to_do += [(f"{name}+{args.shaper}", shaped(sc, system, params, args.shaper)) for name, sc in runs_to_do
+                       if sc.motions(system).base_x is not None and name != "brake"]
+    for name, sc in runs_to_do:
         start = time.perf_counter()
         runs = compare(sc, system, params, ctrl, seed=args.seed)
         wall = time.perf_counter() - start
         o, c = runs["open_loop"].summary(), runs["closed_loop"].summary()
-        row = {"scenario": name, "settings": SETTINGS.get(name, []), "wall_s": round(wall, 1),
+        row = {"scenario": name, "settings": SETTINGS.get(name.split("+")[0], []), "wall_s": round(wall, 1),
+               "motion_end_s": runs["closed_loop"].result.window[1],
                "actuator": c["actuator"], "limits": vars(ctrl.limits)}
         for ch in CHANNELS:
             so, scl = o["markers"][ch]["settling_time"], c["markers"][ch]["settling_time"]

@@ -339,3 +339,20 @@ def test_check_finds_where_the_nominal_controller_goes_unstable(thesis, ctrl):
     assert here.stable and soft.stable and not empty.stable
     assert here.settling_open is None and here.settling_closed < 3.0       # open: not within 40 s
     assert worst([here, soft, empty]) is empty and worst([here, soft]) in (here, soft)
+
+
+def test_shaped_command_with_the_controller_in_the_loop(thesis, ctrl, early):
+    """A ZVD-shaped reach: the base x command is the shaper's exact sum of shifted commands, the
+    rest of the scenario unchanged, and it runs open and closed loop like any scenario."""
+    from mastsway.control.feedforward import shaped
+
+    system, parameters = thesis
+    sc = shaped(early, system, parameters, "zvd")
+    plain, shaped_m = early.motions(system), sc.motions(system)
+    t = np.linspace(7.0, 15.0, 801)
+    want = sum(a * plain.base_x.evaluate(t - ti)[0] for a, ti in zip(sc.shaper.amplitudes, sc.shaper.times))
+    assert np.abs(shaped_m.base_x.evaluate(t)[0] - want).max() < 1e-9 * 600
+    assert shaped_m.active[1] == pytest.approx(plain.active[1] + sc.shaper.duration)
+    assert sc.shaper.times[-1] == pytest.approx(1 / (0.468 * np.sqrt(1 - 0.0123 ** 2)), rel=0.01)
+    run_ = closed_loop(sc, system, parameters, ctrl, duration=1.0)
+    assert run_.result.motions.base_x is not None and np.abs(run_.actuator.u).max() > 0

@@ -308,6 +308,8 @@ OPEN_LOOP_DURATION = 120.0
 
 def with_last_step(scenario, duration: float):
     """``scenario`` with its last step (a SIMULATE/DYNAMIC) lasting ``duration`` s, same DTOUT."""
+    if hasattr(type(scenario), "with_last_step"):          # a wrapped scenario (a shaped command)
+        return scenario.with_last_step(duration)
     steps = list(scenario.steps)
     dtout = [kv.split("=", 1)[1].strip() for kv in str(steps[-1]).split(",")[1:]
              if kv.strip().upper().startswith("DTOUT")]
