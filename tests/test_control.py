@@ -356,3 +356,30 @@ def test_shaped_command_with_the_controller_in_the_loop(thesis, ctrl, early):
     assert sc.shaper.times[-1] == pytest.approx(1 / (0.468 * np.sqrt(1 - 0.0123 ** 2)), rel=0.01)
     run_ = closed_loop(sc, system, parameters, ctrl, duration=1.0)
     assert run_.result.motions.base_x is not None and np.abs(run_.actuator.u).max() > 0
+
+
+def test_schedule_over_load_from_a_map_and_the_nearest_point(tmp_path):
+    """control design --map --heights --loads: one point per grid point with the map's
+    parameters; the closed loop takes the point nearest the configuration."""
+    from mastsway.campaign.maps import FittedPoint, build_map, fixed_values
+    from mastsway.model.loader import load_model
+    from mastsway.model.parameters import Parameters
+
+    model = load_model()
+    points = [FittedPoint(r["height"], r["load"], Parameters(tuple(r["kappa"]), tuple(r["c"])).as_dict())
+              for r in model.data["parameters"]["table_7_2"]]
+    names = ("kappa1", "kappa2", "kappa3", "c3")
+    pmap = build_map(points, "polynomial", names, 1, fixed_values(points, names))
+    pmap.save(tmp_path / "map.json")
+    out = tmp_path / "s.toml"
+    code, err = cli("control", "design", "--map", str(tmp_path / "map.json"), "--heights", "11000", "--loads", "0,1000",
+                    "--out", str(out))
+    assert code == 0, err
+    ctrl = read_controller(out)
+    assert [(p.height, p.load) for p in ctrl.points] == [(11000.0, 0.0), (11000.0, 1000.0)]
+    assert ctrl.points[0].parameters["kappa1"] == pytest.approx(pmap.predict(11000.0, 0.0)["kappa1"])
+    assert ctrl.points[0].first_mode > 1.5 * ctrl.points[1].first_mode        # the empty mast is stiffer
+    assert ctrl.at(11000.0, 300.0) is ctrl.points[0] and ctrl.at(11000.0, 700.0) is ctrl.points[1]
+    code, err = cli("control", "design", "--map", str(tmp_path / "map.json"), "--height", "11000", "--load", "0",
+                    "--out", str(out))
+    assert code == 2 and "--heights and --loads" in err
