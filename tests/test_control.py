@@ -184,6 +184,12 @@ def test_zero_gain_closed_loop_is_the_open_loop_to_the_last_digit(thesis, ctrl, 
     for m in open_run.result.deflection:
         assert np.array_equal(zero_run.result.deflection[m], open_run.result.deflection[m])
     assert np.abs(open_run.result.deflection["inner_guide"]).max() > 5.0
+    summary = zero_run.summary()                       # the --json shape of one loop
+    assert set(summary) == {"markers", "actuator"} and set(summary["markers"]) >= {"inner_guide", "load"}
+    assert set(summary["markers"]["load"]) == {"peak", "residual", "settling_time"}
+    assert summary["markers"]["load"]["settling_time"] is None      # the run ends before the motion does
+    assert summary["actuator"] == {"peak_acceleration": 0.0, "peak_jerk": 0.0, "travel": 0.0,
+                                   "final_position_error": 0.0}
     # the sampled open loop is the scenario as `simulate` runs it, to the integrator's tolerance
     plain = run_scenario(early, system, parameters)
     t = open_run.result.time
@@ -253,7 +259,9 @@ def test_cli_bad_input_one_line_exit_2(tmp_path):
              (["--sensor", "angle:j9"], "unknown joint 'j9'"),
              (["--rate", "0.9"], "Nyquist rate 2 x 0.468 Hz"),
              (["--travel-limit", "0"], "limits.travel = 0.0"),
-             (["--accel-limit", "-1"], "limits.accel = -1.0")]
+             (["--accel-limit", "-1"], "limits.accel = -1.0"),
+             (["--modes", "9"], "design.modes = 9: the mast has 4 oscillating modes"),
+             (["--filter-hz", "60"], "design.filter_hz = 60: must lie below half the sample rate")]
     for extra, text in cases:
         code, err = cli(*base, *extra)
         assert code == 2, err
