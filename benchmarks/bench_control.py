@@ -25,6 +25,7 @@ import time
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 from mastsway.control.closed_loop import compare  # noqa: E402
+from mastsway.control.design import Weights  # noqa: E402
 from mastsway.control.feedforward import shaped  # noqa: E402
 from mastsway.control.schedule import design_schedule  # noqa: E402
 from mastsway.model.loader import load_model  # noqa: E402
@@ -45,6 +46,8 @@ def main() -> None:
     ap.add_argument("--scenarios", default="reach-out,brake,lift-stop")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--sensor", default="accel:mast_frame")
+    ap.add_argument("--filter-hz", type=float, default=1.0, help="the design's measurement low-pass (0: none)")
     ap.add_argument("--shaper", choices=["zv", "zvd"], default=None,
                     help="Also run each reach-carriage scenario with its command shaped (feedforward), "
                          "open loop and with the controller")
@@ -53,7 +56,7 @@ def main() -> None:
     h, m = 11000.0, 1000.0
     system = build_system(model, h, m)
     params = resolve_parameters(model, "table-7.2", h, m)
-    ctrl = design_schedule(model, [(h, m, params)], "accel:mast_frame")
+    ctrl = design_schedule(model, [(h, m, params)], args.sensor, weights=Weights(filter_hz=args.filter_hz))
     rows = []
     runs_to_do = [(name, load_scenario(name).with_settings(SETTINGS.get(name, []))) for name in args.scenarios.split(",")]
     if args.shaper:
@@ -76,7 +79,8 @@ def main() -> None:
     if args.json:
         print(json.dumps(rows, indent=2))
         return
-    print("thesis mast, Table 7.2, 11 m / 1000 kg; default controller (accel:mast_frame, 100 Hz, delay 1 sample)")
+    print(f"thesis mast, Table 7.2, 11 m / 1000 kg; controller: {args.sensor}, filter {args.filter_hz:g} Hz, 100 Hz, "
+          f"delay 1 sample")
     print(f"{'scenario':<11}{'channel':<13}{'peak open':>10}{'closed':>8}{'settle open':>13}{'closed':>8}"
           f"{'ratio':>8}   correction: accel / jerk / travel / final error")
     for r in rows:
