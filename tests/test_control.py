@@ -208,6 +208,18 @@ def test_saturation_no_sample_beyond_the_limits(thesis, ctrl, early):
     assert np.abs(act.u).max() <= 60.0 and np.abs(act.u).max() > 0.99 * 60.0
     assert np.abs(act.jerk).max() <= 600.0 * (1 + 1e-9)
     assert act.travel() <= 2.0 and np.abs(act.position).max() > 1.0
+    # anti-windup: replaying the file's controller on the recorded samples, fed the *applied*
+    # correction, gives the loop's own outputs (fed its unlimited output, it would not)
+    pt, d = tight.points[0], tight.delay_samples
+    a_cmd = early.motions(system).base_x.evaluate(act.time[:-1])[2]
+    y_delayed = np.concatenate([np.zeros(d), act.y])[:act.y.size]
+    for fed in (act.u, act.u_raw):
+        x, replay = np.zeros(pt.A.shape[0]), []
+        for k in range(act.u.size):
+            replay.append(float(pt.C[0] @ x))
+            x = pt.A @ x + pt.B @ np.array([y_delayed[k], a_cmd[k], fed[k]])
+        err = np.abs(np.array(replay) - act.u_raw).max()
+        assert (err < 1e-9 * np.abs(act.u_raw).max()) == (fed is act.u), err
 
 
 def test_same_seed_same_noise_and_its_size(thesis, ctrl):
