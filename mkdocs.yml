@@ -13,6 +13,7 @@ nav:
   - Campaigns: campaigns.md
   - Scenarios: scenarios.md
   - Linear models, FMUs, shaping: export.md
+  - Active sway damping: control.md
   - What the results promise: guarantees.md
   - Input and output limits: input-and-output-limits.md
   - The model: model.md
