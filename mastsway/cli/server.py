@@ -9,23 +9,38 @@ and the child takes those over and runs the command as
 :func:`mastsway.cli.main` would, then reports its exit code.  A child cannot
 change the server: each command starts from the same warm state.  The server
 ends after ``--idle`` minutes without a request, on ``mastsway server stop``,
-or when its sources change (a new socket name: it is simply no longer used).
+or when its sources or the installed distributions change (a new socket name:
+it is simply no longer used).
+
+Only the user who started it can use it: the socket's folder is 0700 and the
+user's (checked at start and by every client), and each connection's peer must
+run as the same user (``SO_PEERCRED``).  Each command runs in its own process
+group with the client's umask and resource limits; when the client's connection
+drops before the command ends (the client was killed), the server ends that
+process group (SIGTERM, SIGKILL after :data:`KILL_GRACE_S`).
 """
 from __future__ import annotations
 
 import json
 import math
 import os
+import resource
+import selectors
 import signal
 import socket
 import subprocess
 import sys
 import time
 import traceback
+from pathlib import Path
 
 import click
 
-from mastsway.command_socket import MAX_MESSAGE, server_key, socket_path
+from mastsway.command_socket import (MAX_MESSAGE, connect, make_private_dir, no_socket_reason, peer_problem,
+                                     private_dir_problem, server_key, socket_path)
+
+KILL_GRACE_S = 2.0      #: seconds between SIGTERM and SIGKILL of an abandoned command
+REQUEST_TIMEOUT_S = 5.0  #: seconds a client has to send its request after connecting
 
 
 def warm_up(masts: list[str]) -> None:
@@ -47,11 +62,31 @@ def warm_up(masts: list[str]) -> None:
         Simulation(system, resolve_parameters(model, None, height, 0.0)).run().sway()
 
 
+def _take_limits(request: dict) -> None:
+    """The client's umask and resource limits (one above this process's hard limit stays as
+    it is here)."""
+    umask = int(request.get("umask", 0o022))
+    os.umask(umask)
+    from mastsway import outputs
+
+    outputs._UMASK = umask                 # read once, at import: in the server
+    for name, (soft, hard) in request.get("rlimits", {}).items():
+        which = getattr(resource, name, None)
+        if isinstance(which, int):
+            try:
+                resource.setrlimit(which, (soft, hard))
+            except (ValueError, OSError):
+                pass
+
+
 def _run_child(conn: socket.socket, request: dict, fds: list[int]) -> None:
-    """In the forked child: take over the client's streams, folder and environment, run."""
+    """In the forked child: its own process group, the client's limits, streams, folder and
+    environment, then run."""
+    os.setpgid(0, 0)
     signal.signal(signal.SIGCHLD, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _take_limits(request)
     for target, fd in enumerate(fds):
         os.dup2(fd, target)
         os.close(fd)
@@ -88,42 +123,143 @@ def _run_child(conn: socket.socket, request: dict, fds: list[int]) -> None:
             os._exit(code)
 
 
+def _log(line: str) -> None:
+    print(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {line}", flush=True)
+
+
+class _Command:
+    """A forked command: its process (the leader of its process group) and its client's
+    connection, watched for the client's hang-up."""
+
+    def __init__(self, pid: int, conn: socket.socket):
+        self.pid, self.conn = pid, conn
+        self.killed_at: float | None = None
+
+    def ended(self, wait_s: float = 0.0) -> bool:
+        """Whether the leader has ended (and reap it), waiting up to ``wait_s`` seconds."""
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                if os.waitpid(self.pid, os.WNOHANG)[0] != 0:
+                    return True
+            except ChildProcessError:
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.01)
+
+    def signal_group(self, sig: int) -> None:
+        try:
+            os.killpg(self.pid, sig)
+        except OSError:
+            pass
+
+
+STOP = "stop"   #: what :func:`_accept` returns for a stop request
+
+
+def _accept(listener: socket.socket, others: list[socket.socket]) -> _Command | str | None:
+    """Take one request on ``listener``: its forked command, :data:`STOP` for a stop
+    request, None for a refused peer or a malformed request.  ``others``: the connections
+    of the running commands (the child closes them)."""
+    conn, _ = listener.accept()
+    problem = peer_problem(conn)
+    if problem:
+        _log(f"refused a connection: {problem}")
+        conn.close()
+        return None
+    conn.settimeout(REQUEST_TIMEOUT_S)
+    fds: list[int] = []
+    try:
+        data, fds, _, _ = socket.recv_fds(conn, MAX_MESSAGE, 3)
+        request = json.loads(data) if data else {}
+        conn.settimeout(None)
+    except (OSError, ValueError):
+        request = {}
+    if not isinstance(request, dict) or request.get("stop") or len(fds) != 3 or "argv" not in request:
+        for fd in fds:
+            os.close(fd)
+        stop = isinstance(request, dict) and request.get("stop")
+        if stop:
+            conn.send(b'{"stopped": true}')
+        conn.close()
+        return STOP if stop else None
+    pid = os.fork()
+    if pid == 0:
+        listener.close()
+        for other in others:
+            other.close()
+        _run_child(conn, request, fds)
+    try:
+        os.setpgid(pid, pid)                  # also here: no race with a hang-up right away
+    except OSError:
+        pass
+    _log(f"pid {pid}: mastsway {' '.join(request['argv'])} (in {request['cwd']})")
+    for fd in fds:
+        os.close(fd)
+    return _Command(pid, conn)
+
+
 def serve(path: str, idle_s: float, masts: list[str]) -> None:
-    """Accept requests on ``path`` until stopped or idle for ``idle_s`` seconds; one line per
-    command on stdout (the server's log)."""
+    """Accept requests on ``path`` until stopped or idle for ``idle_s`` seconds (no command
+    running, none asked for); one line per command on stdout (the server's log)."""
+    problem = private_dir_problem(Path(path).parent)
+    if problem:
+        _log(f"not started: socket folder {problem}")
+        sys.exit(2)
     warm_up(masts)
-    signal.signal(signal.SIGCHLD, signal.SIG_IGN)         # children are reaped by the kernel
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
     tmp = f"{path}.{os.getpid()}"
     listener.bind(tmp)
     os.chmod(tmp, 0o600)
     listener.listen(16)
     os.replace(tmp, path)                                # appears only once it accepts
-    listener.settimeout(idle_s)
+    selector = selectors.DefaultSelector()
+    selector.register(listener, selectors.EVENT_READ)
+    running: dict[int, _Command] = {}                    # by pid
+    last = time.monotonic()
     try:
         while True:
-            try:
-                conn, _ = listener.accept()
-            except socket.timeout:
-                return
-            with conn:
-                data, fds, _, _ = socket.recv_fds(conn, MAX_MESSAGE, 3)
-                request = json.loads(data) if data else {}
-                if request.get("stop") or len(fds) != 3:
-                    for fd in fds:
-                        os.close(fd)
-                    if request.get("stop"):
-                        conn.send(b'{"stopped": true}')
+            timeout = 0.2 if running else max(0.0, last + idle_s - time.monotonic())
+            for key, _ in selector.select(timeout):
+                if key.fileobj is listener:
+                    last = time.monotonic()
+                    command = _accept(listener, [c.conn for c in running.values()])
+                    if command is STOP:
                         return
+                    if command is not None:
+                        running[command.pid] = command
+                        selector.register(command.conn, selectors.EVENT_READ, command)
                     continue
-                pid = os.fork()
-                if pid == 0:
-                    listener.close()
-                    _run_child(conn, request, fds)
-                print(f"{time.strftime('%Y-%m-%d %H:%M:%S')} pid {pid}: mastsway "
-                      f"{' '.join(request['argv'])} (in {request['cwd']})", flush=True)
-                for fd in fds:
-                    os.close(fd)
+                command = key.data                       # the client hung up (or sent more)
+                try:
+                    hung_up = command.conn.recv(64) == b""
+                except OSError:
+                    hung_up = True
+                if hung_up:
+                    selector.unregister(command.conn)
+                    command.conn.close()
+                    if not command.ended(wait_s=0.5):     # a client that had its exit code hangs up too
+                        _log(f"pid {command.pid}: its client is gone; ending its process group")
+                        command.signal_group(signal.SIGTERM)
+                        command.killed_at = time.monotonic()
+                    else:
+                        running.pop(command.pid)
+            now = time.monotonic()
+            for command in list(running.values()):
+                if command.killed_at is not None and now > command.killed_at + KILL_GRACE_S:
+                    command.signal_group(signal.SIGKILL)
+                    command.killed_at = math.inf
+                if command.ended():
+                    if command.killed_at is None:
+                        selector.unregister(command.conn)
+                        command.conn.close()
+                    elif command.killed_at != math.inf:
+                        command.signal_group(signal.SIGKILL)    # what is left of the group
+                    running.pop(command.pid)
+                    last = now
+            if not running and time.monotonic() > last + idle_s:
+                return
     finally:
         listener.close()
         try:
@@ -133,9 +269,10 @@ def serve(path: str, idle_s: float, masts: list[str]) -> None:
 
 
 def _ask(path, message: dict) -> dict | None:
-    conn = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    conn, _ = connect(path)
+    if conn is None:
+        return None
     try:
-        conn.connect(str(path))
         socket.send_fds(conn, [json.dumps(message).encode()], [])
         reply = conn.recv(4096)
         return json.loads(reply) if reply else None
@@ -146,16 +283,34 @@ def _ask(path, message: dict) -> dict | None:
 
 
 def _running(path) -> bool:
-    if not path.exists():
+    conn, _ = connect(path)
+    if conn is None:
         return False
-    conn = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    conn.close()
+    return True
+
+
+def _socket_path():
+    """The socket path, or the one-line input error saying why there is none."""
+    from mastsway.errors import MastswayInputError
+
+    path = socket_path()
+    if path is None:
+        raise MastswayInputError(f"mastsway server: {no_socket_reason()}")
+    return path
+
+
+def _open_log(log: Path) -> int:
+    """The server's log, truncated, created 0600 without following a link (one line if not)."""
+    from mastsway.errors import MastswayInputError
+
     try:
-        conn.connect(str(path))
-        return True
-    except OSError:
-        return False
-    finally:
-        conn.close()
+        fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+    except OSError as exc:
+        raise MastswayInputError(f"mastsway server: log {log}: {exc.strerror}"
+                                 + (" (a symbolic link: refused)" if os.path.islink(log) else "")) from None
+    os.fchmod(fd, 0o600)
+    return fd
 
 
 @click.group()
@@ -184,16 +339,21 @@ def start(idle, timeout, warm):
     unknown = [m for m in warm if m not in mast_names()]
     if unknown:
         raise MastswayInputError(f"--warm {unknown[0]}: no such built-in mast (known: {', '.join(mast_names())})")
-    path = socket_path()
+    path = _socket_path()
+    problem = make_private_dir(path.parent)
+    if problem:
+        raise MastswayInputError(f"mastsway server: socket folder {problem}")
     if _running(path):
         click.echo(f"mastsway server: already running ({path})")
         return
-    path.parent.mkdir(parents=True, exist_ok=True)
     log = path.with_suffix(".log")
-    with open(log, "w") as out:
+    out = _open_log(log)
+    try:
         proc = subprocess.Popen([sys.executable, "-c", SERVE, str(path), str(idle * 60.0), *warm],
                                 stdin=subprocess.DEVNULL, stdout=out, stderr=out, start_new_session=True,
                                 env={**os.environ, "MASTSWAY_SERVER": "0"})
+    finally:
+        os.close(out)
     deadline = time.monotonic() + timeout
     while not _running(path):
         if proc.poll() is not None:
@@ -209,17 +369,20 @@ def start(idle, timeout, warm):
 @server.command()
 def stop():
     """Stop the server of the current sources."""
-    path = socket_path()
-    reply = _ask(path, {"stop": True}) if path.exists() else None
+    path = _socket_path()
+    reply = _ask(path, {"stop": True})
     click.echo("mastsway server: stopped" if reply else "mastsway server: not running")
 
 
 @server.command()
 def status():
     """Say whether a server for the current sources is running."""
-    path = socket_path()
-    click.echo(f"mastsway server: {'running' if _running(path) else 'not running'} ({path}, "
-               f"sources {server_key()})")
+    path = _socket_path()
+    conn, problem = connect(path)
+    if conn is not None:
+        conn.close()
+    state = "running" if conn is not None else f"not usable: {problem}" if problem else "not running"
+    click.echo(f"mastsway server: {state} ({path}, sources {server_key()})")
 
 
 COMMANDS = [server]
