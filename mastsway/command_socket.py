@@ -27,14 +27,18 @@ MAX_SOCKET_PATH = 100       #: characters of a socket path (Linux allows 107)
 
 
 def installed_distributions() -> list[str]:
-    """``name-version`` of every distribution installed on ``sys.path`` (its ``.dist-info`` or
-    ``.egg-info`` folder's name), sorted: numpy, scipy, numba, llvmlite and the rest.
+    """``name-version`` of every distribution installed in the ``site-packages`` (or
+    ``dist-packages``) folders on ``sys.path`` (its ``.dist-info`` or ``.egg-info`` folder's
+    name), sorted: numpy, scipy, numba, llvmlite and the rest.  Not the script's or working
+    folder: the key must not depend on where a command is started.
 
     Read from the folder listings: ``importlib.metadata`` would add ~0.15 s to every command."""
     names = set()
     for entry in sys.path:
+        if os.path.basename(entry.rstrip("/")) not in ("site-packages", "dist-packages"):
+            continue
         try:
-            names.update(n.rsplit(".", 1)[0] for n in os.listdir(entry or ".")
+            names.update(n.rsplit(".", 1)[0] for n in os.listdir(entry)
                          if n.endswith((".dist-info", ".egg-info")))
         except OSError:
             continue

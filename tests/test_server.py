@@ -1,16 +1,21 @@
 """The command server: a warm process runs each command as a fork, exactly as a fresh one would."""
 import os
+import re
+import resource
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
 pytestmark = pytest.mark.xdist_group("server")
 
 
-def _mastsway(args, env, cwd):
+def _mastsway(args, env, cwd, umask=None):
     return subprocess.run([sys.executable, "-m", "mastsway", *args], env=env, cwd=cwd,
-                          capture_output=True, text=True, timeout=600)
+                          capture_output=True, text=True, timeout=600,
+                          preexec_fn=None if umask is None else lambda: os.umask(umask))
 
 
 @pytest.fixture(scope="module")
@@ -48,6 +53,84 @@ def test_a_bad_input_on_the_server_is_one_line_and_exit_code_2(served):
     assert bad.returncode == 2
     assert bad.stderr.count("\n") == 1 and "--height -5" in bad.stderr and "Traceback" not in bad.stderr
     assert "--height -5" in _log(folder) and not (folder / "x.csv").exists()
+
+
+def test_a_served_command_takes_the_clients_umask(served):
+    env, folder = served
+    args = ["simulate", "--height", "9500", "--load", "500", "--params", "table-7.2"]
+    for umask, mode in ((0o077, 0o600), (0o002, 0o664)):
+        r = _mastsway([*args, "--out", f"u{umask:o}.csv"], env, folder, umask=umask)
+        assert r.returncode == 0, r.stderr
+        assert (folder / f"u{umask:o}.csv").stat().st_mode & 0o777 == mode
+    assert "--out u77.csv" in _log(folder) and "--out u2.csv" in _log(folder)     # both served
+    assert all(p.stat().st_mode & 0o777 == 0o600 for p in (folder / "srv").glob("*.log"))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _group(pid: int) -> list[int]:
+    """The live processes of process group ``pid``."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as fh:
+                    fields = fh.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[2]) == pid and fields[0] != "Z":
+                found.append(int(entry))
+    return found
+
+
+def test_a_killed_client_stops_its_command_and_its_pool(served):
+    """The child runs with the client's limits; SIGKILL of the client ends the child and its
+    pool within seconds, and the command writes no result."""
+    env, folder = served
+    soft = 777
+    def limits():
+        os.umask(0o027)
+        resource.setrlimit(resource.RLIMIT_NOFILE, (soft, resource.getrlimit(resource.RLIMIT_NOFILE)[1]))
+    client = subprocess.Popen([sys.executable, "-m", "mastsway", "sweep", "--height", "11000", "--load", "1000",
+                               "--params", "table-7.2", "--parameter", "kappa1", "--values",
+                               "kappa1=3e9:1e6:6e9", "--workers", "2", "--no-progress",
+                               "--out", "killed"], env=env, cwd=folder, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL, preexec_fn=limits)
+    pid = None
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            found = re.findall(r"pid (\d+): mastsway sweep .*--out killed", _log(folder))
+            pid = int(found[-1]) if found else None
+            if pid and len(_group(pid)) >= 3:           # the command and its two pool workers
+                break
+            time.sleep(0.1)
+        assert pid and len(_group(pid)) >= 3, f"the sweep's pool did not start: {_log(folder)[-2000:]}"
+        with open(f"/proc/{pid}/status") as fh:
+            assert "Umask:\t0027" in fh.read()
+        with open(f"/proc/{pid}/limits") as fh:
+            assert re.search(rf"Max open files\s+{soft}\s", fh.read())
+        pool = _group(pid)
+        client.kill()
+        client.wait()
+        killed = time.monotonic()
+        while any(map(_alive, pool)) and time.monotonic() < killed + 10:
+            time.sleep(0.05)
+        stopped_in = time.monotonic() - killed
+        assert not any(map(_alive, pool)), f"still running {stopped_in:.1f} s after the client was killed"
+        assert stopped_in < 5
+    finally:
+        client.kill()
+        if pid and _group(pid):
+            os.killpg(pid, signal.SIGKILL)
+    assert f"pid {pid}: its client is gone; ending its process group" in _log(folder)
+    assert not (folder / "killed" / "sweep.json").exists()
 
 
 def test_after_stop_commands_run_in_their_own_process(served):
