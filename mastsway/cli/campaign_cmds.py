@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from mastsway.cli.options import dashboard_option
+
 
 def _fit_function():
     """The identification package's per-configuration campaign fit (module-level, for Dask workers)."""
@@ -28,7 +30,10 @@ def campaign() -> None:
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--out", "out", type=click.Path(file_okay=False), default=None,
               help="Output folder (default: the campaign file's folder / <stem>-results).")
-@click.option("--scheduler", default=None, help="tcp://HOST:PORT of a Dask scheduler (default: local cluster).")
+@click.option("--scheduler", default=None,
+              help="tls://HOST:PORT of a Dask scheduler, with Dask's TLS configuration (tcp:// works "
+                   "unauthenticated; default: a local cluster, TLS on 127.0.0.1).")
+@dashboard_option
 def run(file, out, scheduler):
     """Fit every configuration (resumably) and write table.csv, table.md and maps/."""
     from mastsway.campaign.runner import run_campaign

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import click
 
-from mastsway.cli.options import check_model, with_mast_options
+from mastsway.cli.options import check_model, dashboard_option, with_mast_options
 from mastsway.errors import MastswayInputError
 from mastsway.jsonsafe import json_safe
 from mastsway.outputs import StagedOutputs
@@ -23,8 +23,10 @@ _common = [
     click.option("--workers", type=int, default=2, show_default=True,
                  help="Worker processes (1: in this process)."),
     click.option("--scheduler", default=None, metavar="ADDRESS",
-                 help="Run the simulations on Dask distributed: 'local' (a local cluster) or "
-                      "tcp://HOST:PORT (an existing cluster); default: --workers processes here."),
+                 help="Run the simulations on Dask distributed: 'local' (a local cluster, TLS on "
+                      "127.0.0.1) or tls://HOST:PORT (an existing cluster, Dask's TLS configuration; "
+                      "tcp:// works unauthenticated); default: --workers processes here."),
+    dashboard_option,
     click.option("--store", type=click.Path(dir_okay=False), default=None,
                  help="SQLite store of evaluations (default OUT/evaluations.sqlite)."),
     click.option("--no-progress", is_flag=True, help="No progress bar."),

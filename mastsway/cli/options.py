@@ -100,3 +100,18 @@ def check_model(model) -> None:
         if isinstance(value, (int, float)) and value > limit:
             click.echo(f"mastsway: warning: solver.{key} = {value:g} is looser than {limit:g}: results "
                        f"may miss the accuracy the README states", err=True)
+
+
+def _serve_dashboard(ctx: click.Context, param, on: bool) -> None:
+    """--dashboard: local Dask clusters of this command serve Dask's dashboard on 127.0.0.1,
+    its URL printed on stderr."""
+    if on:
+        from mastsway.identification.cluster import dashboard
+
+        ctx.with_resource(dashboard(lambda url: click.echo(f"Dask dashboard: {url}", err=True)))
+
+
+dashboard_option = click.option(
+    "--dashboard", is_flag=True, expose_value=False, callback=_serve_dashboard,
+    help="Serve Dask's dashboard of the local cluster on 127.0.0.1 and print its URL "
+         "(off by default; any local user can read it while it runs).")
