@@ -1,10 +1,14 @@
 """The local Dask cluster mastsway starts admits only its own credentials and serves no pages
 unless asked; remote schedulers: tls:// from Dask's configuration, tcp:// with a warning."""
 import json
+import os
+import shlex
+import shutil
 import subprocess
 import sys
 import urllib.error
 import urllib.request
+from pathlib import Path
 
 import click
 import psutil
@@ -14,7 +18,7 @@ from click.testing import CliRunner
 from mastsway.cli.options import dashboard_option
 from mastsway.errors import MastswayInputError
 from mastsway.identification import cluster
-from dask_cluster import isolated
+from dask_cluster import DASK, free_port, isolated, wait_port
 
 # another local user's attempts on each address: no TLS (tcp://); TLS without a certificate and
 # without checking the server's ("anonymous"); a certificate of its own, the server's unchecked
@@ -180,3 +184,40 @@ def test_a_tls_scheduler_without_credentials_in_dask_config_is_one_line(monkeypa
             with cluster.dask_client("tls://h:1"):
                 pass
     assert calls == ["tls://h:1"]                              # configured: tried
+
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "security.md"
+
+
+def _doc_commands() -> list[list[str]]:
+    """The commands of security.md's TLS example, one argv per line."""
+    text = DOC.read_text().split("## A remote scheduler over TLS", 1)[1]
+    block = text.split("```bash\n", 1)[1].split("```", 1)[0]
+    return [shlex.split(line) for line in block.splitlines() if line.strip()]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(DASK is None or shutil.which("openssl") is None,
+                    reason="needs the `dask` command and openssl")
+def test_the_documented_tls_scheduler_runs_a_sweep(tmp_path):
+    port = str(free_port())
+    commands = [[a.replace("8786", port) for a in argv] for argv in _doc_commands()]
+    assert [c[0] for c in commands] == ["openssl", "dask", "dask", "export", "mastsway"]
+    env = {**os.environ, "MASTSWAY_SERVER": "0"}
+    subprocess.run(commands[0], cwd=tmp_path, check=True, capture_output=True, timeout=60)
+    sweep = [sys.executable, "-m", "mastsway", *commands[4][1:], "--no-progress"]
+    refused = subprocess.run(sweep, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert refused.returncode == 2 and "has no distributed.comm.tls.ca-file" in refused.stderr   # no config
+    procs = [subprocess.Popen([DASK, *argv[1:]], cwd=tmp_path, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL, start_new_session=True) for argv in commands[1:3]]
+    try:
+        wait_port(int(port), timeout=60)
+        env.update(a.split("=", 1) for a in commands[3][1:])
+        r = subprocess.run(sweep, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=30)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "3 simulations" in r.stderr and (tmp_path / "tls-sweep" / "sweep.csv").exists()

@@ -105,10 +105,8 @@ def _check_tls_configuration(scheduler: str) -> None:
     """One line when Dask's configuration lacks the client's TLS credentials."""
     import dask
 
-    tls = dask.config.get("distributed.comm.tls", {})
-    client = tls.get("client", {}) or {}
-    missing = [name for name, value in (("ca-file", tls.get("ca-file")), ("client.cert", client.get("cert")))
-               if not value]
+    missing = [name for name in ("ca-file", "client.cert")
+               if not dask.config.get(f"distributed.comm.tls.{name}", None)]
     if missing:
         raise MastswayInputError(
             f"--scheduler {scheduler}: Dask's configuration has no distributed.comm.tls.{missing[0]} "
