@@ -186,10 +186,13 @@ def _accept(listener: socket.socket, others: list[socket.socket]) -> _Command | 
         return STOP if stop else None
     pid = os.fork()
     if pid == 0:
-        listener.close()
-        for other in others:
-            other.close()
-        _run_child(conn, request, fds)
+        try:
+            listener.close()
+            for other in others:
+                other.close()
+            _run_child(conn, request, fds)
+        finally:
+            os._exit(1)                       # never back into the server's loop (a vanished client)
     try:
         os.setpgid(pid, pid)                  # also here: no race with a hang-up right away
     except OSError:
