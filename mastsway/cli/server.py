@@ -299,7 +299,7 @@ def _socket_path():
 
     path = socket_path()
     if path is None:
-        raise MastswayInputError(f"mastsway server: {no_socket_reason()}")
+        raise MastswayInputError(f"no command server: {no_socket_reason()}")
     return path
 
 
@@ -310,7 +310,7 @@ def _open_log(log: Path) -> int:
     try:
         fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
     except OSError as exc:
-        raise MastswayInputError(f"mastsway server: log {log}: {exc.strerror}"
+        raise MastswayInputError(f"the command server's log {log}: {exc.strerror}"
                                  + (" (a symbolic link: refused)" if os.path.islink(log) else "")) from None
     os.fchmod(fd, 0o600)
     return fd
@@ -345,7 +345,7 @@ def start(idle, timeout, warm):
     path = _socket_path()
     problem = make_private_dir(path.parent)
     if problem:
-        raise MastswayInputError(f"mastsway server: socket folder {problem}")
+        raise MastswayInputError(f"the command server's socket folder {problem}")
     if _running(path):
         click.echo(f"mastsway server: already running ({path})")
         return
