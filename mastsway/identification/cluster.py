@@ -89,7 +89,7 @@ def dask_client(scheduler: str | None = None, n_workers: int = LOCAL_WORKERS,
     elif not scheduler.startswith("inproc://"):
         warnings.warn(f"--scheduler {scheduler}: plain tcp:// is neither authenticated nor encrypted: anyone "
                       f"who can reach the scheduler can run code on its workers (use tls://, see "
-                      f"docs/security.md)", UnauthenticatedSchedulerWarning, stacklevel=3)
+                      f"docs/security.md)", UnauthenticatedSchedulerWarning)
     try:
         client = Client(scheduler, timeout=connect_timeout)
     except (OSError, TimeoutError, ValueError) as exc:
