@@ -29,7 +29,7 @@ MAX_SOCKET_PATH = 100       #: characters of a socket path (Linux allows 107)
 def installed_distributions() -> list[str]:
     """``name-version`` of every distribution installed in the ``site-packages`` (or
     ``dist-packages``) folders on ``sys.path`` (its ``.dist-info`` or ``.egg-info`` folder's
-    name), sorted: numpy, scipy, numba, llvmlite and the rest.  Not the script's or working
+    name), sorted: numpy, scipy, llvmlite and the rest.  Not the script's or working
     folder: the key must not depend on where a command is started.
 
     Read from the folder listings: ``importlib.metadata`` would add ~0.15 s to every command."""
