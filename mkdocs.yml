@@ -10,6 +10,7 @@ nav:
   - The catalogue of builds: catalogue.md
   - From a recording to parameters: workflow.md
   - The tuner and its security: tuner.md
+  - Security on a shared machine: security.md
   - Campaigns: campaigns.md
   - Scenarios: scenarios.md
   - Linear models, FMUs, shaping: export.md
