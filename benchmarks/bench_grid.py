@@ -41,7 +41,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from mastsway.errors import MastswayInputError  # noqa: E402
+from mastsway.errors import MastswaySolverError  # noqa: E402
 from mastsway.identification.batch import BatchEvaluator, SimConfig, calibrated, evaluate_one  # noqa: E402
 from mastsway.identification.criterion import Criterion  # noqa: E402
 from mastsway.identification.search import evaluate_grid  # noqa: E402
@@ -82,7 +82,7 @@ def accuracy_and_work(config: SimConfig, points: list[dict]) -> list[tuple[float
     for p in map(to_parameters, points):
         try:
             trace = fit.run(p, config.duration)
-        except MastswayInputError:       # no equilibrium (a corner too soft to hold the load)
+        except MastswaySolverError:      # no equilibrium (a corner too soft to hold the load)
             continue
         out.append((trace.distance(tight.run(p, config.duration)), trace.meta["fev"]))
     return out

@@ -161,7 +161,7 @@ def test_bad_motion_values_give_one_line_naming_the_field(system_11m, scenario, 
 
 @pytest.mark.parametrize("item, fragment", [
     ("scenario.nonsense=1", "has no parameter or preset 'nonsense' (known: speed, step"),
-    ("scenario.speed=fast", "--set scenario.speed=fast: not a number"),
+    ("scenario.speed=fast", "scenario.speed=fast: not a number"),
     ("scenario.floor_class=XX", "unknown floor_class 'XX' (known: DM1, DM2, DM3, FM1, FM2, FM3, FM4)"),
     ("scenario.speed", "expected scenario.NAME=VALUE"),
 ])

@@ -21,12 +21,12 @@ from contextlib import ExitStack
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
-from mastsway.errors import MastswayInputError
+from mastsway.errors import MastswayError, MastswayInputError
 from mastsway.identification.cluster import CONNECT_TIMEOUT_S, LOCAL_WORKERS, dask_client, task_key  # noqa: F401
 
 @dataclass(frozen=True)
 class TaskInputError:
-    """What a task returns instead of raising :class:`MastswayInputError` on a worker: the
+    """What a task returns instead of raising a :class:`MastswayError` on a worker: the
     worker then logs no "Compute Failed" traceback, and :meth:`TaskRunner.run` raises the
     error here as the usual one line."""
 
@@ -34,10 +34,10 @@ class TaskInputError:
 
 
 def guarded_call(func: Callable[..., Any], *args) -> Any:
-    """``func(*args)`` on a worker, a :class:`MastswayInputError` returned as :class:`TaskInputError`."""
+    """``func(*args)`` on a worker, a :class:`MastswayError` returned as :class:`TaskInputError`."""
     try:
         return func(*args)
-    except MastswayInputError as exc:
+    except MastswayError as exc:      # bad input, or a solver that failed on it
         return TaskInputError(str(exc))
 
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from mastsway.campaign.distributed import TaskRunner
 from mastsway.campaign.maps import FittedPoint, JointFit, ParameterMap, build_map, fit_joint, fixed_values
-from mastsway.errors import MastswayInputError
+from mastsway.errors import MastswayError, MastswayInputError
 from mastsway.identification.batch import SimConfig, evaluate_one
 from mastsway.identification.criterion import Objective
 from mastsway.identification.search import JAC_STEP
@@ -102,7 +102,7 @@ def joint_fit_task(start: ParameterMap, members: tuple[JointMember, ...]) -> Joi
 
     try:
         return fit_joint(start, evaluate)
-    except MastswayInputError as exc:
+    except MastswayError as exc:      # bad input, or a simulation without equilibrium
         return str(exc)
 
 

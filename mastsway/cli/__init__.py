@@ -2,8 +2,10 @@
 
 Each group of commands lives in its own module and is registered here; heavy
 imports happen inside the commands so that ``mastsway --help`` stays fast.
-Every :class:`mastsway.errors.MastswayInputError` becomes one line on stderr
-and exit code 2 (no traceback).
+Every :class:`mastsway.errors.MastswayError` (bad input or a failed solver) becomes one
+line on stderr and exit code 2 (no traceback); every
+:class:`~mastsway.errors.MastswayWarning` one ``mastsway: warning:`` line
+(:mod:`mastsway.cli.errors`).
 """
 from __future__ import annotations
 
@@ -12,15 +14,17 @@ import sys
 import click
 
 from mastsway import kernel_cache
-from mastsway.errors import MastswayInputError
+from mastsway.cli.errors import report_error, warnings_as_lines
+from mastsway.errors import MastswayError
 
 
 class _Group(click.Group):
     def invoke(self, ctx):
         try:
-            return super().invoke(ctx)
-        except MastswayInputError as exc:
-            click.echo(f"mastsway: error: {exc}", err=True)
+            with warnings_as_lines():
+                return super().invoke(ctx)
+        except MastswayError as exc:
+            report_error(exc)
             ctx.exit(2)
         except OSError as exc:   # a file that vanished, a full disk: the file and the reason, one line
             where = f"{exc.filename}: " if exc.filename else ""

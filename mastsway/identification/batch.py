@@ -34,7 +34,7 @@ from typing import Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from mastsway.errors import MastswayInputError
+from mastsway.errors import MastswayInputError, MastswaySolverError
 from mastsway.model.loader import MastModel, load_model
 from mastsway.identification.store import encode_trace, stored_form
 from mastsway.model.parameters import Parameters, names_of
@@ -42,7 +42,7 @@ from mastsway.trace import SwayTrace
 
 STORE_FORMAT = 2          #: bump when what a stored row means changes (2: traces at store.QUANTUM)
 SIMULATOR_PACKAGES = ("model", "physics", "solvers", "simulation")  #: their source is in the key
-PERSISTENT_FAILURES = (MastswayInputError, ArithmeticError, np.linalg.LinAlgError)
+PERSISTENT_FAILURES = (MastswaySolverError, ArithmeticError, np.linalg.LinAlgError)
 _TESTS: dict = {}         #: process-local SwayTest per configuration (SimConfig.simulator_key)
 PROGRESS_MIN = 16         #: smaller batches (a Jacobian, a CMA-ES generation) get no bar
 TASK_SIZE = 16            #: candidates per pool task (~80 ms of work: the round trip is amortised)
@@ -187,9 +187,11 @@ def evaluate_one(config: SimConfig, parameters: Mapping[str, float], key: str | 
             raise FloatingPointError(f"non-finite deflection of {bad[0]}")
         trace.meta = {}
         trace = stored_form(trace)        # what the store keeps: a resumed run sees the same numbers
-    except MastswayInputError as exc:   # no equilibrium, integration failed
+    except MastswaySolverError as exc:   # no equilibrium, integration failed: a result
         return Evaluation(key, config.fingerprint, params, False, str(exc), None,
                           time.perf_counter() - start)
+    except MastswayInputError:           # bad input fails every candidate alike: the caller's error
+        raise
     except Exception as exc:  # noqa: BLE001 - one candidate must not stop the batch
         # numerical failures are results (stored); anything else may be a passing
         # fault of the code or the machine: reported, not stored, tried again next run

@@ -33,7 +33,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Mapping
 
-from mastsway.errors import MastswayInputError
+from mastsway.errors import MastswayInputError, MastswaySolverError
 from mastsway.identification.batch import BatchEvaluator, SimConfig, calibrated, reference_sway
 from mastsway.identification.criterion import DEFAULT_WINDOW, Criterion, Objective
 from mastsway.identification.search import FitResult, fit, integration_bias
@@ -181,7 +181,7 @@ class FitProblem:
                 error = result.trace.distance(reference)
                 bias = integration_bias(result.identifiability, self.objective, result.trace, reference,
                                         result.shift)
-        except MastswayInputError:     # the reference integration failed: left unchecked
+        except MastswaySolverError:    # the reference integration failed: left unchecked
             pass
         return replace(result, integration_error=error, fit_accuracy=accuracy, config=evaluator.config,
                        integration_bias=bias)

@@ -23,7 +23,7 @@ def builtin_mast_text(name: str | None) -> tuple[str, str]:
     """(TOML text, source label) of a built-in mast; None is the default (thesis) mast."""
     name = name or DEFAULT_MAST
     if name not in mast_names():
-        raise MastswayInputError(f"--mast {name!r}: unknown mast (built in: {', '.join(mast_names())})")
+        raise MastswayInputError.of("mast", repr(name), f"unknown mast (built in: {', '.join(mast_names())})")
     text = resources.files("mastsway").joinpath(f"data/masts/{name}.toml").read_text()
     return text, f"built-in mast {name}"
 

@@ -63,10 +63,11 @@ class LiftScheme:
         """S: the stages above the mast frame."""
         return len(self.d_max)
 
-    def check_height(self, height: float, what: str = "--height") -> None:
+    def check_height(self, height: float, what: str = "height") -> None:
+        """Refuse a fork height (mm) outside [h_min, h_max]; ``what``: the field that gave it."""
         if not self.h_min <= height <= self.h_max:
-            raise MastswayInputError(f"{what} {height:g}: outside this mast's [h_min, h_max] = "
-                                     f"[{self.h_min:g}, {self.h_max:g}] mm")
+            raise MastswayInputError.of(what, f"{height:g}", f"outside this mast's [h_min, h_max] = "
+                                        f"[{self.h_min:g}, {self.h_max:g}] mm")
 
     def strokes(self, height: float) -> Strokes:
         """Free-lift and stage strokes (mm) that put the forks at ``height`` mm."""

@@ -81,7 +81,7 @@ def load_model(path: str | Path | None = None, sets: tuple[str, ...] | list[str]
     """Load a model file, or the built-in mast ``mast`` (default: the thesis mast), apply
     ``--set`` overrides, validate."""
     if path is not None and mast is not None:
-        raise MastswayInputError("--model and --mast: give one of them")
+        raise MastswayInputError("path and mast: give one of them (a model file or a built-in mast)")
     if path is not None and str(path).startswith("mast:"):
         path, mast = None, str(path)[5:]
     if path is None:
@@ -115,29 +115,29 @@ def apply_set(model: MastModel, item: str) -> None:
     name, sep, raw = item.partition("=")
     name = name.strip()
     if not sep or not name:
-        raise MastswayInputError(f"--set {item!r}: expected NAME=VALUE")
+        raise MastswayInputError.of("sets", repr(item), "expected NAME=VALUE")
     value = _parse_value(raw.strip())
     if _PARAM_RE.match(name):
         if not _is_number(value) or not math.isfinite(value):
-            raise MastswayInputError(f"--set {name}={raw}: not a finite number")
+            raise MastswayInputError.of("sets", f"{name}={raw}", "not a finite number")
         model.parameter_overrides[name] = float(value)
         return
     parts = name.split(".")
     node = model.data
     for depth, part in enumerate(parts[:-1]):
         if not isinstance(node, dict) or part not in node:
-            raise MastswayInputError(f"--set {name}={raw}: unknown field {'.'.join(parts[:depth + 1])!r}")
+            raise MastswayInputError.of("sets", f"{name}={raw}", f"unknown field {'.'.join(parts[:depth + 1])!r}")
         node = node[part]
     if not isinstance(node, dict) or parts[-1] not in node:
-        raise MastswayInputError(f"--set {name}={raw}: unknown field {name!r}")
+        raise MastswayInputError.of("sets", f"{name}={raw}", f"unknown field {name!r}")
     old = node[parts[-1]]
     if isinstance(old, dict) and not isinstance(value, dict):
-        raise MastswayInputError(f"--set {name}={raw}: {name} is a table; set one of its fields "
-                                 f"({', '.join(old)})")
+        raise MastswayInputError.of("sets", f"{name}={raw}", f"{name} is a table; set one of its fields "
+                                    f"({', '.join(old)})")
     if _is_number(old) and not (_is_number(value) and math.isfinite(value)):
-        raise MastswayInputError(f"--set {name}={raw}: not a finite number")
+        raise MastswayInputError.of("sets", f"{name}={raw}", "not a finite number")
     if isinstance(old, list) and not isinstance(value, list):
-        raise MastswayInputError(f"--set {name}={raw}: expected a list like {old!r}")
+        raise MastswayInputError.of("sets", f"{name}={raw}", f"expected a list like {old!r}")
     node[parts[-1]] = float(value) if _is_number(old) and not isinstance(old, bool) else value
 
 
@@ -493,10 +493,10 @@ def _check_parameters(c: _Checker, model: MastModel) -> None:
     names = model.parameter_names
     for name, value in model.parameter_overrides.items():
         if name not in names:
-            raise MastswayInputError(f"--set {name}={value:g}: unknown parameter for this mast "
-                                     f"(known: {', '.join(names)})")
+            raise MastswayInputError.of("sets", f"{name}={value:g}", f"unknown parameter for this mast "
+                                        f"(known: {', '.join(names)})")
         if value < 0:
-            raise MastswayInputError(f"--set {name}={value:g}: must be >= 0")
+            raise MastswayInputError.of("sets", f"{name}={value:g}", "must be >= 0")
 
 
 def copy_model(model: MastModel) -> MastModel:

@@ -66,9 +66,9 @@ def read_parameter_set(path: str | Path, names: Iterable[str] = PARAMETER_NAMES)
     try:
         data = tomllib.loads(path.read_text())
     except OSError as exc:
-        raise MastswayInputError(f"--params {path}: cannot read ({exc.strerror or exc})") from None
+        raise MastswayInputError.of("params", str(path), f"cannot read ({exc.strerror or exc})") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise MastswayInputError(f"--params {path}: malformed TOML: {exc}") from None
+        raise MastswayInputError.of("params", str(path), f"malformed TOML: {exc}") from None
     meta = data.get("parameter_set", {})
     table = data.get("parameters")
     if not isinstance(meta, dict) or meta.get("format", FORMAT) != FORMAT:

@@ -117,14 +117,14 @@ def _from_table(model: MastModel, key: str, label: str, height: float, load: flo
         if abs(row["height"] - height) < 0.5 and abs(row["load"] - load) < 0.5:
             return Parameters(tuple(row["kappa"]), tuple(row["c"]))
     have = ", ".join(f"{r['height']:g} mm/{r['load']:g} kg" for r in entry)
-    raise MastswayInputError(f"--params {label}: no entry for height={height:g} mm, "
-                             f"load={load:g} kg (the table has {have})")
+    raise MastswayInputError.of("params", label, f"no entry for height={height:g} mm, "
+                                f"load={load:g} kg (the table has {have})")
 
 
 def table_7_2(model: MastModel, height: float, load: float) -> Parameters:
     """The Table 7.2 fit for (height mm, load kg); kappa4, c4 from Table 6.1."""
     if "table_7_2" not in model.data["parameters"]:
-        raise MastswayInputError(f"--params table-7.2: {model.source} has no Table 7.2 (the thesis mast has)")
+        raise MastswayInputError.of("params", "table-7.2", f"{model.source} has no Table 7.2 (the thesis mast has)")
     return _from_table(model, "table_7_2", "table-7.2", height, load)
 
 
@@ -138,7 +138,7 @@ def resolve_parameters(model: MastModel, name: str | None, height: float, load: 
     else:
         key = _key(name or default)
         if key not in model.data["parameters"]:
-            raise MastswayInputError(f"--params {name!r}: unknown parameter set "
-                                     f"(known: {', '.join(named_sets(model))}, or a parameter-set .toml file)")
+            raise MastswayInputError.of("params", repr(name), f"unknown parameter set (known: "
+                                        f"{', '.join(named_sets(model))}, or a parameter-set .toml file)")
         base = _from_table(model, key, name or default, height, load)
     return Parameters.from_dict(model.parameter_overrides, base)

@@ -273,11 +273,11 @@ def _motion_profiles(d: dict, strokes: Strokes) -> list[Profile]:
 def build_system(model: MastModel, height: float, load: float) -> MastSystem:
     """Compile ``model`` for fork height ``height`` (mm) and load ``load`` (kg)."""
     if not math.isfinite(load):
-        raise MastswayInputError(f"--load {load:g}: not a finite number")
+        raise MastswayInputError.of("load", f"{load:g}", "not a finite number")
     if load < 0:
-        raise MastswayInputError(f"--load {load:g}: must be >= 0 kg")
+        raise MastswayInputError.of("load", f"{load:g}", "must be >= 0 kg")
     if not math.isfinite(height):
-        raise MastswayInputError(f"--height {height:g}: not a finite number")
+        raise MastswayInputError.of("height", f"{height:g}", "not a finite number")
     d = model.data
     strokes = strokes_for_height(model, height)
     frames, joints = _frames(d)

@@ -93,23 +93,23 @@ class Scenario:
             text = item[len(SET_PREFIX):] if item.startswith(SET_PREFIX) else item
             name, sep, raw = text.partition("=")
             name, raw = name.strip(), raw.strip()
-            shown = f"--set {SET_PREFIX}{text}"
+            shown = f"{SET_PREFIX}{text}"
             if not sep or not name:
-                raise MastswayInputError(f"{shown}: expected {SET_PREFIX}NAME=VALUE")
+                raise MastswayInputError.of("sets", shown, f"expected {SET_PREFIX}NAME=VALUE")
             if name in self.presets:
                 options = self.presets[name].options
                 if raw not in options:
-                    raise MastswayInputError(f"{shown}: unknown {name} {raw!r} (known: {', '.join(options)})")
+                    raise MastswayInputError.of("sets", shown, f"unknown {name} {raw!r} (known: {', '.join(options)})")
                 settings[name] = raw
             elif name in self.parameters:
                 try:
                     settings[name] = float(raw)
                 except ValueError:
-                    raise MastswayInputError(f"{shown}: not a number") from None
+                    raise MastswayInputError.of("sets", shown, "not a number") from None
             else:
                 known = ", ".join(list(self.parameters) + list(self.presets)) or "none"
-                raise MastswayInputError(f"{shown}: scenario {self.name!r} has no parameter or preset "
-                                         f"{name!r} (known: {known})")
+                raise MastswayInputError.of("sets", shown, f"scenario {self.name!r} has no parameter or preset "
+                                            f"{name!r} (known: {known})")
         return replace(self, settings=settings)
 
     # ------------------------------------------------------------ binding --
@@ -192,8 +192,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         return read_scenario(lib[text], name=text, source=f"scenario {text}")
     path = Path(text)
     if not path.exists() and path.suffix != ".toml":
-        raise MastswayInputError(f"--scenario {text}: neither a library scenario "
-                                 f"({', '.join(lib)}) nor a file")
+        raise MastswayInputError.of("scenario", text, f"neither a library scenario "
+                                    f"({', '.join(lib)}) nor a file")
     return read_scenario(path)
 
 

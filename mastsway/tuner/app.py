@@ -30,7 +30,7 @@ from starlette.responses import FileResponse, JSONResponse
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
-from mastsway.errors import MastswayInputError
+from mastsway.errors import MastswayError, MastswayInputError
 from mastsway.jsonsafe import json_safe
 from mastsway.tuner.session import RecordingRequest, TuneSession
 
@@ -43,7 +43,7 @@ def create_app(session: TuneSession) -> Starlette:
     def respond(call, *args) -> JSONResponse:
         try:
             return JSONResponse(json_safe(call(*args)))
-        except MastswayInputError as exc:
+        except MastswayError as exc:
             session.log(f"mastsway: error: {exc}")
             return JSONResponse({"error": str(exc)}, status_code=400)
         except Exception as exc:  # noqa: BLE001 - a request must never take the server down

@@ -19,7 +19,7 @@ import time
 import traceback
 from pathlib import Path
 
-from mastsway.errors import MastswayInputError
+from mastsway.errors import MastswayError
 
 HISTORY = 400   #: J values kept for the page's convergence plot
 
@@ -100,7 +100,7 @@ class RefineJob(threading.Thread):
                               + "".join(f"; {line}" for line in result.integration_notes()))
         except RefineCancelled:
             self._end("cancelled", message=f"cancelled after {self.simulations} simulations")
-        except MastswayInputError as exc:
+        except MastswayError as exc:
             self._end("failed", message=str(exc))
         except Exception as exc:  # noqa: BLE001 - the app must stay up; the terminal gets the trace
             traceback.print_exc()

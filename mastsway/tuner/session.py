@@ -19,7 +19,7 @@ from typing import Mapping
 
 import numpy as np
 
-from mastsway.errors import MastswayInputError
+from mastsway.errors import MastswayInputError, MastswaySolverError
 from mastsway.identification.batch import BatchEvaluator
 from mastsway.identification.problem import FitProblem, FitSetup
 from mastsway.identification.search import JAC_STEP
@@ -202,8 +202,8 @@ class TuneSession:
         with self._lock:
             try:
                 return sway_test(config).run(to_parameters(values), duration=config.duration)
-            except MastswayInputError as exc:
-                raise MastswayInputError(f"the simulation at these values fails: {exc}") from None
+            except MastswaySolverError as exc:
+                raise MastswaySolverError(f"the simulation at these values fails: {exc}") from None
 
     def simulate(self, given: Mapping[str, object]) -> dict:
         """The simulated sway at ``given`` (the sway test's fast path, exactly
