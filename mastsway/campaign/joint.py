@@ -113,7 +113,7 @@ def members_of(campaign, out: Path) -> dict[tuple[float, float], JointMember]:
     criterion = campaign_criterion(campaign)
     model_file = None if campaign.model is None else str(campaign.model)
     members = {}
-    from mastsway.campaign.runner import read_fit
+    from mastsway.campaign.rows import read_fit
 
     for conf in campaign.configurations:
         fit = read_fit(out / "fits" / f"{conf.key}.json")

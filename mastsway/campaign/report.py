@@ -24,38 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mastsway.campaign.maps import LooSummary, ParameterMap  # noqa: E402
-
-
-@dataclass(frozen=True)
-class CampaignRow:
-    """One fitted configuration: height (mm), load (kg), parameters, 95 % intervals, J (mm^2, eq. 7.1)."""
-
-    key: str
-    height: float
-    load: float
-    parameters: dict[str, float]
-    intervals: dict[str, tuple[float, float]]
-    criterion: float
-    rms: float = float("nan")
-    at_bound: tuple[str, ...] = ()       #: parameters fitted onto a bound of the space
-    undetermined: tuple[str, ...] = ()   #: parameters the fit cannot determine (interval too wide)
-
-    def flags(self, name: str) -> list[str]:
-        """Why the value of parameter ``name`` is not an ordinary estimate: "at bound",
-        "undetermined" (both, one or none)."""
-        return [text for text, names in (("at bound", self.at_bound), ("undetermined", self.undetermined))
-                if name in names]
-
-    def mark(self, name: str) -> str:
-        """The table mark of :meth:`flags`: ``FLAG_MARKS`` joined (``""`` for an ordinary value)."""
-        return "".join(FLAG_MARKS[f] for f in self.flags(name))
-
-
-#: marks of flagged values in every campaign table, explained by :data:`FLAG_LEGEND`
-FLAG_MARKS = {"at bound": "‡", "undetermined": "?"}
-FLAG_LEGEND = ("‡ on a bound of the parameter space (the fit wanted to go beyond it); "
-               "? undetermined by the data (confidence interval wider than the fit's factor): "
-               "these values are not estimates")
+from mastsway.campaign.rows import FLAG_LEGEND, FLAG_MARKS, CampaignRow, read_fit, row_from_json  # noqa: E402,F401
 
 
 @dataclass(frozen=True)
@@ -340,12 +309,10 @@ def joint_statement(fit: dict) -> str:
 
 def report_data(folder: Path) -> ReportData:
     """Everything a campaign results folder (``mastsway campaign run --out``) holds, for the report."""
-    import json
 
     from mastsway.campaign.maps import LooPrediction, LooSummary, load_map
     from mastsway.errors import MastswayInputError
 
-    from mastsway.campaign.runner import read_fit, row_from_json
 
     if not folder.is_dir():
         raise MastswayInputError(f"report {folder}: no such folder (a `mastsway campaign run --out` folder)")

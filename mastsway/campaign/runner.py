@@ -33,7 +33,7 @@ import numpy as np
 from mastsway.campaign.distributed import TaskRunner
 from mastsway.campaign.maps import (FittedPoint, LooSummary, ParameterMap, build_map, check_support, fixed_values,
                                     leave_one_out, loo_summary)
-from mastsway.campaign.report import FLAG_LEGEND, CampaignRow
+from mastsway.campaign.rows import FLAG_LEGEND, CampaignRow, read_fit, row_from_json  # noqa: F401
 from mastsway.campaign.spec import Campaign, Configuration
 from mastsway.campaign.tasks import simulate_sway
 from mastsway.errors import MastswayInputError
@@ -46,26 +46,6 @@ from mastsway.outputs import StagedOutputs, check_output_folder, write_text
 FIT_VERSION = 2
 
 FitFunc = Callable[[str, str, str], dict[str, Any]]
-
-
-def row_from_json(d: dict) -> CampaignRow:
-    return CampaignRow(d["key"], float(d["height"]), float(d["load"]), {k: float(v) for k, v in d["parameters"].items()},
-                       {k: (float(v[0]), float(v[1])) for k, v in d.get("intervals", {}).items()},
-                       float(d["criterion"]), float(d.get("rms", float("nan"))),
-                       tuple(d.get("at_bound", ())), tuple(d.get("undetermined", ())))
-
-
-def read_fit(path: Path) -> dict:
-    """A stored fit ``fits/<key>.json``; one line naming the file when it is damaged, cut off or
-    not a fit (its contents are not echoed)."""
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-        row_from_json(d)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError,
-            IndexError) as exc:
-        raise MastswayInputError(f"{path}: not a readable campaign fit ({type(exc).__name__}; damaged or cut "
-                                 f"off? delete it and rerun `mastsway campaign run`)") from None
-    return d
 
 
 def _file_digest(path: Path | None) -> str | None:

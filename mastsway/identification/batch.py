@@ -27,7 +27,7 @@ import time
 from collections import Counter, OrderedDict, deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Iterable, Iterator, Mapping, Sequence
@@ -36,6 +36,7 @@ import numpy as np
 
 from mastsway.errors import MastswayInputError, MastswaySolverError
 from mastsway.model.loader import MastModel, load_model
+from mastsway.identification.evaluation import Evaluation
 from mastsway.identification.store import encode_trace, stored_form
 from mastsway.model.parameters import Parameters, names_of
 from mastsway.trace import SwayTrace
@@ -98,28 +99,6 @@ def simulator_version() -> str:
         for path in sorted((root / pkg).glob("*.py")):
             digest.update(path.name.encode() + b"\0" + path.read_bytes())
     return digest.hexdigest()[:16]
-
-
-@dataclass
-class Evaluation:
-    """One candidate: its key, configuration fingerprint, the 8 parameters (file
-    units), whether the simulation succeeded (else ``message`` says why), the
-    simulated trace (s after release, mm), the seconds it took, and whether it
-    came from the store.  ``transient`` failures (a worker process died, an
-    error that is not numerical) are not stored, so a rerun tries them again.
-    ``encoded``: the trace in the store's format (:func:`store.encode_trace`), made
-    where the candidate was simulated so that the process writing the store does not."""
-
-    key: str
-    config: str
-    parameters: dict[str, float]
-    ok: bool
-    message: str = ""
-    trace: SwayTrace | None = None
-    seconds: float = 0.0
-    cached: bool = False
-    transient: bool = False
-    encoded: bytes | None = field(default=None, repr=False)
 
 
 def to_parameters(values: Mapping[str, float] | Parameters) -> Parameters:
@@ -447,7 +426,7 @@ class BatchEvaluator:
             from mastsway.identification.dask_backend import DaskEvaluations
 
             self._workers.dask = DaskEvaluations(None if self.scheduler == "local" else self.scheduler)
-        return self._workers.dask(self.config, todo)
+        return self._workers.dask(evaluate_chunk, self.config, todo)
 
     def _serial(self, todo):
         for key, p in todo:

@@ -2,7 +2,7 @@
 
 The candidates are sent in chunks; every worker process builds the
 configuration's :class:`~mastsway.simulation.sway_test.SwayTest` (and its
-shared fork raise) once, on its first chunk (:func:`batch.sway_test` caches it
+shared fork raise) once, on its first chunk (:func:`~mastsway.identification.batch.sway_test` caches it
 per process).  Results stream back as chunks finish, so the caller stores
 each evaluation the moment it arrives.  When a worker dies, the scheduler runs
 its chunks again elsewhere; an evaluation is a pure function of its inputs, so
@@ -11,10 +11,10 @@ the retry gives the same numbers bit for bit and it is still stored once.
 from __future__ import annotations
 
 from contextlib import ExitStack
-from typing import Iterator, Sequence
+from typing import Callable, Iterator, Sequence
 
 from mastsway.identification.cluster import dask_client, task_key
-from mastsway.identification.batch import Evaluation, SimConfig, evaluate_chunk
+from mastsway.identification.evaluation import Evaluation
 
 CHUNK = 32   #: candidates per Dask task (~0.2 s of work: task overhead stays small)
 
@@ -27,8 +27,9 @@ class DaskEvaluations:
         self._stack = ExitStack()
         self.client = self._stack.enter_context(dask_client(scheduler))
 
-    def __call__(self, config: SimConfig, todo: Sequence[tuple[str, dict]]) -> Iterator[list[Evaluation]]:
-        """Evaluations of ``todo``, a list per chunk, in the order the chunks finish."""
+    def __call__(self, evaluate_chunk: Callable, config, todo: Sequence[tuple[str, dict]]) -> Iterator[list[Evaluation]]:
+        """Evaluations of ``todo``, a list per chunk (``evaluate_chunk(config, chunk)`` on a worker,
+        :func:`~mastsway.identification.batch.evaluate_chunk`), in the order the chunks finish."""
         from distributed import as_completed
 
         chunks = [list(todo[i:i + CHUNK]) for i in range(0, len(todo), CHUNK)]

@@ -31,6 +31,7 @@ from typing import Iterable
 import numpy as np
 
 from mastsway.errors import MastswayInputError
+from mastsway.identification.evaluation import Evaluation
 from mastsway.trace import SwayTrace
 
 SCHEMA = """
@@ -136,7 +137,6 @@ class EvaluationStore:
 
     def get_many(self, keys: Iterable[str]) -> dict:
         """{key: Evaluation} for the keys present (marked ``cached``)."""
-        from mastsway.identification.batch import Evaluation
 
         keys = list(dict.fromkeys(keys))
         out = {}

@@ -33,7 +33,7 @@ from typing import Iterable, Mapping
 
 from mastsway.errors import MastswayInputError
 from mastsway.model.loader import PARAMETER_NAMES
-from mastsway.model.parameters import Parameters
+from mastsway.model.torsion import Parameters
 
 FORMAT = 1
 UNITS = {"kappa": "N mm/rad", "c": "N mm s/rad"}
