@@ -57,9 +57,23 @@ class IntegrationError(MastswaySolverError):
     names the time and configuration."""
 
 
+def require_extra(module: str, extra: str):
+    """Import ``module`` of an optional extra, or raise one line naming the extra to install
+    (``pip install "mastsway[dask]"``)."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name is None or exc.name.split(".")[0] != module.split(".")[0]:
+            raise
+        raise MastswayInputError(f"{module} is not installed: it comes with the optional extra "
+                                 f"[{extra}] (python3 -m pip install \"mastsway[{extra}]\")") from None
+
+
 class MastswayWarning(UserWarning):
     """A result that may miss its stated accuracy, or an input used at the edge of its range."""
 
 
 __all__ = ["MastswayError", "MastswayInputError", "MastswaySolverError", "NoEquilibriumError",
-           "IntegrationError", "MastswayWarning"]
+           "IntegrationError", "MastswayWarning", "require_extra"]

@@ -239,4 +239,4 @@ def test_fit_setup_runs_the_same_refine_as_the_fit_command(folder, setup, tmp_pa
     problem = setup.load_recording(folder / "meas.csv", sway_csv=True)
     mine = problem.run("refine", workers=1)
     assert cli["parameters"] == mine.parameters and math.isclose(cli["criterion"], mine.criterion)
-    assert cli["config"]["sets"] == list(problem.setup.config.sets)
+    assert cli["config"]["sets"] == list(problem.setup.config.as_sets())

@@ -107,7 +107,7 @@ def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> d
     # which for a light mast is ~0.7 mm off
     config = result.config
     sim = simulate_sway(conf.height, conf.load, result.parameters, float(measured.time[-1]),
-                        tuple(config.sets), model_file, campaign.base_parameters)
+                        tuple(config.as_sets()), model_file, campaign.base_parameters)
     traces = {"measured": trace_json(measured.time, measured.deflection),
               "simulated": trace_json(sim["time"], {m: v for m, v in sim.items() if m != "time"})}
     held = measured.meta.get("deflection_before_release")
@@ -122,7 +122,7 @@ def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> d
             "integration_error": result.integration_error, "fit_accuracy": result.fit_accuracy,
             "recalibrated": result.recalibration, "integration_bias_share": result.bias_shares(),
             "integration_notes": result.integration_notes(),
-            "release_time": measured.meta.get("release_time"), "sim_sets": list(config.sets),
+            "release_time": measured.meta.get("release_time"), "sim_sets": list(config.as_sets()),
             "traces": traces,
             "characteristics": {"measured": characteristics_json(traces["measured"], held),
                                 "simulated": characteristics_json(traces["simulated"])}}

@@ -9,12 +9,11 @@ import numpy as np
 
 @lru_cache(maxsize=16)
 def _system(model_file: str | None, sets: tuple[str, ...], height: float, load: float):
-    """The mast system (and model) for one configuration, built once per worker process."""
-    from mastsway.model.loader import load_model
-    from mastsway.model.system import build_system
+    """The case and its mast system for one configuration, built once per worker process."""
+    from mastsway.case import Case
 
-    model = load_model(Path(model_file) if model_file else None, list(sets))
-    return model, build_system(model, height, load)
+    case = Case.from_files(Path(model_file) if model_file else None, height=height, load=load, sets=sets)
+    return case, case.system()
 
 
 @lru_cache(maxsize=16)
@@ -34,9 +33,11 @@ def simulate_sway(height: float, load: float, values: dict[str, float], duration
     Returns ``{"time": s since release, marker: deflection mm, ...}`` (60 Hz),
     a pure function of its arguments.
     """
-    from mastsway.model.parameters import Parameters, resolve_parameters
+    from mastsway.case import ParameterValues
 
     key = (model_file, tuple(sets), float(height), float(load))
-    parameters = Parameters.from_dict(values, resolve_parameters(_system(*key)[0], base, height, load))
+    case = _system(*key)[0]
+    parameters = ParameterValues(base, case.parameters.values).with_values(values).resolve(
+        case.mast.model, height, load)
     trace = _sway_test(*key).run(parameters, duration=duration)
     return {"time": np.asarray(trace.time), **{m: np.asarray(trace.deflection[m]) for m in trace.markers}}

@@ -34,11 +34,14 @@ def run(file, out, scheduler):
     from mastsway.campaign.runner import run_campaign
     from mastsway.campaign.spec import load_campaign
 
-    from mastsway.cli.options import check_model
-    from mastsway.model.loader import load_model
+    from mastsway.campaign.fitting import campaign_criterion
+    from mastsway.cli.case_options import case_from_options
 
     spec = load_campaign(file)
-    check_model(load_model(spec.model, list(spec.sets)))
+    duration = campaign_criterion(spec).sim_duration
+    for conf in spec.configurations:     # every configuration checked (and warned about) before any fit
+        case_from_options(conf.height, conf.load, None if spec.model is None else str(spec.model), spec.sets,
+                          spec.base_parameters, sway_seconds=duration)
     out = Path(out) if out else spec.folder / f"{Path(file).stem}-results"
     rows = run_campaign(spec, out, _fit_function(), scheduler, on_row=_print_row,
                         note=lambda line: click.echo(f"campaign: {line}", err=True))
@@ -62,43 +65,33 @@ def _print_row(row) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def predict(height, load, map_file, model_file, sets, out, plot, as_json):
     """Simulate an unmeasured configuration with parameters from a map (outputs as `simulate`)."""
+    import warnings
+
     from mastsway.campaign.maps import load_map
-    from mastsway.cli.options import check_model
-    from mastsway.cli.sim_cmds import characteristics_summary, check_writable, print_characteristics
-    from mastsway.outputs import StagedOutputs
-    from mastsway.model.loader import load_model
-    from mastsway.model.parameters import Parameters, resolve_parameters
-    from mastsway.model.system import build_system
-    from mastsway.simulation.simulate import Simulation
+    from mastsway.cli.case_options import case_from_options
+    from mastsway.cli.sim_cmds import check_writable, print_characteristics, run_and_write
+    from mastsway.errors import MastswayWarning
 
     for path, opt in ((out, "--out"), (plot, "--plot")):
         check_writable(path, opt)
     pmap = load_map(map_file)
     warning = pmap.outside(height, load)
-    model = load_model(model_file, list(sets))
-    check_model(model)
-    parameters = Parameters.from_dict(pmap.predict(height, load), resolve_parameters(model, None, height, load))
-    result = Simulation(build_system(model, height, load), parameters).run()
-    trace = result.sway()
-    with StagedOutputs() as staged:
-        trace.to_csv(staged.path(out, "--out"))
-        if plot:
-            from mastsway.plotting import plot_sway
-
-            plot_sway(trace, staged.path(plot, "--plot"),
-                      f"Predicted sway, h = {height / 1000:g} m, load = {load:g} kg ({pmap.label} map)")
-    window = model.data["criterion"]["window_s"]
+    case = case_from_options(height, load, model_file, sets)
+    case = case.with_parameters(case.parameters.with_values(pmap.predict(height, load)))
+    written = run_and_write(case, out, None, plot, f"Predicted sway, h = {height / 1000:g} m, "
+                                                   f"load = {load:g} kg ({pmap.label} map)")
+    window = written["window_s"]
     summary = {"height": height, "load": load, "map": map_file, "form": pmap.label, "extrapolated": warning,
-               "parameters": parameters.as_dict(), "out": out, "plot": plot, "window_s": window,
-               "markers": characteristics_summary(trace.window(window), result.full_pull_deflection())}
+               "parameters": written["parameters"], "out": out, "plot": plot, "window_s": window,
+               "markers": written["markers"]}
     if warning:
-        click.echo(f"mastsway: warning: extrapolating: {warning}", err=True)
+        warnings.warn(f"extrapolating: {warning}", MastswayWarning, stacklevel=1)
     if as_json:
         click.echo(json.dumps(summary, indent=2))
         return
     click.echo(f"predicted h = {height:g} mm, load = {load:g} kg with the {pmap.label} map -> {out}"
                + (f", {plot}" if plot else "") + f"  (f, zeta over the first {window:g} s after release)")
-    click.echo("parameters: " + ", ".join(f"{name} = {value:.4g}" for name, value in parameters.as_dict().items()))
+    click.echo("parameters: " + ", ".join(f"{name} = {value:.4g}" for name, value in summary["parameters"].items()))
     print_characteristics(summary["markers"])
 
 

@@ -65,16 +65,14 @@ def linearize(height, load, model_file, mast, sets, params, map_file, heights, l
         model_file = f"mast:{mast}"
     ins = parse_signals(inputs, INPUTS, "--inputs")
     outs = parse_signals(outputs, OUTPUT_GROUPS, "--outputs")
-    model = load_model(model_file, list(sets))
     if map_file is None:
         if height is None or load is None:
             raise MastswayInputError("linearize: give --height and --load (or --map with --heights and --loads)")
+        from mastsway.cli.case_options import case_from_options
         from mastsway.export.statespace import linear_model
-        from mastsway.model.parameters import resolve_parameters
-        from mastsway.model.system import build_system
 
-        lm = linear_model(build_system(model, height, load), resolve_parameters(model, params, height, load),
-                          ins, outs)
+        case = case_from_options(height, load, model_file, sets, params)
+        lm = linear_model(case.system(), case.resolved_parameters(), ins, outs)
         lm.save(out)
         summary = {"out": out, **lm.metadata()}
         if as_json:
@@ -90,6 +88,7 @@ def linearize(height, load, model_file, mast, sets, params, map_file, heights, l
     from mastsway.export.lpv import linear_family
 
     pmap = load_map(map_file)
+    model = load_model(model_file, list(sets))
     family = linear_family(model, pmap, _floats(heights, "--heights"), _floats(loads, "--loads"), params,
                            ins, outs, map_file)
     family.save(out)
@@ -166,8 +165,8 @@ def shape(height, load, model_file, sets, params, axis, distance, v_max, a_max, 
     from mastsway.export.plots import plot_robustness, plot_shaping
     from mastsway.export.statespace import parse_signals
     from mastsway.jsonsafe import json_safe
-    from mastsway.model.loader import load_model
-    from mastsway.model.parameters import Parameters, resolve_parameters
+    from mastsway.cli.case_options import case_from_options
+    from mastsway.model.parameters import Parameters
     from mastsway.model.system import build_system
 
     names = parse_signals(shapers, ("zv", "zvd"), "--shapers")
@@ -178,9 +177,8 @@ def shape(height, load, model_file, sets, params, axis, distance, v_max, a_max, 
     folder = Path(out)
     if not folder.resolve().parent.is_dir():
         raise MastswayInputError(f"--out {out}: folder {folder.parent} does not exist")
-    model = load_model(model_file, list(sets))
-    system = build_system(model, height, load)
-    parameters = resolve_parameters(model, params, height, load)
+    case = case_from_options(height, load, model_file, sets, params)
+    system, parameters, model = case.system(), case.resolved_parameters(), case.model()
     command = Command(axis, distance, v_max, a_max)
     command.profile()
     pmap = None

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import click
 
-from mastsway.cli.options import check_model, with_mast_options
+from mastsway.cli.case_options import case_from_options
+from mastsway.cli.options import with_mast_options
 from mastsway.errors import MastswayInputError
 from mastsway.jsonsafe import json_safe
 from mastsway.outputs import StagedOutputs
@@ -49,17 +50,13 @@ def _out_dir(out: str) -> Path:
 def _setup(model_file, sets, height, load, params, duration):
     """(SimConfig, model, base Parameters) after checking the model and the configuration."""
     from mastsway.identification.batch import SimConfig
-    from mastsway.model.parameters import resolve_parameters
-    from mastsway.model.system import build_system
 
     if not duration > 0:
         raise MastswayInputError(f"--duration {duration:g}: must be > 0 s")
+    case = case_from_options(height, load, model_file, sets, params, sway_seconds=duration)
     config = SimConfig(float(height), float(load), float(duration),
-                       None if model_file is None else str(model_file), tuple(sets))
-    model = config.model()
-    check_model(model)
-    build_system(model, height, load)  # checks height and load
-    return config, model, resolve_parameters(model, params, height, load)
+                       None if model_file is None else str(model_file), tuple(sets), solver=case.solver)
+    return config, case.model(), case.resolved_parameters()
 
 
 def _store(store: str | None, out: Path):

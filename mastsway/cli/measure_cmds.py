@@ -181,13 +181,11 @@ def synth(height: float, load: float, model_file: str | None, sets: tuple[str, .
     import math
 
     from mastsway.budget import check_memory
-    from mastsway.cli.options import check_model
+    from mastsway.cli.case_options import case_from_options
     from mastsway.cli.sim_cmds import check_writable
     from mastsway.errors import MastswayInputError
     from mastsway.measurements.synth import write_synthetic_recording
-    from mastsway.model.loader import load_model
     from mastsway.outputs import StagedOutputs
-    from mastsway.simulation import run_sway_test
     from mastsway.simulation.script import parse_script
 
     if not 0 <= noise < math.inf:
@@ -198,14 +196,14 @@ def synth(height: float, load: float, model_file: str | None, sets: tuple[str, .
         raise MastswayInputError(f"--gaps {n_gaps}: must be >= 0")
     for path, opt in ((out, "--out"), (truth, "--truth")):
         check_writable(path, opt)
-    model = load_model(model_file, sets)
-    check_model(model)
+    case = case_from_options(height, load, model_file, sets, params)
+    model = case.model()
     dynamic = [s for s in parse_script(model.data["script"]["steps"], model.source, model) if s.kind == "dynamic"]
     if dynamic:   # frames of idle time at the finest output rate; per frame 3 markers x 3 coordinates,
         #           as float arrays while built and ~10 characters of text each
         frames = idle / min(s.dtout for s in dynamic) + sum(s.duration / s.dtout for s in dynamic)
         check_memory(frames * 9 * 100, f"--idle {idle:g} s")
-    result = run_sway_test(height, load, model_file=model_file, overrides=sets, params=params)
+    result = case.simulation().run()
     if result.release_time is None or result.pre_pull_time is None:
         raise MastswayInputError("the simulation has no pull and release to record")
     with StagedOutputs() as staged:

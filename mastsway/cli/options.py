@@ -42,61 +42,8 @@ def with_mast_options(func):
     return folded
 
 
-#: the loosest solver settings under which the accuracy the README states still holds
-#: (scripted runs: sway within 0.04 mm of an rtol 1e-8 run at rtol 1e-4; equilibria to a
-#: relative residual of 1e-10 by default)
-SOLVER_LIMITS = {"rtol": 1e-3, "static_tol": 1e-6, "fit_accuracy": 0.1}
-
-
-#: bytes a scripted run holds per output sample (time, state, marker positions, joint
-#: torques, chain tensions: ~50 doubles), for the up-front memory bound
-BYTES_PER_SAMPLE = 400
-
-
 def check_script(model, steps=None) -> None:
-    """Refuse a script without a dynamic step, or whose dynamic steps are not finite or would
-    produce more output samples than fit in memory (``DTOUT=1e-9`` over 10 s is 1e10 samples); ``steps``: parsed
-    :class:`~mastsway.simulation.script.Step` list (default: the model's script)."""
-    import math
+    """:func:`mastsway.case.check_script` (a scenario's script, checked where it is built)."""
+    from mastsway.case import check_script as check
 
-    from mastsway.budget import check_memory
-    from mastsway.errors import MastswayInputError
-    from mastsway.simulation.script import parse_script
-
-    if steps is None:
-        steps = parse_script(model.data["script"]["steps"], model.source, model)
-    if not any(step.kind == "dynamic" for step in steps):
-        raise MastswayInputError(f"{model.source}: script.steps has no SIMULATE/DYNAMIC step: there is no "
-                                 f"sway to simulate")
-    samples = 0.0
-    for step in steps:
-        if step.kind != "dynamic":
-            continue
-        if not (math.isfinite(step.duration) and math.isfinite(step.dtout)):
-            raise MastswayInputError(f"{model.source}: script step {step}: DURATION and DTOUT must be finite")
-        samples += step.duration / step.dtout + 1
-    check_memory(samples * BYTES_PER_SAMPLE, f"{model.source}: script.steps ({samples:.3g} output samples)")
-
-
-def check_model(model) -> None:
-    """Refuse a model that would give numbers without meaning, and warn (stderr) about
-    solver settings too loose for the stated accuracy: a pull on the grounded body
-    (no deflection, yet an f and zeta of numerical noise), ``solver.rtol``,
-    ``solver.static_tol`` or ``solver.fit_accuracy`` above :data:`SOLVER_LIMITS`."""
-    from mastsway.errors import MastswayInputError
-
-    data = model.data
-    body = data.get("pull", {}).get("body")
-    if data.get("bodies", {}).get(body, {}).get("grounded"):
-        raise MastswayInputError(f"{model.source}: pull.body = {body!r}: that body is grounded; "
-                                 f"a pull on it deflects nothing (pull one of the moving bodies)")
-    check_script(model)
-    window = data.get("criterion", {}).get("window_s", 6.0)
-    if isinstance(window, bool) or not isinstance(window, (int, float)) or not 0 < window < float("inf"):
-        raise MastswayInputError(f"{model.source}: criterion.window_s = {window!r}: must be a number of "
-                                 f"seconds > 0")
-    for key, limit in SOLVER_LIMITS.items():
-        value = data.get("solver", {}).get(key)
-        if isinstance(value, (int, float)) and value > limit:
-            click.echo(f"mastsway: warning: solver.{key} = {value:g} is looser than {limit:g}: results "
-                       f"may miss the accuracy the README states", err=True)
+    check(model, steps)

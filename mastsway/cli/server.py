@@ -34,17 +34,13 @@ def warm_up(masts: list[str]) -> None:
     import mastsway.cli  # noqa: F401  (every command group)
     import mastsway.measurements.characteristics  # noqa: F401  (simulate's summary)
     import mastsway.plotting  # noqa: F401  (matplotlib)
+    from mastsway.case import Case, Mast
     from mastsway.model.library import mast_names
-    from mastsway.model.loader import load_model
-    from mastsway.model.parameters import resolve_parameters
-    from mastsway.model.system import build_system
-    from mastsway.simulation.simulate import Simulation
 
     for name in masts or mast_names():
-        model = load_model(None, (), mast=name)
-        height = model.data["mast"]["heights"][0] if "mast" in model.data else 7000.0
-        system = build_system(model, height, 0.0)
-        Simulation(system, resolve_parameters(model, None, height, 0.0)).run().sway()
+        mast = Mast.load(mast=name)
+        height = mast.model.data["mast"]["heights"][0] if "mast" in mast.model.data else 7000.0
+        Case.of(mast, height, 0.0).simulation().run().sway()
 
 
 def _run_child(conn: socket.socket, request: dict, fds: list[int]) -> None:

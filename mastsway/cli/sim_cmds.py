@@ -7,18 +7,14 @@ from pathlib import Path
 
 import click
 
-from mastsway.cli.options import check_model, with_mast_options
+from mastsway.cli.case_options import case_from_options
+from mastsway.cli.options import with_mast_options
 
 
-def _setup(height, load, model_file, sets, params):
-    from mastsway.model.loader import load_model
-    from mastsway.model.parameters import resolve_parameters
-    from mastsway.model.system import build_system
-
-    model = load_model(model_file, sets)
-    check_model(model)
-    system = build_system(model, height, load)
-    return system, resolve_parameters(model, params, height, load)
+def _setup(height, load, model_file, sets, params, scenario=None):
+    """(system, parameters) of the options' case."""
+    case = case_from_options(height, load, model_file, sets, params, scenario=scenario)
+    return case.system(), case.resolved_parameters()
 
 
 PLOT_FORMATS = (".png", ".svg", ".pdf")
@@ -62,8 +58,6 @@ def simulate(height, load, model_file, sets, params, out, plot, full, scenario, 
     """
     from mastsway.cli.scenario_cmds import simulate_scenario, split_sets
     from mastsway.errors import MastswayInputError
-    from mastsway.outputs import StagedOutputs
-    from mastsway.simulation.simulate import Simulation
 
     for path, opt in ((out, "--out"), (plot, "--plot"), (full, "--full"), (trace_file, "--trace"),
                       (animate, "--animate")):
@@ -74,11 +68,30 @@ def simulate(height, load, model_file, sets, params, out, plot, full, scenario, 
     if not scenario and not out:
         raise MastswayInputError("--out FILE is required (or run a --scenario)")
     start = time.perf_counter()
-    system, parameters = _setup(height, load, model_file, sets, params)
+    case = case_from_options(height, load, model_file, (*sets, *scenario_sets), params, scenario=scenario)
     if scenario:
-        return simulate_scenario(system, parameters, scenario, scenario_sets, out, plot, full, trace_file,
-                                 animate, band, as_json)
-    result = Simulation(system, parameters).run()
+        return simulate_scenario(case.system(), case.resolved_parameters(), scenario, scenario_sets, out, plot,
+                                 full, trace_file, animate, band, as_json)
+    summary = run_and_write(case, out, full, plot, f"Sway after release, h = {height / 1000:g} m, "
+                                                   f"load = {load:g} kg")
+    summary = {"height": height, "load": load, "parameters": summary["parameters"], "out": out, "plot": plot,
+               "wall_time_s": round(time.perf_counter() - start, 3), "window_s": summary["window_s"],
+               "markers": summary["markers"]}
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+        return
+    click.echo(f"sway test h = {height:g} mm, load = {load:g} kg -> {out}" + (f", {plot}" if plot else "")
+               + f"  (f, zeta over the first {summary['window_s']:g} s after release)")
+    print_characteristics(summary["markers"])
+
+
+def run_and_write(case, out: str, full: str | None, plot: str | None, title: str) -> dict:
+    """Run ``case``'s script and write its sway CSV ``out`` (s, mm), the ``full`` CSV of every output
+    and the ``plot`` (all or none of them); the summary: parameters (file units), window_s (s),
+    markers (:func:`characteristics_summary`)."""
+    from mastsway.outputs import StagedOutputs
+
+    result = case.simulation().run()
     trace = result.sway()
     with StagedOutputs() as staged:   # all outputs appear together, only once all succeeded
         trace.to_csv(staged.path(out, "--out"))
@@ -87,19 +100,10 @@ def simulate(height, load, model_file, sets, params, out, plot, full, scenario, 
         if plot:
             from mastsway.plotting import plot_sway
 
-            plot_sway(trace, staged.path(plot, "--plot"),
-                      f"Sway after release, h = {height / 1000:g} m, load = {load:g} kg")
-    summary = {"height": height, "load": load, "parameters": parameters.as_dict(),
-               "out": out, "plot": plot, "wall_time_s": round(time.perf_counter() - start, 3),
-               "window_s": system.model.data["criterion"]["window_s"],
-               "markers": characteristics_summary(trace.window(system.model.data["criterion"]["window_s"]),
-                                                  result.full_pull_deflection())}
-    if as_json:
-        click.echo(json.dumps(summary, indent=2))
-        return
-    click.echo(f"sway test h = {height:g} mm, load = {load:g} kg -> {out}" + (f", {plot}" if plot else "")
-               + f"  (f, zeta over the first {summary['window_s']:g} s after release)")
-    print_characteristics(summary["markers"])
+            plot_sway(trace, staged.path(plot, "--plot"), title)
+    window = result.system.model.data["criterion"]["window_s"]
+    return {"parameters": result.parameters.as_dict(), "window_s": window,
+            "markers": characteristics_summary(trace.window(window), result.full_pull_deflection())}
 
 
 def print_characteristics(markers: dict) -> None:

@@ -30,6 +30,10 @@ from mastsway.cli.options import with_mast_options
 def tune(recording, height, load, model_file, sets, params, marker_map, axis, release_time,
          sway_csv, space, markers, window, max_shift, fit_offset, out, host, port):
     """Tune stiffness and damping by eye against a recording (thesis section 7.1, steps 1-3)."""
+    from mastsway.errors import require_extra
+
+    require_extra("starlette", "tuner")
+    require_extra("uvicorn", "tuner")
     from mastsway.tuner.app import create_app
     from mastsway.tuner.server import bind, serve, url_of
     from mastsway.tuner.session import RecordingRequest, TuneSession

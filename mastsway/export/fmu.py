@@ -25,10 +25,8 @@ import tempfile
 from importlib import resources as pkg_resources
 from pathlib import Path
 
+from mastsway.case import Case
 from mastsway.errors import MastswayInputError
-from mastsway.model.loader import load_model
-from mastsway.model.parameters import Parameters, resolve_parameters
-from mastsway.model.system import build_system
 
 CONFIG = "mastsway_fmu.json"
 MODEL_FILE = "model.toml"
@@ -50,9 +48,8 @@ def _model_text(model_file: str | None) -> str:
 def fmu_config(model_file: str | None, sets, height: float, load: float, params: str | None,
                rtol: float | None) -> dict:
     """The JSON configuration an FMU carries (validated by building the system once)."""
-    model = load_model(model_file, list(sets))
-    system = build_system(model, height, load)
-    parameters = resolve_parameters(model, params, height, load)
+    case = Case.from_files(model_file, height=height, load=load, sets=tuple(sets), params=params)
+    system, parameters = case.system(), case.resolved_parameters()
     units = {n: ("N mm/rad" if n.startswith("kappa") else "N mm s/rad") for n in parameters.names}
     markers = list(system.markers)
     joints = [c for c in system.coordinate_names if c.startswith("theta")]
@@ -67,7 +64,9 @@ def fmu_config(model_file: str | None, sets, height: float, load: float, params:
 def build_fmu(out: str | Path, height: float, load: float, model_file: str | None = None, sets=(),
               params: str | None = None, rtol: float | None = None) -> Path:
     """Write the FMU to ``out`` (``.fmu``) and return its path."""
-    from pythonfmu import FmuBuilder
+    from mastsway.errors import require_extra
+
+    FmuBuilder = require_extra("pythonfmu", "fmu").FmuBuilder
 
     out = Path(out)
     if out.suffix != ".fmu":
@@ -89,7 +88,7 @@ def start_cosimulation(config: dict, resources: Path, values: dict, load: float,
     """The slave's mast (called by the FMU at the end of its initialisation)."""
     from mastsway.export.cosim import MastCoSimulation
 
-    model = load_model(resources / config["model_file"], config["sets"])
-    system = build_system(model, config["height"], float(load))
-    base = Parameters.from_dict(config["parameters"], resolve_parameters(model, None, config["height"], load))
-    return MastCoSimulation(system, Parameters.from_dict(values, base), rtol)
+    case = Case.from_files(resources / config["model_file"], height=config["height"], load=float(load),
+                           sets=tuple(config["sets"]))
+    case = case.with_parameters(case.parameters.with_values(config["parameters"]).with_values(values))
+    return MastCoSimulation(case.system(), case.resolved_parameters(), rtol)

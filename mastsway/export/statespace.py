@@ -106,8 +106,10 @@ class LinearModel:
 
     @property
     def state_space(self):
-        """The model as a named ``control.StateSpace`` (python-control)."""
-        import control
+        """The model as a named ``control.StateSpace`` (python-control, the extra [control])."""
+        from mastsway.errors import require_extra
+
+        control = require_extra("control", "control")
 
         return control.ss(self.A, self.B, self.C, self.D, states=self.states, inputs=self.inputs,
                           outputs=self.outputs, name=f"mast_h{self.height:g}_m{self.load:g}")

@@ -24,6 +24,7 @@ import multiprocessing
 import os
 import sys
 import time
+import warnings
 from collections import Counter, OrderedDict, deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -34,8 +35,9 @@ from typing import Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from mastsway.errors import MastswayInputError, MastswaySolverError
-from mastsway.model.loader import MastModel, load_model
+from mastsway.case import Case, SolverSettings
+from mastsway.errors import MastswayInputError, MastswaySolverError, MastswayWarning
+from mastsway.model.loader import MastModel
 from mastsway.identification.evaluation import Evaluation
 from mastsway.identification.store import encode_trace, stored_form
 from mastsway.model.parameters import Parameters, names_of
@@ -52,18 +54,36 @@ TASKS_IN_FLIGHT = 3       #: tasks per worker submitted ahead (work for the pool
 
 @dataclass(frozen=True)
 class SimConfig:
-    """What a worker needs to simulate candidates: the model (file path or None
-    for the built-in mast, plus ``--set`` strings), fork height (mm), load (kg)
-    and the seconds simulated after release."""
+    """What a worker needs to simulate candidates, small to pickle: the
+    :class:`~mastsway.case.Case` of the model (file path or None for the built-in mast,
+    plus ``--set`` strings) at fork height (mm) and load (kg), the seconds simulated
+    after release, and the solver settings (None: the model's; a calibration's,
+    :func:`calibrated`)."""
 
     height: float
     load: float
     duration: float
     model_file: str | None = None
     sets: tuple[str, ...] = ()
+    solver: SolverSettings | None = None
+
+    def case(self) -> Case:
+        """The case (built and checked here; its solver warnings are the caller's, not each worker's)."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", MastswayWarning)
+            case = Case.from_files(self.model_file, height=self.height, load=self.load, sets=self.sets,
+                                   sway_seconds=self.duration)
+        return case if self.solver is None or self.solver == case.solver else case.with_solver(self.solver)
 
     def model(self) -> MastModel:
-        return load_model(self.model_file, list(self.sets))
+        """The model with ``sets`` and the solver settings applied."""
+        return self.case().model()
+
+    def as_sets(self) -> tuple[str, ...]:
+        """``sets`` and the solver settings as ``--set`` strings (what a result records)."""
+        if self.solver is None:
+            return tuple(self.sets)
+        return (*self.sets, *self.solver.changes(replace(self, solver=None).case().solver))
 
     @cached_property
     def fingerprint(self) -> str:
@@ -85,7 +105,7 @@ class SimConfig:
 
     def describe(self) -> dict:
         return {"height": self.height, "load": self.load, "duration": self.duration,
-                "model_file": self.model_file, "sets": list(self.sets)}
+                "model_file": self.model_file, "sets": list(self.as_sets())}
 
 
 @lru_cache(maxsize=1)
@@ -117,15 +137,12 @@ def calibrated(config: SimConfig, parameters: Mapping[str, float] | Parameters) 
     ``[solver].fit_accuracy`` mm of an rtol 1e-8 integration, at the fewest right-hand sides
     (:meth:`SwayTest.calibrate`).  Run once, in the process that starts a search: the workers
     then all integrate with the same, written-down integrator and tolerance."""
-    from mastsway.model.system import build_system
     from mastsway.simulation.sway_test import SwayTest
 
-    model = config.model()
-    test = SwayTest(build_system(model, config.height, config.load))
-    rtol = test.calibrate(to_parameters(parameters), model.data["solver"]["fit_accuracy"],
-                          config.duration)
-    return SimConfig(config.height, config.load, config.duration, config.model_file,
-                     (*config.sets, f"solver.fit_method={test.method}", f"solver.fit_rtol={rtol!r}"))
+    case = config.case()
+    test = SwayTest(case.system())
+    rtol = test.calibrate(to_parameters(parameters), case.solver.fit_accuracy, config.duration)
+    return replace(config, solver=case.solver.calibrated(test.method, float(rtol)))
 
 
 def reference_sway(config: SimConfig, parameters: Mapping[str, float] | Parameters) -> SwayTrace:
@@ -145,10 +162,9 @@ def sway_test(config: SimConfig):
     """The process's :class:`SwayTest` for ``config`` (built on first use)."""
     test = _TESTS.get(config.simulator_key)
     if test is None:
-        from mastsway.model.system import build_system
         from mastsway.simulation.sway_test import SwayTest
 
-        test = SwayTest(build_system(config.model(), config.height, config.load))
+        test = SwayTest(config.case().system())
         _TESTS[config.simulator_key] = test
     return test
 

@@ -19,6 +19,9 @@ CONNECT_TIMEOUT_S = 10.0
 def dask_client(scheduler: str | None = None, n_workers: int = LOCAL_WORKERS,
                 connect_timeout: float = CONNECT_TIMEOUT_S) -> Iterator["distributed.Client"]:  # noqa: F821
     """A ``distributed.Client`` on a fresh local cluster or on the scheduler at ``scheduler``."""
+    from mastsway.errors import require_extra
+
+    require_extra("distributed", "dask")
     from distributed import Client, LocalCluster
 
     if scheduler in (None, "local"):
@@ -41,6 +44,8 @@ def dask_client(scheduler: str | None = None, n_workers: int = LOCAL_WORKERS,
 
 def task_key(task_id: str, func: Callable, args: tuple) -> str:
     """Dask key of a task: its id plus a token of function and arguments (unique on a shared cluster)."""
-    from dask.base import tokenize
+    from mastsway.errors import require_extra
+
+    tokenize = require_extra("dask.base", "dask").tokenize
 
     return f"mastsway-{task_id}-{tokenize(getattr(func, '__qualname__', repr(func)), func.__module__, args)}"

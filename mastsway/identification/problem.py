@@ -33,13 +33,14 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Mapping
 
+from mastsway.case import SolverSettings
 from mastsway.errors import MastswayInputError, MastswaySolverError
 from mastsway.identification.batch import BatchEvaluator, SimConfig, calibrated, reference_sway
 from mastsway.identification.criterion import DEFAULT_WINDOW, Criterion, Objective
 from mastsway.identification.search import FitResult, fit, integration_bias
 from mastsway.identification.spaces import ParameterSpace, ResolvedSpace, load_space
 from mastsway.model.loader import MastModel
-from mastsway.model.parameters import Parameters, resolve_parameters
+from mastsway.model.parameters import Parameters
 from mastsway.trace import SwayTrace
 
 
@@ -88,13 +89,14 @@ class FitSetup:
         file (None: the built-in mast) with ``sets`` (``NAME=VALUE``), the named
         base parameter set ``params``, the space (``"table-7.1"`` or a file).
         Every problem is a :class:`MastswayInputError` before any simulation."""
-        from mastsway.model.system import build_system
+        from mastsway.case import Case
 
+        case = Case.from_files(None if model_file is None else str(model_file), height=height, load=load,
+                               sets=tuple(sets), params=params, sway_seconds=criterion.sim_duration)
         config = SimConfig(float(height), float(load), float(criterion.sim_duration),
-                           None if model_file is None else str(model_file), tuple(sets))
-        model = config.model()
-        build_system(model, height, load)  # checks height and load
-        base = resolve_parameters(model, params, height, load)
+                           None if model_file is None else str(model_file), tuple(sets), solver=case.solver)
+        model = case.model()
+        base = case.resolved_parameters()
         parameter_space = load_space(space, model, height, load)
         setup = cls(config, model, base, parameter_space, criterion)
         if not setup.space.free:
@@ -110,6 +112,11 @@ class FitSetup:
     def load(self) -> float:
         """Load mass, kg."""
         return self.config.load
+
+    @property
+    def solver(self) -> SolverSettings:
+        """The solver settings of the configuration (after calibration, if calibrated)."""
+        return self.config.solver or SolverSettings.from_table(self.model.data["solver"])
 
     @property
     def space(self) -> ResolvedSpace:
@@ -173,7 +180,7 @@ class FitProblem:
         estimate would move with the exact sway
         (:func:`~mastsway.identification.search.integration_bias`)."""
         result = fit(evaluator, self.objective, space or self.setup.space, method, **options)
-        accuracy = float(self.setup.model.data["solver"]["fit_accuracy"])
+        accuracy = float(self.setup.solver.fit_accuracy)
         error, bias = None, {}
         try:
             if result.trace is not None:
@@ -232,7 +239,7 @@ class FitProblem:
                          computed=first.computed + second.computed, cached=first.cached + second.cached,
                          failed=first.failed + second.failed, wall_time=first.wall_time + second.wall_time,
                          recalibration={"parameters": first.parameters, "criterion": first.criterion,
-                                        "error_mm": first.integration_error, "sets": list(first.config.sets),
+                                        "error_mm": first.integration_error, "sets": list(first.config.as_sets()),
                                         "fit_rtol": self.fit_rtol, "refit_rtol": again.fit_rtol,
                                         "redone": redone})
         return result if result.integration_holds else again.with_suggestion(result)
@@ -240,14 +247,14 @@ class FitProblem:
     def with_suggestion(self, result: FitResult) -> FitResult:
         """``result`` with ``suggested_sets``: this problem's integrator and the tolerance
         calibrated at the result's parameters (a few simulations), as ``--set`` strings."""
-        solver = self.recalibrated_at(result.parameters).setup.config.model().data["solver"]
-        return replace(result, suggested_sets=[f"solver.fit_method={solver['fit_method']}",
-                                               f"solver.fit_rtol={solver['fit_rtol']:.3g}"])
+        solver = self.recalibrated_at(result.parameters).setup.solver
+        return replace(result, suggested_sets=[f"solver.fit_method={solver.fit_method}",
+                                               f"solver.fit_rtol={solver.fit_rtol:.3g}"])
 
     @property
     def fit_rtol(self) -> float:
         """The fit integrator's relative tolerance (after calibration, if calibrated)."""
-        return float(self.setup.config.model().data["solver"]["fit_rtol"])
+        return float(self.setup.solver.fit_rtol)
 
 
 __all__ = ["FitSetup", "FitProblem", "model_criterion", "default_fit_offset"]

@@ -146,7 +146,7 @@ class Simulation:
             y, h0 = Ys[-1].copy(), (h if self.keeps_last_step else 0.0)
         return t_out, Y, (int(counts[0]), int(counts[1]), int(counts[2]), h)
 
-    def run(self) -> "SimulationResult":
+    def run(self) -> "SimulationResult":  # noqa: F821 (imported in the body)
         from mastsway.simulation.results import SimulationResult
 
         sw = initial_switches(self.system)
