@@ -126,3 +126,15 @@ def test_a_calibrated_config_carries_solver_settings_and_records_them_as_sets():
     # the old form of the same configuration: the same model, the same fingerprint
     old = batch.SimConfig(H, M, 1.0, None, tight.as_sets())
     assert old.fingerprint == tight.fingerprint and old.describe()["sets"] == list(tight.as_sets())
+
+
+def test_the_architecture_docs_example_runs():
+    """docs/architecture.md's Python block, run as written."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert blocks
+    for block in blocks:
+        exec(compile(block, "docs/architecture.md", "exec"), {})
