@@ -164,19 +164,19 @@ def load_map(path: str | Path) -> ParameterMap:
     try:
         d = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise MastswayInputError(f"--map {path}: file does not exist") from None
+        raise MastswayInputError.of("map", f"{path}", 'file does not exist') from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise MastswayInputError(f"--map {path}: not a JSON map file ({exc})") from None
+        raise MastswayInputError.of("map", f"{path}", f"not a JSON map file ({exc})") from None
     except OSError as exc:
-        raise MastswayInputError(f"--map {path}: cannot read: {exc.strerror or type(exc).__name__}") from None
+        raise MastswayInputError.of("map", f"{path}", f"cannot read: {exc.strerror or type(exc).__name__}") from None
     if not isinstance(d, dict) or d.get("format") != MAP_FORMAT:
-        raise MastswayInputError(f"--map {path}: format is not {MAP_FORMAT!r}")
+        raise MastswayInputError.of("map", f"{path}", f"format is not {MAP_FORMAT!r}")
     if d.get("version") != MAP_VERSION:
-        raise MastswayInputError(f"--map {path}: version = {d.get('version')!r}: this mastsway reads {MAP_VERSION}")
+        raise MastswayInputError.of("map", f"{path}", f"version = {d.get('version')!r}: this mastsway reads {MAP_VERSION}")
     try:
         return ParameterMap.from_json(d)
     except (KeyError, TypeError, ValueError) as exc:
-        raise MastswayInputError(f"--map {path}: malformed map file ({type(exc).__name__}: {exc})") from None
+        raise MastswayInputError.of("map", f"{path}", f"malformed map file ({type(exc).__name__}: {exc})") from None
 
 
 def _levels(values) -> str:

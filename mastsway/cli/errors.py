@@ -22,6 +22,18 @@ OPTION_OF = {
     "model": "--model",
     "mast": "--mast",
     "scenario": "--scenario",
+    "map": "--map",
+    "space": "--space",
+    "store": "--store",
+    "scheduler": "--scheduler",
+    "window": "--window",
+    "max_shift": "--max-shift",
+    "method": "--method",
+    "output": "--output",
+    "range": "--range",
+    "axis": "--axis",
+    "shapers": "--shapers",
+    "out": "--out",
 }
 
 

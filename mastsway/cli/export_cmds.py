@@ -94,8 +94,12 @@ def linearize(height, load, model_file, mast, sets, params, map_file, heights, l
     family.save(out)
     reasons = [r for row in family.outside for r in row if r]
     if reasons:
-        click.echo(f"mastsway: warning: extrapolating the map at {len(reasons)} of {family.extrapolated.size} "
-                   f"grid points (flagged in {out}): {reasons[0]}", err=True)
+        import warnings
+
+        from mastsway.errors import MastswayWarning
+
+        warnings.warn(f"extrapolating the map at {len(reasons)} of {family.extrapolated.size} grid points "
+                      f"(flagged in {out}): {reasons[0]}", MastswayWarning, stacklevel=1)
     summary = {"out": out, "map": map_file, "heights": family.heights.tolist(), "loads": family.loads.tolist(),
                "points": [{"height": float(h), "load": float(m), "frequencies_hz": m_.frequencies.tolist(),
                            "damping_ratios": m_.damping_ratios.tolist(), "extrapolated": family.outside[i][k]}

@@ -274,8 +274,12 @@ def _warn_integration(result) -> None:
     """One line on stderr each when the sway at the result is less accurate than the
     calibration promised (a grid's, or after the refit at a recalibrated tolerance), and when
     the integration error moves an estimate by more than its interval."""
+    import warnings
+
+    from mastsway.errors import MastswayWarning
+
     for warning in result.integration_warnings():
-        click.echo(f"mastsway: warning: {warning}", err=True)
+        warnings.warn(warning, MastswayWarning, stacklevel=1)
 
 
 def _fit_plots(result, meas, criterion, staged, outdir: Path, height, load) -> None:

@@ -40,10 +40,3 @@ def with_mast_options(func):
     for option in reversed(mast_options):
         folded = option(folded)
     return folded
-
-
-def check_script(model, steps=None) -> None:
-    """:func:`mastsway.case.check_script` (a scenario's script, checked where it is built)."""
-    from mastsway.case import check_script as check
-
-    check(model, steps)

@@ -51,7 +51,7 @@ def simulate_scenario(system, parameters, scenario_arg: str, scenario_sets, out,
     from mastsway.scenarios import load_scenario, run_scenario
     from mastsway.scenarios.results import peak_summary
 
-    from mastsway.cli.options import check_script
+    from mastsway.case import check_script
     from mastsway.outputs import StagedOutputs
 
     if animate and Path(animate).suffix.lower() != ".gif":

@@ -41,7 +41,7 @@ class Command:
 
     def profile(self, t0: float = 0.0) -> Profile:
         if self.axis not in AXES:
-            raise MastswayInputError(f"--axis {self.axis}: unknown (known: {', '.join(AXES)})")
+            raise MastswayInputError.of("axis", f"{self.axis}", f"unknown (known: {', '.join(AXES)})")
         if not (self.v_max > 0 and self.a_max > 0):
             raise MastswayInputError(f"--v-max {self.v_max:g}, --a-max {self.a_max:g}: must be > 0")
         return Profile.trapezoid(t0, self.distance, self.v_max, self.a_max)

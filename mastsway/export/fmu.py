@@ -70,9 +70,9 @@ def build_fmu(out: str | Path, height: float, load: float, model_file: str | Non
 
     out = Path(out)
     if out.suffix != ".fmu":
-        raise MastswayInputError(f"--out {out}: an FMU file name must end in .fmu")
+        raise MastswayInputError.of("out", f"{out}", 'an FMU file name must end in .fmu')
     if not out.resolve().parent.is_dir():
-        raise MastswayInputError(f"--out {out}: folder {out.parent} does not exist")
+        raise MastswayInputError.of("out", f"{out}", f"folder {out.parent} does not exist")
     config = fmu_config(model_file, sets, height, load, params, rtol)
     config["model_file"] = MODEL_FILE
     with tempfile.TemporaryDirectory(prefix="mastsway_fmu_") as tmp:

@@ -65,7 +65,7 @@ def design(name: str, frequency: float, damping_ratio: float) -> Shaper:
     elif name == "zvd":
         amps, times = np.array([1.0, 2 * k, k * k]) / (1 + k) ** 2, np.array([0.0, half, 2 * half])
     else:
-        raise MastswayInputError(f"--shapers {name}: unknown shaper (known: {', '.join(SHAPERS)})")
+        raise MastswayInputError.of("shapers", f"{name}", f"unknown shaper (known: {', '.join(SHAPERS)})")
     return Shaper(name.upper(), times, amps, float(frequency), float(damping_ratio))
 
 

@@ -173,7 +173,7 @@ def output_function(spec: str, reference: SwayTrace | None = None,
         return lambda tr: objective.value(tr).J
     if kind == "rms":
         if reference is None:
-            raise MastswayInputError(f"--output {spec}: needs a reference trace")
+            raise MastswayInputError.of("output", f"{spec}", 'needs a reference trace')
         ref = reference.deflection[marker]
 
         def rms(tr: SwayTrace) -> float:
@@ -260,14 +260,14 @@ def sensitivity(evaluator: BatchEvaluator, base: dict[str, float],
     from SALib.sample import morris as morris_sample, sobol as sobol_sample
 
     if method not in ("morris", "sobol"):
-        raise MastswayInputError(f"--method {method!r}: expected morris or sobol")
+        raise MastswayInputError.of("method", f"{method!r}", 'expected morris or sobol')
     names = list(bounds)
     if len(names) < 2:
         raise MastswayInputError("sensitivity: give at least two parameters to compare")
     for n in names:
         lo, hi = bounds[n]
         if n not in base:
-            raise MastswayInputError(f"--range {n}: unknown parameter (known: {', '.join(base)})")
+            raise MastswayInputError.of("range", f"{n}", f"unknown parameter (known: {', '.join(base)})")
         if not 0 < lo < hi:
             raise MastswayInputError(f"--range {n}={lo:g}..{hi:g}: need 0 < low < high")
     problem = {"num_vars": len(names), "names": names,

@@ -30,7 +30,7 @@ def dask_client(scheduler: str | None = None, n_workers: int = LOCAL_WORKERS,
             yield client
         return
     if not scheduler.startswith(("tcp://", "tls://", "inproc://")) and "://" in scheduler:
-        raise MastswayInputError(f"--scheduler {scheduler}: unsupported protocol (use tcp://HOST:PORT)")
+        raise MastswayInputError.of("scheduler", f"{scheduler}", 'unsupported protocol (use tcp://HOST:PORT)')
     try:
         client = Client(scheduler, timeout=connect_timeout)
     except (OSError, TimeoutError, ValueError) as exc:

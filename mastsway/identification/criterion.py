@@ -88,9 +88,9 @@ class Criterion:
         """From a ``--markers`` string (or a dict), window s, max shift s, ``--fit-offset``."""
         weights = parse_markers(markers)
         if not (window > 0 and math.isfinite(window)):
-            raise MastswayInputError(f"--window {window:g}: must be a number of seconds > 0")
+            raise MastswayInputError.of("window", f"{window:g}", 'must be a number of seconds > 0')
         if not 0 <= max_shift < window:
-            raise MastswayInputError(f"--max-shift {max_shift:g}: must be >= 0 and below the window")
+            raise MastswayInputError.of("max_shift", f"{max_shift:g}", 'must be >= 0 and below the window')
         return cls(tuple(weights.items()), float(window), float(max_shift), bool(fit_offset))
 
     @property

@@ -100,7 +100,7 @@ class FitSetup:
         parameter_space = load_space(space, model, height, load)
         setup = cls(config, model, base, parameter_space, criterion)
         if not setup.space.free:
-            raise MastswayInputError(f"--space {space}: no parameter takes more than one value")
+            raise MastswayInputError.of("space", f"{space}", 'no parameter takes more than one value')
         return setup
 
     @property

@@ -711,7 +711,7 @@ def fit(evaluator: BatchEvaluator, objective: Objective, space: ResolvedSpace,
     least squares).  ``screen``: the grid's screening window, s (:func:`evaluate_grid`;
     0: every candidate simulated in full)."""
     if method not in METHODS:
-        raise MastswayInputError(f"--method {method!r}: expected one of {', '.join(METHODS)}")
+        raise MastswayInputError.of("method", f"{method!r}", f"expected one of {', '.join(METHODS)}")
     t0 = time.perf_counter()
     free, bounds = space.free, space.bounds()
     grid = local = glob = None

@@ -279,16 +279,16 @@ def load_space(spec: str | Path, model: MastModel, height: float, load: float) -
         entries = model.data.get("parameter_spaces") or []
         source = f"table-7.1 ({model.source})"
         if not entries:
-            raise MastswayInputError(f"--space table-7.1: {model.source} has no [[parameter_spaces]]")
+            raise MastswayInputError.of("space", 'table-7.1', f"{model.source} has no [[parameter_spaces]]")
     else:
         path = Path(spec)
         source = str(path)
         try:
             data = tomllib.loads(path.read_text())
         except OSError as exc:
-            raise MastswayInputError(f"--space {source}: cannot read ({exc.strerror or exc})") from None
+            raise MastswayInputError.of("space", f"{source}", f"cannot read ({exc.strerror or exc})") from None
         except tomllib.TOMLDecodeError as exc:
-            raise MastswayInputError(f"--space {source}: malformed TOML: {exc}") from None
+            raise MastswayInputError.of("space", f"{source}", f"malformed TOML: {exc}") from None
         entries = data["parameter_spaces"] if "parameter_spaces" in data else [data]
         if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
             raise MastswayInputError(f"{source}: parameter_spaces must be an array of tables")

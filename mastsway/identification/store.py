@@ -74,7 +74,7 @@ class EvaluationStore:
             self.format = self._format()
             self.db.executescript(SCHEMA)
         except (OSError, sqlite3.DatabaseError) as exc:
-            raise MastswayInputError(f"--store {self.path}: cannot open the evaluation store ({exc})") from None
+            raise MastswayInputError.of("store", f"{self.path}", f"cannot open the evaluation store ({exc})") from None
 
     def _format(self) -> int:
         """The file's store format; a new file gets :data:`FORMAT`."""
