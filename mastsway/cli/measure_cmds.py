@@ -186,6 +186,7 @@ def synth(height: float, load: float, model_file: str | None, sets: tuple[str, .
     from mastsway.errors import MastswayInputError
     from mastsway.measurements.synth import write_synthetic_recording
     from mastsway.outputs import StagedOutputs
+    from mastsway.simulation import run_sway_test
     from mastsway.simulation.script import parse_script
 
     if not 0 <= noise < math.inf:
@@ -203,7 +204,7 @@ def synth(height: float, load: float, model_file: str | None, sets: tuple[str, .
         #           as float arrays while built and ~10 characters of text each
         frames = idle / min(s.dtout for s in dynamic) + sum(s.duration / s.dtout for s in dynamic)
         check_memory(frames * 9 * 100, f"--idle {idle:g} s")
-    result = case.simulation().run()
+    result = run_sway_test(height, load, model_file=model_file, overrides=sets, params=params)
     if result.release_time is None or result.pre_pull_time is None:
         raise MastswayInputError("the simulation has no pull and release to record")
     with StagedOutputs() as staged:
