@@ -1,5 +1,4 @@
 """The manual (docs/, MkDocs) builds without warnings, its API reference from the docstrings."""
-import shutil
 import subprocess
 import sys
 

@@ -164,19 +164,19 @@ def load_map(path: str | Path) -> ParameterMap:
     from mastsway.inputs import read_text
 
     if not path.exists():
-        raise MastswayInputError(f"--map {path}: file does not exist")
+        raise MastswayInputError.of("map", f"{path}", "file does not exist")
     try:
         d = json.loads(read_text(path, what="map file"))
     except (json.JSONDecodeError, RecursionError) as exc:
-        raise MastswayInputError(f"--map {path}: not a JSON map file ({type(exc).__name__})") from None
+        raise MastswayInputError.of("map", f"{path}", f"not a JSON map file ({type(exc).__name__})") from None
     if not isinstance(d, dict) or d.get("format") != MAP_FORMAT:
-        raise MastswayInputError(f"--map {path}: format is not {MAP_FORMAT!r}")
+        raise MastswayInputError.of("map", f"{path}", f"format is not {MAP_FORMAT!r}")
     if d.get("version") != MAP_VERSION:
-        raise MastswayInputError(f"--map {path}: version = {d.get('version')!r}: this mastsway reads {MAP_VERSION}")
+        raise MastswayInputError.of("map", f"{path}", f"version = {d.get('version')!r}: this mastsway reads {MAP_VERSION}")
     try:
         return ParameterMap.from_json(d)
     except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as exc:
-        raise MastswayInputError(f"--map {path}: malformed map file ({type(exc).__name__}: {exc})") from None
+        raise MastswayInputError.of("map", f"{path}", f"malformed map file ({type(exc).__name__}: {exc})") from None
 
 
 def _levels(values) -> str:

@@ -205,7 +205,7 @@ def check_cmd(controller_file, model_file, mast, sets, params, map_file, loads, 
 def simulate_controlled(system, parameters, scenario_arg, scenario_sets, controller_file, seed, plot, band,
                         as_json) -> None:
     """``mastsway simulate --scenario NAME --controller ctrl.toml``: open and closed loop side by side."""
-    from mastsway.cli.options import check_script
+    from mastsway.case import check_script
     from mastsway.control.closed_loop import compare
     from mastsway.control.controller_file import read_controller
     from mastsway.errors import MastswayInputError

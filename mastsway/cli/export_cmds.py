@@ -70,16 +70,14 @@ def linearize(height, load, model_file, mast, sets, params, map_file, heights, l
         model_file = f"mast:{mast}"
     ins = parse_signals(inputs, INPUTS, "--inputs")
     outs = parse_signals(outputs, OUTPUT_GROUPS, "--outputs")
-    model = load_model(model_file, list(sets))
     if map_file is None:
         if height is None or load is None:
             raise MastswayInputError("linearize: give --height and --load (or --map with --heights and --loads)")
+        from mastsway.cli.case_options import case_from_options
         from mastsway.export.statespace import linear_model
-        from mastsway.model.parameters import resolve_parameters
-        from mastsway.model.system import build_system
 
-        lm = linear_model(build_system(model, height, load), resolve_parameters(model, params, height, load),
-                          ins, outs)
+        case = case_from_options(height, load, model_file, sets, params)
+        lm = linear_model(case.system(), case.resolved_parameters(), ins, outs)
         lm.save(out)
         summary = {"out": out, **lm.metadata()}
         if as_json:
@@ -97,13 +95,18 @@ def linearize(height, load, model_file, mast, sets, params, map_file, heights, l
     from mastsway.export.lpv import linear_family
 
     pmap = load_map(map_file)
+    model = load_model(model_file, list(sets))
     family = linear_family(model, pmap, _floats(heights, "--heights"), _floats(loads, "--loads"), params,
                            ins, outs, map_file)
     family.save(out)
     reasons = [r for row in family.outside for r in row if r]
     if reasons:
-        click.echo(f"mastsway: warning: extrapolating the map at {len(reasons)} of {family.extrapolated.size} "
-                   f"grid points (flagged in {out}): {reasons[0]}", err=True)
+        import warnings
+
+        from mastsway.errors import MastswayWarning
+
+        warnings.warn(f"extrapolating the map at {len(reasons)} of {family.extrapolated.size} grid points "
+                      f"(flagged in {out}): {reasons[0]}", MastswayWarning, stacklevel=1)
     summary = {"out": out, "map": map_file, "heights": family.heights.tolist(), "loads": family.loads.tolist(),
                "points": [{"height": float(h), "load": float(m), "frequencies_hz": m_.frequencies.tolist(),
                            "damping_ratios": m_.damping_ratios.tolist(), "extrapolated": family.outside[i][k]}
@@ -173,8 +176,8 @@ def shape(height, load, model_file, sets, params, axis, distance, v_max, a_max, 
     from mastsway.export.plots import plot_robustness, plot_shaping
     from mastsway.export.statespace import parse_signals
     from mastsway.jsonsafe import json_safe
-    from mastsway.model.loader import load_model
-    from mastsway.model.parameters import Parameters, resolve_parameters
+    from mastsway.cli.case_options import case_from_options
+    from mastsway.model.parameters import Parameters
     from mastsway.model.system import build_system
     from mastsway.outputs import StagedOutputs, check_output_file
 
@@ -189,9 +192,8 @@ def shape(height, load, model_file, sets, params, axis, distance, v_max, a_max, 
     if not folder.absolute().parent.is_dir():
         raise MastswayInputError(f"--out {out}: folder {folder.parent} does not exist")
     check_output_file(folder / "shaping.json" if folder.is_dir() else folder, "--out")
-    model = load_model(model_file, list(sets))
-    system = build_system(model, height, load)
-    parameters = resolve_parameters(model, params, height, load)
+    case = case_from_options(height, load, model_file, sets, params)
+    system, parameters, model = case.system(), case.resolved_parameters(), case.model()
     command = Command(axis, distance, v_max, a_max)
     command.profile()
     pmap = None

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import click
 
-from mastsway.cli.options import check_model, dashboard_option, with_mast_options
+from mastsway.cli.case_options import case_from_options
+from mastsway.cli.options import dashboard_option, with_mast_options
 from mastsway.errors import MastswayInputError
 from mastsway.jsonsafe import json_safe
 from mastsway.outputs import StagedOutputs
@@ -51,18 +52,14 @@ def _out_dir(out: str) -> Path:
 def _setup(model_file, sets, height, load, params, duration):
     """(SimConfig, model, base Parameters) after checking the model and the configuration."""
     from mastsway.identification.batch import SimConfig
-    from mastsway.model.parameters import resolve_parameters
-    from mastsway.model.system import build_system
 
     from mastsway.budget import check_seconds
 
     check_seconds(duration, f"--duration {duration:g}")
+    case = case_from_options(height, load, model_file, sets, params, sway_seconds=duration)
     config = SimConfig(float(height), float(load), float(duration),
-                       None if model_file is None else str(model_file), tuple(sets))
-    model = config.model()
-    check_model(model)
-    build_system(model, height, load)  # checks height and load
-    return config, model, resolve_parameters(model, params, height, load)
+                       None if model_file is None else str(model_file), tuple(sets), solver=case.solver)
+    return config, case.model(), case.resolved_parameters()
 
 
 def _store(store: str | None, out: Path):
@@ -280,8 +277,12 @@ def _warn_integration(result) -> None:
     """One line on stderr each when the sway at the result is less accurate than the
     calibration promised (a grid's, or after the refit at a recalibrated tolerance), and when
     the integration error moves an estimate by more than its interval."""
+    import warnings
+
+    from mastsway.errors import MastswayWarning
+
     for warning in result.integration_warnings():
-        click.echo(f"mastsway: warning: {warning}", err=True)
+        warnings.warn(warning, MastswayWarning, stacklevel=1)
 
 
 def _fit_plots(result, meas, criterion, staged, outdir: Path, height, load) -> None:

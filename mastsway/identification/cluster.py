@@ -76,6 +76,9 @@ def dask_client(scheduler: str | None = None, n_workers: int = LOCAL_WORKERS,
                 connect_timeout: float = CONNECT_TIMEOUT_S) -> Iterator["distributed.Client"]:  # noqa: F821
     """A ``distributed.Client`` on a fresh local cluster (:func:`local_cluster`) or on the
     scheduler at ``scheduler`` (``tls://`` with Dask's TLS configuration, or ``tcp://``)."""
+    from mastsway.errors import require_extra
+
+    require_extra("distributed", "dask")
     from distributed import Client
 
     if scheduler in (None, "local"):
@@ -83,7 +86,7 @@ def dask_client(scheduler: str | None = None, n_workers: int = LOCAL_WORKERS,
             yield client
         return
     if not scheduler.startswith(("tcp://", "tls://", "inproc://")) and "://" in scheduler:
-        raise MastswayInputError(f"--scheduler {scheduler}: unsupported protocol (use tls://HOST:PORT)")
+        raise MastswayInputError.of("scheduler", f"{scheduler}", "unsupported protocol (use tls://HOST:PORT)")
     if scheduler.startswith("tls://"):
         _check_tls_configuration(scheduler)
     elif not scheduler.startswith("inproc://"):
@@ -116,6 +119,8 @@ def _check_tls_configuration(scheduler: str) -> None:
 
 def task_key(task_id: str, func: Callable, args: tuple) -> str:
     """Dask key of a task: its id plus a token of function and arguments (unique on a shared cluster)."""
-    from dask.base import tokenize
+    from mastsway.errors import require_extra
+
+    tokenize = require_extra("dask.base", "dask").tokenize
 
     return f"mastsway-{task_id}-{tokenize(getattr(func, '__qualname__', repr(func)), func.__module__, args)}"

@@ -36,6 +36,7 @@ from typing import Iterable
 import numpy as np
 
 from mastsway.errors import MastswayInputError
+from mastsway.identification.evaluation import Evaluation
 from mastsway.trace import SwayTrace
 
 SCHEMA = """
@@ -86,7 +87,7 @@ class EvaluationStore:
             self.format = self._format()
             self.db.executescript(SCHEMA)
         except (OSError, sqlite3.DatabaseError) as exc:
-            raise MastswayInputError(f"--store {self.path}: cannot open the evaluation store ({exc})") from None
+            raise MastswayInputError.of("store", f"{self.path}", f"cannot open the evaluation store ({exc})") from None
 
     def _format(self) -> int:
         """The file's store format; a new file gets :data:`FORMAT`."""
@@ -164,7 +165,6 @@ class EvaluationStore:
 
     def get_many(self, keys: Iterable[str]) -> dict:
         """{key: Evaluation} for the keys present (marked ``cached``)."""
-        from mastsway.identification.batch import Evaluation
 
         keys = list(dict.fromkeys(keys))
         out, damaged = {}, []

@@ -28,8 +28,8 @@ def builtin_mast_text(name: str | None) -> tuple[str, str]:
 
         if name in build_names():
             return build_text(name), f"catalogue build {name}"
-        raise MastswayInputError(f"--mast {name!r}: unknown mast (built in: {', '.join(mast_names())}; "
-                                 f"catalogue builds: `mastsway masts`)")
+        raise MastswayInputError.of("mast", repr(name), f"unknown mast (built in: {', '.join(mast_names())}; "
+                                                        f"catalogue builds: `mastsway masts`)")
     text = resources.files("mastsway").joinpath(f"data/masts/{name}.toml").read_text()
     return text, f"built-in mast {name}"
 

@@ -33,7 +33,7 @@ from typing import Iterable, Mapping
 
 from mastsway.errors import MastswayInputError
 from mastsway.model.loader import PARAMETER_NAMES
-from mastsway.model.parameters import Parameters
+from mastsway.model.torsion import Parameters
 
 FORMAT = 1
 UNITS = {"kappa": "N mm/rad", "c": "N mm s/rad"}
@@ -68,7 +68,7 @@ def read_parameter_set(path: str | Path, names: Iterable[str] = PARAMETER_NAMES)
     try:
         data = tomllib.loads(read_text(path, what="parameter-set file"))
     except tomllib.TOMLDecodeError as exc:
-        raise MastswayInputError(f"--params {path}: malformed TOML: {exc}") from None
+        raise MastswayInputError.of("params", str(path), f"malformed TOML: {exc}") from None
     meta = data.get("parameter_set", {})
     table = data.get("parameters")
     if not isinstance(meta, dict):

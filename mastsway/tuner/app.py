@@ -35,7 +35,7 @@ from starlette.responses import FileResponse, JSONResponse
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
-from mastsway.errors import MastswayInputError
+from mastsway.errors import MastswayError, MastswayInputError
 from mastsway.jsonsafe import json_safe
 from mastsway.tuner.guard import MAX_BODY, LocalGuard
 from mastsway.tuner.session import RecordingRequest, SaveConflict, TuneSession
@@ -54,7 +54,7 @@ def create_app(session: TuneSession, token: str, port: int, max_body: int = MAX_
         except SaveConflict as exc:
             session.log(f"mastsway: error: {exc}")
             return JSONResponse({"error": str(exc)}, status_code=409)
-        except MastswayInputError as exc:
+        except MastswayError as exc:
             session.log(f"mastsway: error: {exc}")
             return JSONResponse({"error": str(exc)}, status_code=400)
         except Exception as exc:  # noqa: BLE001 - a request must never take the server down
