@@ -19,7 +19,7 @@ import warnings
 from contextlib import contextmanager
 from typing import Callable, Iterator
 
-from mastsway.errors import MastswayInputError
+from mastsway.errors import MastswayInputError, MastswayWarning
 
 LOCAL_WORKERS = 2
 CONNECT_TIMEOUT_S = 10.0
@@ -29,7 +29,7 @@ LOCAL_HOST = "127.0.0.1"
 _show_dashboard: Callable[[str], None] | None = None
 
 
-class UnauthenticatedSchedulerWarning(UserWarning):
+class UnauthenticatedSchedulerWarning(MastswayWarning):
     """A scheduler reached over plain ``tcp://``: no authentication, no encryption."""
 
 

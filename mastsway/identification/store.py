@@ -35,7 +35,7 @@ from typing import Iterable
 
 import numpy as np
 
-from mastsway.errors import MastswayInputError
+from mastsway.errors import MastswayInputError, MastswayWarning
 from mastsway.identification.evaluation import Evaluation
 from mastsway.trace import SwayTrace
 
@@ -184,7 +184,7 @@ class EvaluationStore:
         if damaged:
             self._stale.update(damaged)
             warnings.warn(f"{self.path}: {len(damaged)} stored evaluation(s) are damaged or do not belong "
-                          f"to their key; they are simulated again and replaced", stacklevel=2)
+                          f"to their key; they are simulated again and replaced", MastswayWarning, stacklevel=2)
         return out
 
     def _evaluation(self, row, evaluation_type):

@@ -41,6 +41,7 @@ import math
 import warnings
 from functools import lru_cache
 
+from mastsway.errors import MastswayWarning
 from mastsway.model.build import (
     CHAIN_POINTS,
     OVERLAP_MARGIN,
@@ -196,7 +197,7 @@ def entry(name: str) -> dict:
             "closed_height": b["closed_height"]}
 
 
-class CapacityWarning(UserWarning):
+class CapacityWarning(MastswayWarning):
     """A load above the capacity chart at that height (the mast is still simulated)."""
 
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mastsway.errors import NoEquilibriumError
+from mastsway.errors import MastswayWarning, NoEquilibriumError
 from mastsway.model.parameters import Parameters
 from mastsway.model.system import MM, MastSystem
 from mastsway.physics import kernel as K
@@ -155,10 +155,14 @@ def linear_validity(eq: Equilibrium, parameters: Parameters, M: np.ndarray, Kmat
     return out
 
 
+class LinearValidityWarning(MastswayWarning):
+    """The linearised model does not represent the nonlinear mast's sway well at this point."""
+
+
 def warn_validity(messages: list[str], where: str) -> None:
-    """Each message as a UserWarning, prefixed with ``where`` (the model it is about)."""
+    """Each message as a :class:`LinearValidityWarning`, prefixed with ``where`` (the model it is about)."""
     for message in messages:
-        warnings.warn(f"{where}: {message}", UserWarning, stacklevel=3)
+        warnings.warn(f"{where}: {message}", LinearValidityWarning, stacklevel=3)
 
 
 @dataclass
