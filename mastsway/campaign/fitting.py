@@ -19,6 +19,7 @@ import numpy as np
 from mastsway.errors import MastswayInputError
 
 THESIS_SPACES = ("thesis", "table-7.1", "table_7_1")
+DERIVED_SPACES = ("default", "derived")      # spaces.load_space's names: no file
 
 
 def store_path(campaign_path: str | Path, key: str, out: str | Path | None = None) -> Path:
@@ -79,7 +80,8 @@ def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> d
     else None), and integration_notes
     (:meth:`~mastsway.identification.search.FitResult.integration_notes`); release s from the
     recording's start; sim_sets: the ``--set`` strings it simulated with, the calibrated fit
-    tolerance included.  The fit's ``space`` is "thesis" (Table 7.1 of the model file) or a
+    tolerance included.  The fit's ``space`` is "thesis" (Table 7.1 of the model file),
+    "default" or "derived" (:func:`~mastsway.identification.spaces.load_space`) or a
     space file relative to the campaign file.  The simulated trace is the whole measured
     duration at the fitted parameters."""
     from mastsway.campaign.spec import load_campaign
@@ -95,7 +97,8 @@ def fit_configuration(campaign_path: str, key: str, out: str | None = None) -> d
     measured = load_measurement(conf.measurement, conf.markers or None, release_time=conf.release_time)
     model_file = None if campaign.model is None else str(campaign.model)
     spec = campaign.fit.space
-    space = "table-7.1" if spec.lower() in THESIS_SPACES else campaign.folder / spec
+    space = ("table-7.1" if spec.lower() in THESIS_SPACES else spec.lower() if spec.lower() in DERIVED_SPACES
+             else campaign.folder / spec)
     setup = FitSetup.create(conf.height, conf.load, criterion=campaign_criterion(campaign),
                             model_file=model_file, sets=tuple(campaign.sets),
                             params=campaign.base_parameters, space=space)

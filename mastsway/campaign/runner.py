@@ -38,7 +38,7 @@ from mastsway.campaign.spec import Campaign, Configuration
 from mastsway.campaign.tasks import simulate_sway
 from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import PERSISTENT_FAILURES
-from mastsway.campaign.fitting import THESIS_SPACES
+from mastsway.campaign.fitting import DERIVED_SPACES, THESIS_SPACES
 from mastsway.outputs import StagedOutputs, check_output_folder, write_text
 
 #: bump when a fit's result changes for the same inputs: stored fits are redone (2: a fit whose
@@ -87,7 +87,7 @@ def fit_fingerprint(campaign: Campaign, conf: Configuration, model_data: dict) -
     (every value after the campaign's ``sets``).  A stored fit is reused only while it is
     unchanged."""
     space = campaign.fit.space
-    space_file = None if space.lower() in THESIS_SPACES else campaign.folder / space
+    space_file = None if space.lower() in THESIS_SPACES + DERIVED_SPACES else campaign.folder / space
     inputs = {"version": FIT_VERSION, "height": conf.height, "load": conf.load,
               "recording": _file_digest(conf.measurement), "markers": conf.markers,
               "release_time": conf.release_time, "fit": _result_settings(campaign.fit),

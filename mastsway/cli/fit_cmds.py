@@ -143,8 +143,10 @@ _problem = [
     click.option("--sway-csv", is_flag=True,
                  help="The measurement is a sway trace CSV (time s since release, one column per "
                       "marker, mm)."),
-    click.option("--space", default="table-7.1", show_default=True,
-                 help="Parameter space file (TOML) or 'table-7.1'."),
+    click.option("--space", default="default", show_default=True,
+                 help="Parameter space: a space file (TOML, see `mastsway space`), 'table-7.1' (the "
+                      "model file's), 'derived' (Table 7.1's shape around --params) or 'default' "
+                      "(Table 7.1 where the model has it for H, M, else derived)."),
     click.option("--markers", default=None, metavar="NAME[=W],...",
                  help="Markers in J with weights (default: the model's [criterion], the mast frame)."),
     click.option("--window", type=float, default=None, help="Seconds after release in J (default 6)."),
@@ -511,4 +513,42 @@ def sensitivity(height, load, model_file, sets, params, parameters, ranges, outp
                f"{outdir / 'sensitivity.json'}, {outdir / 'sensitivity.png'}")
 
 
-COMMANDS = [sweep, fit, sensitivity]
+# ----------------------------------------------------------------- space --
+@click.command()
+@with_mast_options
+@click.option("--space", default="default", show_default=True,
+              help="The space to print: 'default', 'derived', 'table-7.1' or a space file.")
+@click.option("--out", "out", default=None, type=click.Path(dir_okay=False),
+              help="Write the space file here (default: print it).")
+def space(height, load, model_file, sets, params, space, out):
+    """Print the parameter space of a fit at H, M as an editable space file: by default the
+    one `fit` and `tune` use (Table 7.1 where the model has it, else Table 7.1's shape
+    around --params).  Edit it and pass it back with `--space FILE`."""
+    from mastsway.identification.spaces import load_space, space_text
+    from mastsway.model.parameters import parameter_set_label
+    from mastsway.outputs import write_text
+
+    config, model, base = _setup(model_file, sets, height, load, params, 1.0)
+    label = parameter_set_label(model, params)
+    parsed = load_space(space, model, height, load, base, label)
+    resolved = parsed.resolve(base)
+    entry = {"height": float(height), "load": float(load),
+             "description": f"{resolved.source}; base {label} of {model.name}",
+             "fixed": dict(parsed.fixed)}
+    entry.update({sub.name.replace("[", "").replace("]", ""): {n: v.text if v.text[:1] not in "[(" or
+                                                                  v.interval else list(v.values)
+                                                              for n, v in sub.values.items()}
+                  for sub in parsed.subspaces})
+    count = f"{resolved.count():,} grid candidates" if resolved.has_grid else "intervals (no grid)"
+    text = space_text(entry, f"mastsway space: {model.name} at {height:g} mm, {load:g} kg; "
+                             f"free {', '.join(resolved.free)}; {count}.\n"
+                             f"Fit with it: mastsway fit REC --height {height:g} --load {load:g} "
+                             f"--space {out or 'FILE'}")
+    if out:
+        write_text(out, text, "--out")
+        click.echo(f"space {resolved.source}: {count} -> {out}", err=True)
+    else:
+        click.echo(text, nl=False)
+
+
+COMMANDS = [sweep, fit, sensitivity, space]

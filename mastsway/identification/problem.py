@@ -39,7 +39,7 @@ from mastsway.identification.criterion import DEFAULT_WINDOW, Criterion, Objecti
 from mastsway.identification.search import FitResult, fit, integration_bias
 from mastsway.identification.spaces import ParameterSpace, ResolvedSpace, load_space
 from mastsway.model.loader import MastModel
-from mastsway.model.parameters import Parameters, resolve_parameters
+from mastsway.model.parameters import Parameters, parameter_set_label, resolve_parameters
 from mastsway.trace import SwayTrace
 
 
@@ -83,10 +83,11 @@ class FitSetup:
     @classmethod
     def create(cls, height: float, load: float, *, criterion: Criterion,
                model_file: str | Path | None = None, sets: tuple[str, ...] | list[str] = (),
-               params: str | None = None, space: str | Path = "table-7.1") -> "FitSetup":
+               params: str | None = None, space: str | Path = "default") -> "FitSetup":
         """Check and assemble the set-up for (``height`` mm, ``load`` kg): the model
         file (None: the built-in mast) with ``sets`` (``NAME=VALUE``), the named
-        base parameter set ``params``, the space (``"table-7.1"`` or a file).
+        base parameter set ``params``, the space (``"default"``, ``"derived"``, ``"table-7.1"``
+        or a file; :func:`~mastsway.identification.spaces.load_space`).
         Every problem is a :class:`MastswayInputError` before any simulation."""
         from mastsway.model.system import build_system
 
@@ -95,7 +96,8 @@ class FitSetup:
         model = config.model()
         build_system(model, height, load)  # checks height and load
         base = resolve_parameters(model, params, height, load)
-        parameter_space = load_space(space, model, height, load)
+        parameter_space = load_space(space, model, height, load, base,
+                                     parameter_set_label(model, params))
         setup = cls(config, model, base, parameter_space, criterion)
         if not setup.space.free:
             raise MastswayInputError(f"--space {space}: no parameter takes more than one value")

@@ -18,7 +18,11 @@ A space file is TOML: ``fixed = {c1 = 1.0}`` plus tables ``theta1``, ``theta2``,
 single subspace); optional ``height``/``load`` say which configuration it is
 for.  A file of ``[[parameter_spaces]]`` entries (the model file's layout,
 Table 7.1) holds one space per configuration.  ``"table-7.1"`` names the
-entries of the model file itself.
+entries of the model file itself; ``"derived"`` the space of :func:`derived_space`
+(Table 7.1's shape around the base parameters), for every mast and configuration;
+``"default"`` Table 7.1 where the model file has a valid entry for the configuration,
+else the derived space.  ``mastsway space`` prints a space as an editable file; the
+format is documented in docs/identification.md.
 """
 from __future__ import annotations
 
@@ -35,6 +39,8 @@ from mastsway.model.loader import MastModel
 from mastsway.model.parameters import Parameters, is_parameter_name
 
 BUILTIN_NAMES = ("table-7.1", "table_7_1", "table7.1")
+DERIVED_NAMES = ("derived",)
+DEFAULT_NAMES = ("default",)
 _NUM = r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*"
 _RANGE = re.compile(rf"^{_NUM}:{_NUM}:{_NUM}$")
 _GEOM = re.compile(rf"^{_NUM}:\s*\*{_NUM}:{_NUM}$")
@@ -271,15 +277,147 @@ class ResolvedSpace:
                 "fixed": {n: v for n, v in self.start.items() if n not in self.free}}
 
 
+# ----------------------------------------------------------------- derived --
+# Table 7.1's shape: its 11 m / 1000 kg space, each range (start:step:stop of Theta1,
+# Theta2) written as the Table 7.2 value it brackets at that configuration.  The 500 kg
+# entry is not used: as printed, its Theta1 kappa1 range is empty and neither subspace
+# contains the Table 7.2 result (c3 = 1.8e10).
+_TABLE_7_2_11M_1000KG = {"frame": 4e9, "stage": 1.8e9, "inner": 2e9, "inner_damping": 1e9}
+_TABLE_7_1_11M_1000KG = {
+    "frame": ((4e9, 5e8, 6.5e9), (6.6e9, 2e8, 7.5e9)),           # kappa1
+    "stage": ((4e8, 2e8, 2e9), (1.6e9, 2e8, 2.4e9)),             # kappa2 (middle stages)
+    "inner": ((5e8, 5e8, 4e9), (1e8, 1e8, 1e9)),                 # kappa3 (the inner stage)
+    "inner_damping": ((2e8, 2e8, 2e9), (2e6, 2e6, 2e7)),         # c3 (the inner stage)
+}
+#: (start, step, stop) of Theta1 and Theta2 as factors of the base value, per role
+TABLE_7_1_SHAPE = {role: tuple(tuple(v / _TABLE_7_2_11M_1000KG[role] for v in rng) for rng in ranges)
+                   for role, ranges in _TABLE_7_1_11M_1000KG.items()}
+#: damping of the mast frame and the other stages, fixed (Table 7.1: c1 = c2 = 1), N mm s/rad
+FIXED_DAMPING = 1.0
+
+
+def number_text(value: float) -> str:
+    """``value`` as a short TOML/range literal: 4e9, 1.625e9, 2.5e-1."""
+    mantissa, exponent = f"{canonical(value):.11e}".split("e")
+    mantissa = mantissa.rstrip("0").rstrip(".")
+    if int(exponent) == 0:
+        return repr(float(mantissa))
+    return f"{mantissa}e{int(exponent)}"
+
+
+def joint_roles(model: MastModel) -> dict[str, str]:
+    """Role of each parameter's joint in Table 7.1's shape, by index: ``frame`` (j1, the
+    revolute mast frame), ``stage`` (a stage on rollers other than the innermost),
+    ``inner`` (the innermost stage), ``held`` (the fork carriage and anything else:
+    kept at the base values)."""
+    joints = model.data["joints"]
+    kinds = []
+    for name in model.joint_names:
+        j = joints[name]
+        kinds.append("frame" if j.get("type") == "revolute" and "frame" not in kinds
+                     else "stage" if j.get("slide") == "stage" else "held")
+    if "stage" in kinds:
+        kinds[len(kinds) - 1 - kinds[::-1].index("stage")] = "inner"
+    return {str(i): k for i, k in enumerate(kinds, start=1)}
+
+
+def derived_space(model: MastModel, base: Parameters, height: float | None = None,
+                  load: float | None = None, base_name: str = "the base parameters") -> dict:
+    """The default space of any mast and configuration: Table 7.1's shape around ``base``
+    (a TOML-ready table, the space-file format).
+
+    Free, as in Table 7.1: the stiffness of the mast frame and of every stage, and the
+    damping of the innermost stage; the frame's and the other stages' damping fixed at
+    1 N mm s/rad; the fork carriage's joint kept at ``base``.  Each free parameter's
+    Theta1 and Theta2 ranges are Table 7.1's (11 m / 1000 kg) scaled by the ratio of its
+    base value (rounded to 3 significant digits) to Table 7.2's value there, so that
+    ``base`` = Table 7.2 at 11 m / 1000 kg gives Table 7.1 itself (6820 candidates).
+    """
+    roles = joint_roles(model)
+    if "frame" not in roles.values() or "inner" not in roles.values():
+        raise MastswayInputError(f"{model.source}: no default parameter space (Table 7.1's shape "
+                                 f"needs a revolute mast frame and a stage joint); give --space FILE")
+    values = base.as_dict()
+    fixed, theta = {}, ({}, {})
+    for i, role in roles.items():
+        free = [(f"kappa{i}", role)] if role in ("frame", "stage", "inner") else []
+        if role == "inner":
+            free.append((f"c{i}", "inner_damping"))
+        elif role in ("frame", "stage"):
+            fixed[f"c{i}"] = FIXED_DAMPING
+        for name, shape in free:
+            centre = float(f"{values[name]:.3g}")
+            if not (math.isfinite(centre) and centre > 0):
+                raise MastswayInputError(f"{base_name}: {name} = {values[name]!r}: a default space "
+                                         f"needs a positive base value to scale Table 7.1 around")
+            for sub, factors in zip(theta, TABLE_7_1_SHAPE[shape]):
+                sub[name] = ":".join(number_text(f * centre) for f in factors)
+    entry: dict = {}
+    if height is not None:
+        entry["height"] = float(height)
+    if load is not None:
+        entry["load"] = float(load)
+    entry["description"] = (f"derived: Table 7.1's shape (11 m / 1000 kg) scaled around {base_name} "
+                            f"of {model.name}")
+    entry["fixed"] = fixed
+    entry["theta1"], entry["theta2"] = theta
+    return entry
+
+
+def space_text(entry: dict, header: str = "") -> str:
+    """A space table as an editable TOML file (``--space FILE`` reads it back)."""
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    lines += ["# Values (file units: kappa N mm/rad, c N mm s/rad): a number, a list [a, b],",
+              "# \"start:step:stop\" (MATLAB), \"start:*factor:stop\", \"linspace(a, b, n)\",",
+              "# \"geomspace(a, b, n)\" or an interval \"a..b\" (refine and global only).",
+              "# Theta = theta1 u theta2 u ...; a parameter named nowhere keeps its base value.",
+              "# Format: docs/identification.md."]
+    for key in ("height", "load"):
+        if key in entry:
+            lines.append(f"{key} = {entry[key]!r}" + ("   # mm" if key == "height" else "   # kg"))
+    if "description" in entry:
+        lines.append(f"description = {_toml_string(entry['description'])}")
+    tables = [(k, v) for k, v in entry.items() if isinstance(v, dict)]
+    for key, table in tables:
+        lines += ["", f"[{key}]"]
+        for name, value in table.items():
+            text = _toml_string(value) if isinstance(value, str) else (
+                "[" + ", ".join(number_text(v) for v in value) + "]" if isinstance(value, list)
+                else number_text(value))
+            lines.append(f"{name} = {text}")
+    return "\n".join(lines) + "\n"
+
+
+def _toml_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
 # ----------------------------------------------------------------- loading --
-def load_space(spec: str | Path, model: MastModel, height: float, load: float) -> ParameterSpace:
+def load_space(spec: str | Path, model: MastModel, height: float, load: float,
+               base: Parameters | None = None, base_name: str = "the base parameters") -> ParameterSpace:
     """The space for (``height`` mm, ``load`` kg): ``"table-7.1"`` (the model's
-    ``[[parameter_spaces]]``) or a space file."""
-    if str(spec).lower() in BUILTIN_NAMES:
+    ``[[parameter_spaces]]``), ``"derived"`` (:func:`derived_space` around ``base``,
+    named ``base_name`` in its source), ``"default"`` (Table 7.1 where the model has a
+    valid entry for the configuration, else derived) or a space file."""
+    name = str(spec).lower()
+    if name in DERIVED_NAMES + DEFAULT_NAMES:
+        if base is None:
+            raise ValueError("a derived space needs the base parameters")
+        note = ""
+        if name in DEFAULT_NAMES and model.data.get("parameter_spaces"):
+            try:
+                return load_space("table-7.1", model, height, load)
+            except MastswayInputError as exc:
+                if "no parameter space for" not in str(exc):
+                    note = f"; Table 7.1's entry is not usable: {exc}"
+        entry = derived_space(model, base, height, load, base_name)
+        return parse_space(entry, f"derived from {base_name} (Table 7.1's shape){note}")
+    if name in BUILTIN_NAMES:
         entries = model.data.get("parameter_spaces") or []
         source = f"table-7.1 ({model.source})"
         if not entries:
-            raise MastswayInputError(f"--space table-7.1: {model.source} has no [[parameter_spaces]]")
+            raise MastswayInputError(f"--space table-7.1: {model.source} has no [[parameter_spaces]] "
+                                     f"(--space default derives one from the base parameters)")
     else:
         path = Path(spec)
         source = str(path)
@@ -304,7 +442,8 @@ def _select(entries: list[dict], height: float, load: float, source: str) -> dic
             return e
     have = ", ".join(f"{e.get('height', 0):g} mm/{e.get('load', 0):g} kg" for e in entries)
     raise MastswayInputError(f"{source}: no parameter space for height={height:g} mm, "
-                             f"load={load:g} kg (it has {have})")
+                             f"load={load:g} kg (it has {have}; --space default derives one "
+                             f"from the base parameters)")
 
 
 def parse_space(entry: dict, source: str) -> ParameterSpace:
@@ -364,4 +503,5 @@ def check_size(n: int, limit: int, confirmed: bool, source: str) -> None:
 
 
 __all__ = ["ValueSet", "Subspace", "ParameterSpace", "ResolvedSpace", "parse_values",
-           "parse_space", "load_space", "check_size", "canonical"]
+           "parse_space", "load_space", "check_size", "canonical", "derived_space", "space_text",
+           "joint_roles", "TABLE_7_1_SHAPE"]

@@ -105,6 +105,19 @@ def named_sets(model: MastModel) -> list[str]:
             for k in model.data["parameters"]]
 
 
+def parameter_set_label(model: MastModel, name: str | None) -> str:
+    """The parameter set ``name`` (None: the model's default) as the command line names it,
+    e.g. ``table-6.1``, ``table-7.2`` or the file's name; ``--set`` overrides are appended."""
+    if name and (name.lower().endswith(".toml") or Path(name).is_file()):
+        label = str(name)
+    else:
+        key = _key(name or model.data.get("mast", {}).get("default_parameters", "table_6_1"))
+        label = next((n for n in named_sets(model) if _key(n) == key), key)
+    if model.parameter_overrides:
+        label += " with " + ", ".join(f"{k}={v:g}" for k, v in model.parameter_overrides.items())
+    return label
+
+
 def _key(name: str) -> str:
     return name.replace("-", "_").replace(".", "_").lower()
 
