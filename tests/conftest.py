@@ -61,6 +61,9 @@ def warm_kernels() -> None:
     if not WARM_KERNELS.exists():          # a partial copy of tests/ (test_test_setup)
         return
     start = time.perf_counter()
+    print("compiling or loading the suite's numba kernels before the workers start "
+          "(tests/warm_kernels.py: minutes the first time, seconds once cached) ...",
+          file=sys.stderr, flush=True)
     parts = [subprocess.Popen([sys.executable, str(WARM_KERNELS), part], stdout=subprocess.DEVNULL,
                               stderr=subprocess.PIPE, text=True) for part in ("fits", "checks")]
     for part in parts:

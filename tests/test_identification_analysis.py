@@ -165,3 +165,44 @@ def test_sobol_indices_of_the_ishigami_function():
         assert result.indices[name]["S1"] == pytest.approx(s1[name], abs=0.03), name
         assert result.indices[name]["ST"] == pytest.approx(st[name], abs=0.03), name
     assert result.no_effect == ["c1"]
+
+
+def test_stable_ranges_raise_table_6_3_lower_bounds_to_the_softest_standing_corner():
+    """At 11 m / 1000 kg Table 6.3's softest corner (every kappa 1e8) is unstable: the lower
+    bounds rise together to just above where the corner first stands, and no further."""
+    from mastsway.errors import NoEquilibriumError
+    from mastsway.identification.analysis import (STABILITY_MARGIN, STABILITY_STEPS, stable_ranges,
+                                                  table_6_3)
+    from mastsway.model.loader import load_model
+    from mastsway.model.parameters import Parameters
+    from mastsway.model.system import build_system
+    from mastsway.simulation.sway_test import SwayTest
+
+    model = load_model()
+    system = build_system(model, 11000.0, 1000.0)
+    base = resolve_parameters(model, None, 11000.0, 1000.0)
+    table = {n: (min(v), max(v)) for n, v in table_6_3(model).items()}
+    bounds, note = stable_ranges(system, base, table, list(table))
+    kappas = ["kappa1", "kappa2", "kappa3"]
+    assert all(bounds[n][0] > table[n][0] and bounds[n][1] == table[n][1] for n in kappas)
+    assert all(bounds[n] == table[n] for n in ("c1", "c2", "c3"))
+    assert "unstable" in note and "kappa1 1e+08" in note
+    test = SwayTest(system)
+
+    def stands(values):
+        try:
+            test.equilibria(Parameters.from_dict(values, base))
+            return True
+        except NoEquilibriumError:
+            return False
+
+    assert stands({n: bounds[n][0] for n in kappas})
+    # one bisection step and the margin lower, the corner falls over
+    f = [np.log(bounds[n][0] / table[n][0]) / np.log(table[n][1] / table[n][0]) for n in kappas]
+    assert f[0] == pytest.approx(f[1], abs=0.01) and f[1] == pytest.approx(f[2], abs=0.01)
+    below = f[0] - STABILITY_MARGIN - 2.0 ** -STABILITY_STEPS
+    assert not stands({n: table[n][0] ** (1 - below) * table[n][1] ** below for n in kappas})
+    # ranges the user gave (--range) stay; a box that stands stays
+    assert stable_ranges(system, base, table, [])[0] == table
+    firm = {**table, "kappa1": (1e9, 5e9), "kappa2": (1e9, 2e9), "kappa3": (1e9, 2e9)}
+    assert stable_ranges(system, base, firm, list(firm)) == (firm, "")

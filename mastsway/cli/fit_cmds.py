@@ -460,7 +460,8 @@ def sensitivity(height, load, model_file, sets, params, parameters, ranges, outp
                 sway_csv, markers, fit_offset, workers, scheduler, store, no_progress, out):
     """Global sensitivity (Morris or Sobol, SALib): which parameters an output cannot see."""
     from mastsway.identification.analysis import (output_function, parse_output, sample_count,
-                                                  sensitivity as run, table_6_3)
+                                                  sensitivity as run, stable_ranges, table_6_3)
+    from mastsway.model.system import build_system
     from mastsway.identification.batch import BatchEvaluator, calibrated
     from mastsway.identification.criterion import Criterion
     from mastsway.identification.measurement import load_measurement
@@ -477,13 +478,18 @@ def sensitivity(height, load, model_file, sets, params, parameters, ranges, outp
         window = criterion.sim_duration
     config, model, base = _setup(model_file, sets, height, load, params, window)
     table = {n: (min(v), max(v)) for n, v in table_6_3(model).items()}
-    table.update(_ranges_option(ranges))
+    given = _ranges_option(ranges)
+    table.update(given)
     for name in parameters:
         _check_name(name, "--parameter")
         if name not in table:
             raise MastswayInputError(f"--parameter {name}: no range (give --range {name}=LOW..HIGH)")
     bounds = {n: table[n] for n in (parameters or table)}
     parse_output(output, objective is not None)
+    bounds, stability = stable_ranges(build_system(model, height, load), base, bounds,
+                                      [n for n in bounds if n not in given])
+    if stability:
+        click.echo(f"ranges: {stability}", err=True)
     n = sample_count(method, len(bounds), samples)
     click.echo(f"{method} sensitivity of {output} over {', '.join(bounds)}: {n} simulations", err=True)
     config = calibrated(config, base)
@@ -495,7 +501,7 @@ def sensitivity(height, load, model_file, sets, params, parameters, ranges, outp
         result = run(ev, base.as_dict(), bounds, fn, output, method, samples, seed, threshold)
         counts = (ev.evaluations, ev.computed, ev.cached)
     data = result.to_dict()
-    data.update({"height": height, "load": load, "base": base.as_dict(),
+    data.update({"height": height, "load": load, "base": base.as_dict(), "ranges_note": stability,
                  "fit_offset": None if objective is None else objective.criterion.fit_offset,
                  "simulations": counts[0], "computed": counts[1], "cached": counts[2]})
     with StagedOutputs("--out") as staged:

@@ -46,8 +46,9 @@ def split_sets(sets) -> tuple[list[str], list[str]]:
 
 
 def simulate_scenario(system, parameters, scenario_arg: str, scenario_sets, out, plot, full, trace,
-                      animate, band, as_json) -> None:
-    """Run a library scenario or scenario file on ``system`` and report its sway metrics."""
+                      animate, band, as_json, label: str = "") -> None:
+    """Run a library scenario or scenario file on ``system`` and report its sway metrics;
+    ``label`` names the parameter set in the output."""
     from mastsway.scenarios import load_scenario, run_scenario
     from mastsway.scenarios.results import peak_summary
 
@@ -82,14 +83,15 @@ def simulate_scenario(system, parameters, scenario_arg: str, scenario_sets, out,
             from mastsway.scenarios.plots import animate_scenario
 
             factor = animate_scenario(res, staged.path(animate, "--animate"))
-    summary = res.summary() | {"parameters": parameters.as_dict(), "trace": trace, "plot": plot,
+    summary = res.summary() | {"parameter_set": label, "parameters": parameters.as_dict(), "trace": trace, "plot": plot,
                                "animation": animate, "exaggeration": factor,
                                "wall_time_s": round(time.perf_counter() - start, 3)}
     if as_json:
         click.echo(json.dumps(summary, indent=2))
         return
     written = ", ".join(p for p in (out, trace, plot, animate, full) if p)
-    click.echo(f"scenario {scenario.name}, h = {system.height:g} mm, load = {system.load:g} kg: motion "
+    click.echo(f"scenario {scenario.name}, h = {system.height:g} mm, load = {system.load:g} kg"
+               + (f", {label}" if label else "") + ": motion "
                f"{res.window[0]:g}-{res.window[1]:g} s" + (f" -> {written}" if written else ""))
     click.echo(peak_summary(res.metrics))
     click.echo(f"(x deflection relative to the reach carriage from {res.window[0]:g} s; residual and "

@@ -11,14 +11,22 @@ from mastsway.cli.options import check_model, with_mast_options
 
 
 def _setup(height, load, model_file, sets, params):
+    system, parameters, _ = setup_with_label(height, load, model_file, sets, params)
+    return system, parameters
+
+
+def setup_with_label(height, load, model_file, sets, params):
+    """(system, parameters, "parameters table-6.1 of triplex-hilo-1.6t"): the words every text
+    output prints, so that a result always says which parameter set made it."""
     from mastsway.model.loader import load_model
-    from mastsway.model.parameters import resolve_parameters
+    from mastsway.model.parameters import parameter_set_label, resolve_parameters
     from mastsway.model.system import build_system
 
     model = load_model(model_file, sets)
     check_model(model)
     system = build_system(model, height, load)
-    return system, resolve_parameters(model, params, height, load)
+    parameters = resolve_parameters(model, params, height, load)
+    return system, parameters, f"parameters {parameter_set_label(model, params)} of {model.name}"
 
 
 PLOT_FORMATS = (".png", ".svg", ".pdf")
@@ -74,10 +82,10 @@ def simulate(height, load, model_file, sets, params, out, plot, full, scenario, 
     if not scenario and not out:
         raise MastswayInputError("--out FILE is required (or run a --scenario)")
     start = time.perf_counter()
-    system, parameters = _setup(height, load, model_file, sets, params)
+    system, parameters, label = setup_with_label(height, load, model_file, sets, params)
     if scenario:
         return simulate_scenario(system, parameters, scenario, scenario_sets, out, plot, full, trace_file,
-                                 animate, band, as_json)
+                                 animate, band, as_json, label)
     result = Simulation(system, parameters).run()
     trace = result.sway()
     with StagedOutputs() as staged:   # all outputs appear together, only once all succeeded
@@ -89,7 +97,7 @@ def simulate(height, load, model_file, sets, params, out, plot, full, scenario, 
 
             plot_sway(trace, staged.path(plot, "--plot"),
                       f"Sway after release, h = {height / 1000:g} m, load = {load:g} kg")
-    summary = {"height": height, "load": load, "parameters": parameters.as_dict(),
+    summary = {"height": height, "load": load, "parameter_set": label, "parameters": parameters.as_dict(),
                "out": out, "plot": plot, "wall_time_s": round(time.perf_counter() - start, 3),
                "window_s": system.model.data["criterion"]["window_s"],
                "markers": characteristics_summary(trace.window(system.model.data["criterion"]["window_s"]),
@@ -97,7 +105,7 @@ def simulate(height, load, model_file, sets, params, out, plot, full, scenario, 
     if as_json:
         click.echo(json.dumps(summary, indent=2))
         return
-    click.echo(f"sway test h = {height:g} mm, load = {load:g} kg -> {out}" + (f", {plot}" if plot else "")
+    click.echo(f"sway test h = {height:g} mm, load = {load:g} kg, {label} -> {out}" + (f", {plot}" if plot else "")
                + f"  (f, zeta over the first {summary['window_s']:g} s after release)")
     print_characteristics(summary["markers"])
 
@@ -138,7 +146,7 @@ def static(height, load, model_file, sets, params, as_json):
     from mastsway.physics import kernel as K
     from mastsway.simulation.sway_test import SwayTest
 
-    system, parameters = _setup(height, load, model_file, sets, params)
+    system, parameters, label = setup_with_label(height, load, model_file, sets, params)
     test = SwayTest(system)
     pre, pulled = test.equilibria(parameters)
     sw = test.switches
@@ -146,7 +154,7 @@ def static(height, load, model_file, sets, params, as_json):
     n, r = system.ndof, system.n_rot
     x_pre = K.point_positions(pre[:n], slides, system.km)
     x_pull = K.point_positions(pulled[:n], slides, system.km)
-    out = {"height": height, "load": load, "parameters": parameters.as_dict(),
+    out = {"height": height, "load": load, "parameter_set": label, "parameters": parameters.as_dict(),
            "markers": {m: {"x_pre_pull": x_pre[r, 0] / MM, "z_pre_pull": x_pre[r, 1] / MM,
                            "deflection": (x_pull[r, 0] - x_pre[r, 0]) / MM}
                        for m, r in system.markers.items()},
@@ -159,11 +167,15 @@ def static(height, load, model_file, sets, params, as_json):
     if as_json:
         click.echo(json.dumps(out, indent=2))
         return
+    click.echo(f"equilibria h = {height:g} mm, load = {load:g} kg, {label}")
     click.echo(f"{'marker':<14}{'x pre-pull [mm]':>17}{'deflection [mm]':>17}")
     for m, v in out["markers"].items():
         click.echo(f"{m:<14}{v['x_pre_pull']:>17.3f}{v['deflection']:>17.3f}")
-    click.echo("joint angles [rad] pre-pull:  " + "  ".join(f"{a:.4e}" for a in out["joint_angles"]["pre_pull"]))
-    click.echo("joint angles [rad] full pull: " + "  ".join(f"{a:.4e}" for a in out["joint_angles"]["full_pull"]))
+    joints = system.model.data["joints"]
+    click.echo(f"{'joint':<32}{'angle pre-pull [rad]':>22}{'full pull [rad]':>17}")
+    for name, a, b in zip(out["joints"], out["joint_angles"]["pre_pull"], out["joint_angles"]["full_pull"]):
+        joint = f"{name} ({joints.get(name, {}).get('parent', '?')}-{joints.get(name, {}).get('child', '?')})"
+        click.echo(f"{joint:<32}{a:>22.4e}{b:>17.4e}")
 
 
 @click.command()
@@ -173,11 +185,12 @@ def modes(height, load, model_file, sets, params, as_json):
     """Natural frequencies and mode shapes about the pre-pull equilibrium (clearance zero)."""
     from mastsway.simulation.modes import natural_modes
 
-    system, parameters = _setup(height, load, model_file, sets, params)
+    system, parameters, label = setup_with_label(height, load, model_file, sets, params)
     result = natural_modes(system, parameters)
     if as_json:
-        click.echo(json.dumps(result.as_json(), indent=2))
+        click.echo(json.dumps(result.as_json() | {"parameter_set": label}, indent=2))
         return
+    click.echo(f"modes h = {height:g} mm, load = {load:g} kg, {label}")
     click.echo(f"{'mode':<6}{'f [Hz]':>10}   marker x shape ({', '.join(result.marker_shapes)})")
     for i, f in enumerate(result.frequencies):
         shape = ", ".join(f"{v[i]:+.3f}" for v in result.marker_shapes.values())

@@ -7,7 +7,9 @@
   characteristics, :mod:`mastsway.measurements.characteristics`);
 * :func:`sensitivity` -- Morris elementary effects or Sobol indices (SALib) of
   a chosen scalar output over log-uniform parameter ranges, and the parameters
-  that the output cannot see (section 8.3 found c1 to have no effect).
+  that the output cannot see (section 8.3 found c1 to have no effect);
+* :func:`stable_ranges` -- stiffness ranges whose every mast stands (Table 6.3's reach
+  down to masts too soft to hold themselves at 11 m).
 """
 from __future__ import annotations
 
@@ -242,6 +244,56 @@ class SensitivityResult:
                 "threshold": self.threshold, "evaluations": self.evaluations,
                 "failed": self.failed, "dropped_groups": self.dropped, "groups": self.groups,
                 "failures": [{"parameters": p, "reason": m} for p, m in self.failures]}
+
+
+STABILITY_STEPS = 7       #: bisection steps of :func:`stable_ranges` (1/128 of each log-range)
+STABILITY_MARGIN = 0.05   #: share of each log-range added above the lowest stable corner
+
+
+def stable_ranges(system, base, bounds: dict[str, tuple[float, float]], adjustable) -> tuple[dict, str]:
+    """``bounds`` with the lower bounds of the stiffness parameters in ``adjustable`` raised,
+    all by the same share of their log-range, until the softest corner of the box (every
+    kappa at its lower bound) has a stable equilibrium before and under the pull, plus
+    :data:`STABILITY_MARGIN`; and a one-line note of what was raised ('' if nothing).
+
+    Softer joints only lower the tangent stiffness, so a box whose softest corner stands
+    stands everywhere (the analysis still counts and reports any sample that fails).
+    ``system``: the configuration; ``base``: :class:`Parameters` for the rest (file units).
+    Bounds stay as given when the softest corner stands, or when even the upper bounds of
+    ``adjustable`` leave it unstable (then the samples fail and are reported)."""
+    from mastsway.errors import NoEquilibriumError
+    from mastsway.model.parameters import Parameters
+    from mastsway.simulation.sway_test import SwayTest
+
+    soft = [n for n in adjustable if n.startswith("kappa") and n in bounds]
+    if not soft or not all(0 < lo < hi for lo, hi in bounds.values()):   # (sensitivity refuses those)
+        return dict(bounds), ""
+    test = SwayTest(system)
+    fixed = {n: lo for n, (lo, _) in bounds.items() if n.startswith("kappa") and n not in soft}
+
+    def corner(f: float) -> dict[str, float]:
+        return {**fixed, **{n: bounds[n][0] ** (1 - f) * bounds[n][1] ** f for n in soft}}
+
+    def stands(f: float) -> bool:
+        try:
+            test.equilibria(Parameters.from_dict(corner(f), base))
+            return True
+        except NoEquilibriumError:
+            return False
+
+    if stands(0.0) or not stands(1.0):
+        return dict(bounds), ""
+    lo, hi = 0.0, 1.0
+    for _ in range(STABILITY_STEPS):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if stands(mid) else (mid, hi)
+    f = min(1.0, hi + STABILITY_MARGIN)
+    raised = {n: (float(f"{v:.3g}"), bounds[n][1]) for n, v in corner(f).items() if n in soft}
+    note = (f"at {system.height:g} mm, {system.load:g} kg the mast is unstable with every kappa at the "
+            f"lower bound ({', '.join(f'{n} {bounds[n][0]:.3g}' for n in soft)}): lower bounds raised to "
+            f"{', '.join(f'{n} {raised[n][0]:.3g}' for n in soft)} (the softest stable corner "
+            f"+{STABILITY_MARGIN:.0%} of each log-range; --range sets them)")
+    return {**bounds, **raised}, note
 
 
 def sample_count(method: str, k: int, samples: int) -> int:
