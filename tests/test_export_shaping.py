@@ -98,7 +98,10 @@ def test_zv_cuts_the_nonlinear_residual_by_90_percent_at_the_design_point():
     first mode leave <= 10 % of the unshaped reach command's residual sway, at a time cost of
     half a period (ZV) and one period (ZVD)."""
     system, parameters = mast()
-    res = study(system, parameters, Command("reach", **{k: v for k, v in REACH.items() if k != "t0"}))
+    told = []
+    res = study(system, parameters, Command("reach", **{k: v for k, v in REACH.items() if k != "t0"}),
+                progress=told.append)
+    assert told == ["1 of 3: unshaped", "2 of 3: ZV", "3 of 3: ZVD"]       # shape's progress lines
     m = res.marker
     plain, zv, zvd = res.runs
     assert plain.residual[m] > 1.0                               # mm: the unshaped reach leaves sway

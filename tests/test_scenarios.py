@@ -351,4 +351,9 @@ def test_plot_and_animation_are_written(tmp_path, sway_test_result):
     assert Image.open(tmp_path / "p.png").size[0] > 800
     factor = animate_scenario(sway_test_result, tmp_path / "a.gif", max_frames=6)
     gif = Image.open(tmp_path / "a.gif")
-    assert 4 <= gif.n_frames <= 7 and factor == 10.0          # 107 mm peak shown as ~1 m
+    # the 107 mm peak drawn as 2.1 m beside a 12 m mast: between 12 % and 30 % of the height
+    assert 4 <= gif.n_frames <= 7 and factor == 20.0
+    peak = max(abs(m.peak_deflection) for m in sway_test_result.metrics.values())
+    top = max(float(v[:, 1].max()) for v in sway_test_result.absolute.values())
+    assert 0.12 * top < factor * peak <= 0.3 * top
+    assert gif.size[0] >= 500 and gif.size[1] >= 600

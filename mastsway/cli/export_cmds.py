@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import click
 
@@ -194,7 +195,12 @@ def shape(height, load, model_file, sets, params, axis, distance, v_max, a_max, 
         par = Parameters.from_dict(pmap.predict(h, m), parameters) if pmap else parameters
         off.append((vary, v, build_system(model, h, m), par))
     mode = (frequency, damping) if frequency is not None else None
-    result = study(system, parameters, command, names, mode, window, off_design=off)
+    began = time.perf_counter()
+
+    def progress(text: str) -> None:
+        click.echo(f"shape: simulating {text} ({time.perf_counter() - began:.0f} s)", err=True)
+
+    result = study(system, parameters, command, names, mode, window, off_design=off, progress=progress)
     folder.mkdir(exist_ok=True)
     summary = json_safe(result.as_json())
     (folder / "shaping.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")

@@ -12,6 +12,7 @@ equilibrium after the command: after a lift the mast stands at another height).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -132,16 +133,25 @@ class ShapingStudy:
 
 def study(system: MastSystem, parameters: Parameters, command: Command, names=("zv", "zvd"),
           mode: tuple[float, float] | None = None, window: float | None = None, rtol: float | None = None,
-          off_design: list[tuple[str, float, MastSystem, Parameters]] = ()) -> ShapingStudy:
+          off_design: list[tuple[str, float, MastSystem, Parameters]] = (),
+          progress: Callable[[str], None] | None = None) -> ShapingStudy:
     """Design the shapers on the first mode (or ``mode`` = (Hz, zeta) from a fit), run them, and
-    re-run them unchanged on the ``off_design`` configurations (label, value, system, parameters)."""
+    re-run them unchanged on the ``off_design`` configurations (label, value, system, parameters).
+    ``progress(text)`` is told before each simulation ("3 of 15: ZV, load 750")."""
     source = "given" if mode is not None else "linear model, first mode"
     f, zeta = mode if mode is not None else sway_mode(system, parameters)
     shapers: list[Shaper] = [design(n, f, zeta) for n in names]
     window = window if window is not None else 3.0 / f
     base = command.profile()
     profiles = [("unshaped", base)] + [(s.name, s.shape(base)) for s in shapers]
-    runs = [run_command(system, parameters, command, p, n, window, rtol) for n, p in profiles]
+    total, done = len(profiles) * (1 + len(off_design)), iter(range(1, 10 ** 9))
+
+    def run(sys_r, par_r, p, n, where):
+        if progress is not None:
+            progress(f"{next(done)} of {total}: {n}{where}")
+        return run_command(sys_r, par_r, command, p, n, window, rtol)
+
+    runs = [run(system, parameters, p, n, "") for n, p in profiles]
     result = ShapingStudy(system.height, system.load, command, f, zeta, source, shapers, runs)
     marker = result.marker
     for label, value, sys_v, par_v in off_design:
@@ -149,7 +159,7 @@ def study(system: MastSystem, parameters: Parameters, command: Command, names=("
         row = {"vary": label, "value": value, "frequency_hz": f_v, "frequency_ratio": f_v / f}
         plain = None
         for n, p in profiles:
-            r = run_command(sys_v, par_v, command, p, n, window, rtol).residual[marker]
+            r = run(sys_v, par_v, p, n, f", {label} {value:g}").residual[marker]
             plain = r if plain is None else plain
             row[f"residual_mm_{n}"] = r
             row[f"ratio_{n}"] = r / plain

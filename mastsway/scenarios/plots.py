@@ -15,7 +15,9 @@ import math
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.lines  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mastsway.plotting import COLORS  # noqa: E402
@@ -65,11 +67,20 @@ def plot_scenario(res: ScenarioResult, path, title: str = "") -> None:
     plt.close(fig)
 
 
-def exaggeration(res: ScenarioResult, shown: float = 1200.0) -> float:
-    """A round factor that shows the largest deflection as about ``shown`` mm."""
+#: share of the mast's height the largest exaggerated deflection is drawn as in the side view
+SHOWN_SHARE = 0.3
+
+
+def exaggeration(res: ScenarioResult, shown: float | None = None) -> float:
+    """A round factor (1, 2, 5 x 10^n, at most 1000) that shows the largest deflection as about
+    ``shown`` mm; default :data:`SHOWN_SHARE` of the highest marker's height, so that a sway of
+    a few hundredths of the height is plainly visible beside the mast."""
     peak = max((abs(v.peak_deflection) for v in res.metrics.values()), default=0.0)
     if peak <= 0:
         return 1.0
+    if shown is None:
+        top = max((float(np.max(v[:, 1])) for v in res.absolute.values()), default=0.0)
+        shown = SHOWN_SHARE * max(top, 1000.0)
     raw = shown / peak
     mag = 10 ** math.floor(math.log10(raw))
     factor = max(f * mag for f in (1, 2, 5) if f * mag <= raw) if raw >= 1 else 1.0
@@ -136,20 +147,31 @@ def animate_scenario(res: ScenarioResult, path, fps: float = 10.0, max_frames: i
             pts[:, 0] -= shift[k]
         return out
 
-    all_pts = np.vstack([np.vstack(list(lines(k).values())) for k in (frames[0], frames[-1])])
-    fig, ax = plt.subplots(figsize=(4.2, 7.0), dpi=70)
+    drawn = {k: lines(k) for k in frames}
+    all_pts = np.vstack([pts for k in frames for pts in drawn[k].values()])
+    fig, ax = plt.subplots(figsize=(6.0, 7.6), dpi=90)
     ax.set_aspect("equal")
-    ax.set_xlim(all_pts[:, 0].min() - 600, max(all_pts[:, 0].max(), all_pts[:, 0].min() + 2500) + 900)
+    x_lo, x_hi = all_pts[:, 0].min() - 700, all_pts[:, 0].max() + 700
+    centre, half = 0.5 * (x_lo + x_hi), 0.5 * max(x_hi - x_lo, 4000.0)
+    ax.set_xlim(centre - half, centre + half)
     ax.set_ylim(-300, all_pts[:, 1].max() + 700)
     ax.axhline(0.0, color="0.6", lw=0.8, ls="--")
-    ax.set_xlabel("x [mm]")
-    ax.set_ylabel("z [mm]")
-    ax.set_title(f"{res.scenario}: h = {res.height / 1000:g} m, {res.load:g} kg\n"
-                 f"x deflections relative to the reach carriage\nfrom {res.window[0]:g} s exaggerated x{factor:g}"
-                 + ("; the view\nfollows the travelling truck" if follow else ""), fontsize=9)
-    artists = {name: ax.plot([], [], lw=2.2 if name in MAST_BODIES else 1.5, animated=True,
-                             color=COLORS.get(name, {"load": "tab:red", "forks": "0.35"}.get(name, "0.2")))[0]
-               for name in lines(frames[0])}
+    in_m = matplotlib.ticker.FuncFormatter(lambda v, _: f"{v / 1000:g}")
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(5))
+    ax.xaxis.set_major_formatter(in_m)
+    ax.yaxis.set_major_formatter(in_m)
+    ax.set_xlabel("x [m] (deflections exaggerated)")
+    ax.set_ylabel("z [m]")
+    ax.set_title(f"{res.scenario}: h = {res.height / 1000:g} m, {res.load:g} kg. x deflections relative\n"
+                 f"to the reach carriage from {res.window[0]:g} s exaggerated x{factor:g}"
+                 + ("; the view follows the truck" if follow else ""), fontsize=9)
+    style = {name: dict(lw=2.2 if name in MAST_BODIES else 1.5,
+                        color=COLORS.get(name, {"load": "tab:red", "forks": "0.35"}.get(name, "0.2")))
+             for name in drawn[frames[0]]}
+    artists = {name: ax.plot([], [], animated=True, **style[name])[0] for name in style}
+    ax.legend([matplotlib.lines.Line2D([], [], **style[n]) for n in style],
+              [n.replace("_", " ") for n in style], loc="upper left", bbox_to_anchor=(1.02, 1.0),
+              fontsize=8, frameon=False)
     clock = ax.text(0.97, 0.02, "", transform=ax.transAxes, ha="right", fontsize=8, animated=True)
     fig.tight_layout()
     fig.canvas.draw()
@@ -157,7 +179,7 @@ def animate_scenario(res: ScenarioResult, path, fps: float = 10.0, max_frames: i
     images = []
     for k in frames:
         fig.canvas.restore_region(background)
-        for name, pts in lines(k).items():
+        for name, pts in drawn[k].items():
             artists[name].set_data(pts[:, 0], pts[:, 1])
             ax.draw_artist(artists[name])
         clock.set_text(f"t = {res.time[k]:5.2f} s")
