@@ -17,6 +17,8 @@ retried task gives the same result bit for bit and it is still stored once.
 """
 from __future__ import annotations
 
+import sys
+
 from contextlib import ExitStack
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
@@ -50,8 +52,9 @@ class TaskRunner:
     """
 
     def __init__(self, scheduler: str | None = None, n_workers: int = LOCAL_WORKERS,
-                 connect_timeout: float = CONNECT_TIMEOUT_S):
+                 connect_timeout: float = CONNECT_TIMEOUT_S, progress: bool = False):
         self.scheduler, self.n_workers, self.connect_timeout = scheduler, n_workers, connect_timeout
+        self.progress = progress      # a tqdm bar on stderr (done, elapsed, time left) per round
         self._stack = ExitStack()
         self._client = None
 
@@ -63,24 +66,38 @@ class TaskRunner:
         self._client = None
 
     def run(self, func: Callable[..., Any], tasks: Mapping[str, tuple], *,
-            on_result: Callable[[str, Any], None] | None = None) -> dict[str, Any]:
+            on_result: Callable[[str, Any], None] | None = None, desc: str = "tasks") -> dict[str, Any]:
         """``{id: func(*args)}`` for every task; ``on_result(id, value)`` once per id as each finishes.
 
         ``func`` must be importable on the workers (a module-level function of an
         installed package) and deterministic.  A task that raises re-raises here
         after the results that finished before it were passed to ``on_result``.
+        With ``progress``, a bar named ``desc`` counts the finished tasks.
         """
         results: dict[str, Any] = {}
+        if not tasks:
+            return results
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
 
+            bar = tqdm(total=len(tasks), desc=desc, unit="task", file=sys.stderr, smoothing=0)
+        try:
+            return self._run(func, tasks, results, on_result, bar)
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def _run(self, func, tasks, results, on_result, bar) -> dict[str, Any]:
         def store(task_id: str, value: Any) -> None:
             if task_id in results:  # pragma: no cover - Dask reports each future once
                 return
             results[task_id] = value
+            if bar is not None:
+                bar.update(1)
             if on_result is not None:
                 on_result(task_id, value)
 
-        if not tasks:
-            return results
         if self.scheduler == "serial":
             for task_id, args in tasks.items():
                 store(task_id, func(*args))

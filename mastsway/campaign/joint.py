@@ -191,7 +191,7 @@ def fit_joint_maps(campaign, points: Sequence[FittedPoint], out: Path, runner: T
             return
         write_text(folder / f"{task_id}.json", json.dumps({"token": tokens[task_id], **fit.as_json()}, indent=1) + "\n")
 
-    runner.run(joint_fit_task, tasks, on_result=store)
+    runner.run(joint_fit_task, tasks, on_result=store, desc="joint map fits")
     if isinstance(fits[ALL], str):
         raise MastswayInputError(f"joint map: {fits[ALL]}")
     return fits[ALL], [fits[f"without-{members[p.height, p.load].key}"] for p in points]

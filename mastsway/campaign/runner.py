@@ -132,10 +132,11 @@ def finished_fits(campaign: Campaign, out: Path, prints: dict[str, str] | None =
 
 def run_campaign(campaign: Campaign, out: str | Path, fit_func: FitFunc, scheduler: str | None = None,
                  on_row: Callable[[CampaignRow], None] | None = None,
-                 note: Callable[[str], None] | None = None) -> list[CampaignRow]:
+                 note: Callable[[str], None] | None = None, progress: bool = False) -> list[CampaignRow]:
     """Fit the configurations not yet stored in ``out`` (or whose inputs changed); write the
     table and maps; rows in campaign order.  ``note`` receives one line per stage (progress
-    of the long ones included).
+    of the long ones included); ``progress`` draws a bar with the time left on stderr for the
+    fits and the joint map's fits.
 
     The map forms are checked against the configurations before any fit runs,
     so a campaign that cannot support its maps fails at once (one line).
@@ -163,8 +164,8 @@ def run_campaign(campaign: Campaign, out: str | Path, fit_func: FitFunc, schedul
         if on_row:
             on_row(done[key])
 
-    with TaskRunner(scheduler) as runner:
-        runner.run(fit_func, todo, on_result=store)
+    with TaskRunner(scheduler, progress=progress) as runner:
+        runner.run(fit_func, todo, on_result=store, desc="configuration fits")
         rows = [done[c.key] for c in campaign.configurations]
         write_tables(rows, out)
         write_maps(campaign, rows, out, runner, say)

@@ -29,7 +29,8 @@ def campaign() -> None:
 @click.option("--out", "out", type=click.Path(file_okay=False), default=None,
               help="Output folder (default: the campaign file's folder / <stem>-results).")
 @click.option("--scheduler", default=None, help="tcp://HOST:PORT of a Dask scheduler (default: local cluster).")
-def run(file, out, scheduler):
+@click.option("--no-progress", is_flag=True, help="No progress bars (done, elapsed, time left).")
+def run(file, out, scheduler, no_progress):
     """Fit every configuration (resumably) and write table.csv, table.md and maps/."""
     from mastsway.campaign.runner import run_campaign
     from mastsway.campaign.spec import load_campaign
@@ -40,9 +41,18 @@ def run(file, out, scheduler):
     spec = load_campaign(file)
     check_model(load_model(spec.model, list(spec.sets)))
     out = Path(out) if out else spec.folder / f"{Path(file).stem}-results"
-    rows = run_campaign(spec, out, _fit_function(), scheduler, on_row=_print_row,
-                        note=lambda line: click.echo(f"campaign: {line}", err=True))
+    rows = run_campaign(spec, out, _fit_function(), scheduler, on_row=_print_row, note=_note,
+                        progress=not no_progress)
     click.echo(f"{len(rows)} configurations -> {out / 'table.md'}, {out / 'table.csv'}, {out / 'maps'}")
+
+
+def _note(line: str) -> None:
+    """A stage line on stderr, above any progress bar (tqdm.write keeps the bar whole)."""
+    import sys
+
+    from tqdm import tqdm
+
+    tqdm.write(f"campaign: {line}", file=sys.stderr)
 
 
 def _print_row(row) -> None:
