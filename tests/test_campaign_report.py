@@ -75,3 +75,19 @@ def test_report_renders_in_headless_chromium(tmp_path):
     assert 'data-errors="yes"' not in run.stdout
     console = [line for line in run.stderr.splitlines() if "CONSOLE" in line]
     assert not console, console
+
+
+def test_report_figures_are_large_enough_to_read():
+    """A fit figure of three markers is at least 800 px wide at the report's resolution."""
+    import base64
+    import io
+
+    from PIL import Image
+
+    from mastsway.campaign.report import fit_figure, png_base64
+
+    t = np.linspace(0, 10, 601)
+    sway = {m: np.sin(3 * t) for m in ("mast_frame", "middle_guide", "inner_guide")}
+    png = png_base64(fit_figure(FitTraces("k", "title", t, sway, t, sway)))
+    width, height = Image.open(io.BytesIO(base64.b64decode(png))).size
+    assert width >= 800 and height >= 600

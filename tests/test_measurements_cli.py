@@ -101,6 +101,12 @@ def test_characterize_table(synthetic):
     out = run_cli("characterize", synthetic.path).stdout
     assert f"release at {synthetic.release_time:.3f} s" in out
     assert all(m in out for m in MODEL_MARKERS)
+    # the settling time names its band, the one the JSON gives
+    js = json.loads(run_cli("characterize", synthetic.path, "--json").stdout)
+    first = next(iter(js["markers"]))
+    band = js["markers"][first]["settling_band"]
+    row = next(line for line in out.splitlines() if line.startswith(first))
+    assert f"±{band:.3g} mm" in row and "2% of the deflection before release" in out
 
 
 def test_synth_command_passes_mast_options(tmp_path, monkeypatch):

@@ -98,10 +98,13 @@ class ReportData:
     joint: str = ""   #: what the joint map's fit achieved (:func:`joint_statement`)
 
 
+FIGURE_DPI = 120   #: the report's figures: a 7 in wide fit figure is 840 px
+
+
 def png_base64(fig) -> str:
     """The figure as a base64 PNG string; closes the figure."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=80, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=FIGURE_DPI, bbox_inches="tight")
     plt.close(fig)
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
@@ -109,7 +112,7 @@ def png_base64(fig) -> str:
 def fit_figure(tr: FitTraces):
     """Measured (dots) against simulated (lines) sway, one panel per marker."""
     markers = list(tr.simulated)
-    fig, axes = plt.subplots(len(markers), 1, figsize=(7, 1.9 * len(markers)), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(len(markers), 1, figsize=(7.5, 2.2 * len(markers)), sharex=True, squeeze=False)
     for ax, m in zip(axes[:, 0], markers):
         if m in tr.measured:
             ax.plot(tr.time_measured, tr.measured[m], ".", ms=2, color=MEASURED_COLOUR, label="measured")
@@ -131,7 +134,7 @@ def surface_figure(pmap: ParameterMap, name: str, n: int = 25,
     m = np.array([p.load for p in pmap.points])
     hh, mm = np.meshgrid(np.linspace(h.min(), h.max(), n), np.linspace(m.min(), m.max(), n))
     z = pmap.log_predict(hh.ravel(), mm.ravel())[name].reshape(hh.shape)
-    fig = plt.figure(figsize=(4.6, 3.6))
+    fig = plt.figure(figsize=(5.6, 4.4))
     ax = fig.add_subplot(projection="3d")
     ax.plot_surface(hh / 1000, mm, z, cmap="viridis", alpha=0.8, linewidth=0)
     z_pts = np.log10([p.values[name] for p in pmap.points])
@@ -263,7 +266,7 @@ window.addEventListener('load', function () {
 </script>"""
 
 STYLE = """<style>body{font-family:sans-serif;margin:2em;max-width:75em}table{border-collapse:collapse;margin:1em 0}
-td,th{border:1px solid #bbb;padding:.25em .6em;text-align:right}figure{display:inline-block;margin:.3em}
+td,th{border:1px solid #bbb;padding:.25em .6em;text-align:right}figure{display:inline-block;margin:.3em;max-width:100%}img.plot{max-width:100%;height:auto}
 #render-check{color:#888;font-size:small}.flagged{color:#888;font-style:italic}
 .legend{font-size:small;color:#555}</style>"""
 

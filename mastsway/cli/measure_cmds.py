@@ -98,7 +98,7 @@ def characterize(file: str, marker_map: str | None, axis: str, release_time: flo
     simulation CSV from `mastsway simulate` (time since release, deflection mm).
     """
     from mastsway.errors import MastswayInputError
-    from mastsway.measurements.characteristics import characterize as characterize_trace
+    from mastsway.measurements.characteristics import SETTLING_FRACTION, characterize as characterize_trace
     from mastsway.measurements.io import read_recording
     from mastsway.measurements.preprocess import (extract_sway, is_sway_trace,
                                                   parse_marker_map, trace_from_recording)
@@ -144,7 +144,7 @@ def characterize(file: str, marker_map: str | None, axis: str, release_time: flo
                + (f" (frame {summary['release_frame']})" if summary["release_frame"] else "")
                + f", {summary['window']:.2f} s characterised at {trace.rate:.4g} Hz")
     click.echo(f"{'marker':<14}{'f [Hz]':>12}{'':9}{'zeta (fit)':>12}{'':9}"
-               f"{'zeta (log dec)':>12}{'':9}{'deflection':>12}{'settling':>10}")
+               f"{'zeta (log dec)':>12}{'':9}{'deflection':>12}{'settling':>10}  into the band")
     for m, r in results.items():
         if not r.oscillates:
             click.echo(f"{m:<14}{'overdamped / no oscillation':^63}{r.deflection:>9.2f} mm")
@@ -152,7 +152,10 @@ def characterize(file: str, marker_map: str | None, axis: str, release_time: flo
         click.echo(f"{m:<14}{_pm(r.frequency, r.frequency_std)}"
                    f"{_pm(r.damping_ratio, r.damping_ratio_std)}"
                    f"{_pm(r.damping_ratio_logdec, r.damping_ratio_logdec_std)}"
-                   f"{r.deflection:>9.2f} mm{r.settling_time:>8.2f} s")
+                   f"{r.deflection:>9.2f} mm{r.settling_time:>8.2f} s  ±{r.settling_band:.3g} mm"
+                   + (" (extrapolated)" if r.settling_method == "extrapolated" else ""))
+    click.echo(f"settling: s after release until the sway stays within ±band about its rest: "
+               f"{SETTLING_FRACTION:.0%} of the deflection before release, at least 3 noise SD")
     if plot:
         click.echo(f"plot: {plot}")
 
