@@ -407,7 +407,7 @@ function start(info) {
   tuner.info = info;
   tuner.lastKey = null;             // a new recording: the same values need a new J
   const rec = info.recording ? info.recording.path.split("/").pop() : "no recording";
-  $("config").textContent = `${rec} · h = ${info.height / 1000} m · load ${info.load} kg · ${info.model} · fit rtol ${info.rtol}`;
+  $("config").textContent = `${rec} · h = ${info.height / 1000} m · load ${info.load} kg · ${info.model} · fit rtol ${Number(info.rtol).toPrecision(3)}`;
   $("space-name").textContent = info.space;
   fillRecordingForm(info.recording);
   if (!tuner.built) { buildSliders(info.parameters); tuner.built = true; }
