@@ -79,6 +79,25 @@ def test_fmu_is_fmi2_cosimulation_with_the_promised_variables(fmu_file):
     assert "binaries/linux64/MastswayMast.so" in names and "resources/model.toml" in names
 
 
+def test_fmu_declares_units_and_initial_unknowns_and_fmpy_validates_it(fmu_file):
+    import fmpy.validation
+
+    with zipfile.ZipFile(fmu_file) as z:
+        root = ElementTree.fromstring(z.read("modelDescription.xml"))
+    units = {v.get("name"): v.find("Real").get("unit") for v in root.iter("ScalarVariable")}
+    assert units["pull"] == "N" and units["base_x_accel"] == "mm/s2" and units["load"] == "kg"
+    assert units["kappa1"] == "N.mm/rad" and units["c3"] == "N.mm.s/rad"
+    assert units["mast_frame"] == units["base_x"] == "mm" and units["theta1"] == "rad"
+    defined = {u.get("name"): u.find("BaseUnit").attrib for u in root.find("UnitDefinitions")}
+    assert set(defined) == {u for u in units.values() if u}
+    assert defined["mm"] == {"m": "1", "factor": "0.001"} and defined["N.mm.s/rad"]["s"] == "-1"
+    variables = list(root.find("ModelVariables"))
+    unknown = [variables[int(u.get("index")) - 1].get("name")
+               for u in root.find("ModelStructure").find("InitialUnknowns")]
+    assert unknown == [v.get("name") for v in variables if v.get("causality") == "output"]
+    assert fmpy.validation.validate_fmu(str(fmu_file)) == []
+
+
 def test_fmu_pull_pulse_agrees_with_mastsway_within_1e_6_of_peak(tmp_path, fmu_file):
     """FMPy drives the FMU (built at 1000 kg) with load = 500 kg and c3 = 5e10 set as FMU parameters
     and a 1000 N pull pulse; mastsway runs the same scenario as a script (pull switched on and off)."""

@@ -10,7 +10,9 @@ FMI variables: inputs ``pull`` (N) and ``base_x_accel`` (mm/s^2), held over
 each communication step; parameters (fixed) ``kappa1..``, ``c1..`` (N mm/rad,
 N mm s/rad), ``load`` (kg), ``rtol``; outputs every marker's deflection (mm,
 x relative to the reach carriage minus time 0), ``theta1..`` (rad) and
-``base_x`` (mm).
+``base_x`` (mm).  Each Real declares its unit (``<UnitDefinitions>``: N, mm, mm/s2, rad, kg,
+N.mm/rad, N.mm.s/rad, with their SI factors) and the outputs are the model structure's
+initial unknowns, which pythonfmu does not write (:func:`complete_model_description`).
 
 The target machine needs: Python (the version the FMU was built with, 3.11+)
 with mastsway and its dependencies installed and pythonfmu importable (its
@@ -19,9 +21,11 @@ platforms of the pythonfmu wheel (linux64, win64).
 """
 from __future__ import annotations
 
+import io
 import json
 import shutil
 import tempfile
+import zipfile
 from importlib import resources as pkg_resources
 from pathlib import Path
 
@@ -29,6 +33,7 @@ from mastsway.errors import MastswayInputError
 from mastsway.model.loader import load_model
 from mastsway.model.parameters import Parameters, resolve_parameters
 from mastsway.model.system import build_system
+from mastsway.outputs import write_bytes
 
 CONFIG = "mastsway_fmu.json"
 MODEL_FILE = "model.toml"
@@ -59,9 +64,57 @@ def fmu_config(model_file: str | None, sets, height: float, load: float, params:
     units.update({"load": "kg", "rtol": "integrator relative tolerance", "base_x": "reach carriage x [mm]"})
     units.update({m: f"{m} x deflection relative to the reach carriage [mm]" for m in markers})
     units.update({j: "joint angle [rad]" for j in joints})
+    unit = {n: ("N.mm/rad" if n.startswith("kappa") else "N.mm.s/rad") for n in parameters.names}
+    unit.update({"pull": "N", "base_x_accel": "mm/s2", "load": "kg", "base_x": "mm"})
+    unit.update({m: "mm" for m in markers} | {j: "rad" for j in joints})
     return {"height": float(height), "load": float(load), "parameters": parameters.as_dict(), "sets": list(sets),
             "rtol": float(rtol if rtol is not None else system.solver["rtol"]),
-            "outputs": markers + joints + ["base_x"], "units": units}
+            "outputs": markers + joints + ["base_x"], "units": units, "unit": unit}
+
+
+#: FMI 2.0 unit definitions (SI base-unit exponents and the factor to SI) of the FMU's units
+UNITS = {"N": {"kg": "1", "m": "1", "s": "-2"},
+         "mm": {"m": "1", "factor": "0.001"},
+         "mm/s2": {"m": "1", "s": "-2", "factor": "0.001"},
+         "rad": {"rad": "1"},
+         "kg": {"kg": "1"},
+         "N.mm/rad": {"kg": "1", "m": "2", "s": "-2", "rad": "-1", "factor": "0.001"},
+         "N.mm.s/rad": {"kg": "1", "m": "2", "s": "-1", "rad": "-1", "factor": "0.001"}}
+
+
+def complete_model_description(xml: bytes, unit: dict[str, str]) -> bytes:
+    """pythonfmu's modelDescription.xml with what FMI 2.0 asks for and pythonfmu does not write:
+    a ``unit`` on every Real (``unit``: variable -> unit name of :data:`UNITS`), the
+    ``<UnitDefinitions>``, and ``<InitialUnknowns>`` listing the outputs (calculated in
+    initialisation mode)."""
+    from xml.etree import ElementTree as ET
+
+    root = ET.fromstring(xml)
+    variables = list(root.find("ModelVariables"))
+    used = []
+    for v in variables:
+        name = unit.get(v.get("name"))
+        if name is not None:
+            v.find("Real").set("unit", name)
+            used += [name] if name not in used else []
+    definitions = ET.Element("UnitDefinitions")
+    for name in used:
+        ET.SubElement(ET.SubElement(definitions, "Unit", name=name), "BaseUnit", UNITS[name])
+    after = [i for i, e in enumerate(root) if e.tag in ("ModelExchange", "CoSimulation")]
+    root.insert(after[-1] + 1 if after else 0, definitions)
+    structure = root.find("ModelStructure")
+    if structure is None:
+        structure = ET.SubElement(root, "ModelStructure")
+    for old in structure.findall("InitialUnknowns"):
+        structure.remove(old)
+    unknowns = ET.Element("InitialUnknowns")
+    for i, v in enumerate(variables, start=1):
+        if v.get("causality") == "output":
+            ET.SubElement(unknowns, "Unknown", index=str(i))
+    position = [j for j, e in enumerate(structure) if e.tag in ("Outputs", "Derivatives")]
+    structure.insert(position[-1] + 1 if position else 0, unknowns)
+    ET.indent(root, "\t")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
 
 
 def build_fmu(out: str | Path, height: float, load: float, model_file: str | None = None, sets=(),
@@ -81,7 +134,16 @@ def build_fmu(out: str | Path, height: float, load: float, model_file: str | Non
         shutil.copy(pkg_resources.files("mastsway").joinpath(f"export/fmu_template/{SLAVE}"), tmp / SLAVE)
         (tmp / MODEL_FILE).write_text(_model_text(model_file))
         (tmp / CONFIG).write_text(json.dumps(config, indent=1))
-        FmuBuilder.build_FMU(tmp / SLAVE, dest=out, project_files=[tmp / MODEL_FILE, tmp / CONFIG])
+        built = Path(FmuBuilder.build_FMU(tmp / SLAVE, dest=tmp / "build", project_files=[tmp / MODEL_FILE,
+                                                                                        tmp / CONFIG]))
+        staged = io.BytesIO()
+        with zipfile.ZipFile(built) as src, zipfile.ZipFile(staged, "w", zipfile.ZIP_DEFLATED) as dst:
+            for item in src.infolist():
+                data = src.read(item)
+                if item.filename == "modelDescription.xml":
+                    data = complete_model_description(data, config["unit"])
+                dst.writestr(item, data)
+        write_bytes(out, staged.getvalue(), "--out")
     return out
 
 
