@@ -19,6 +19,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -86,9 +87,9 @@ def _environment(bin_dir: Path, work: Path) -> dict:
     env = dict(os.environ)
     env["PATH"] = f"{bin_dir}{os.pathsep}{env.get('PATH', '')}"
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
-    server = work / ".srv"           # a command server of the docs' own, short socket path
-    server.mkdir(mode=0o700, exist_ok=True)
-    env["MASTSWAY_SERVER_DIR"] = str(server)
+    # a command server of the docs' own: a short folder, so that the socket path never falls
+    # back to one shared with other runs (and `server stop` stops only this one)
+    env["MASTSWAY_SERVER_DIR"] = tempfile.mkdtemp(prefix="mastsway-doc-")
     env.pop("MASTSWAY_SERVER", None)
     return env
 
@@ -160,6 +161,7 @@ def test_every_documented_command_runs(doc, bin_dir, tmp_path):
     finally:
         subprocess.run([str(bin_dir / "mastsway"), "server", "stop"], cwd=work, env=env,
                        capture_output=True, timeout=60)
+        shutil.rmtree(env["MASTSWAY_SERVER_DIR"], ignore_errors=True)
     assert not failures, "\n\n".join(failures)
 
 
