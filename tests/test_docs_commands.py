@@ -136,7 +136,7 @@ def _run_document(doc: Path, work: Path, env: dict) -> list[str]:
                     continue
                 try:
                     done = subprocess.run(["bash", "-c", command], cwd=work, env=env, text=True,
-                                          capture_output=True, timeout=COMMAND_LIMIT)
+                                          capture_output=True, timeout=COMMAND_LIMIT, check=False)
                 except subprocess.TimeoutExpired:
                     failures.append(f"{where}\n  still running after {COMMAND_LIMIT} s")
                     continue
@@ -160,7 +160,7 @@ def test_every_documented_command_runs(doc, bin_dir, tmp_path):
         failures = _run_document(doc, work, env)
     finally:
         subprocess.run([str(bin_dir / "mastsway"), "server", "stop"], cwd=work, env=env,
-                       capture_output=True, timeout=60)
+                       capture_output=True, timeout=60, check=False)
         shutil.rmtree(env["MASTSWAY_SERVER_DIR"], ignore_errors=True)
     assert not failures, "\n\n".join(failures)
 

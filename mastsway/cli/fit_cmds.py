@@ -534,7 +534,7 @@ def space(height, load, model_file, sets, params, space, out):
     from mastsway.model.parameters import parameter_set_label
     from mastsway.outputs import write_text
 
-    config, model, base = _setup(model_file, sets, height, load, params, 1.0)
+    _, model, base = _setup(model_file, sets, height, load, params, 1.0)
     label = parameter_set_label(model, params)
     parsed = load_space(space, model, height, load, base, label)
     resolved = parsed.resolve(base)

@@ -11,8 +11,8 @@ equilibrium after the command: after a lift the mast stands at another height).
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 

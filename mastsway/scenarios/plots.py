@@ -165,8 +165,8 @@ def animate_scenario(res: ScenarioResult, path, fps: float = 10.0, max_frames: i
     ax.set_title(f"{res.scenario}: h = {res.height / 1000:g} m, {res.load:g} kg. x deflections relative\n"
                  f"to the reach carriage from {res.window[0]:g} s exaggerated x{factor:g}"
                  + ("; the view follows the truck" if follow else ""), fontsize=9)
-    style = {name: dict(lw=2.2 if name in MAST_BODIES else 1.5,
-                        color=COLORS.get(name, {"load": "tab:red", "forks": "0.35"}.get(name, "0.2")))
+    style = {name: {"lw": 2.2 if name in MAST_BODIES else 1.5,
+                    "color": COLORS.get(name, {"load": "tab:red", "forks": "0.35"}.get(name, "0.2"))}
              for name in drawn[frames[0]]}
     artists = {name: ax.plot([], [], animated=True, **style[name])[0] for name in style}
     ax.legend([matplotlib.lines.Line2D([], [], **style[n]) for n in style],
