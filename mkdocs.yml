@@ -11,9 +11,11 @@ nav:
   - From a recording to parameters: workflow.md
   - The tuner and its security: tuner.md
   - Security on a shared machine: security.md
+  - "Identification: parameter spaces": identification.md
   - Campaigns: campaigns.md
   - Scenarios: scenarios.md
   - Linear models, FMUs, shaping: export.md
+  - The FMU: fmu.md
   - Active sway damping: control.md
   - What the results promise: guarantees.md
   - Input and output limits: input-and-output-limits.md
@@ -21,6 +23,7 @@ nav:
   - Physics notes: physics-notes.md
   - Python API: api.md
   - API reference: reference.md
+  - "Architecture: the typed case": architecture.md
   - Layout: layout.md
   - Speed: performance.md
 plugins:

@@ -38,7 +38,7 @@ from mastsway.campaign.spec import Campaign, Configuration
 from mastsway.campaign.tasks import simulate_sway
 from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import PERSISTENT_FAILURES
-from mastsway.campaign.fitting import THESIS_SPACES
+from mastsway.campaign.fitting import DERIVED_SPACES, THESIS_SPACES
 from mastsway.outputs import StagedOutputs, check_output_folder, write_text
 
 #: bump when a fit's result changes for the same inputs: stored fits are redone (2: a fit whose
@@ -67,7 +67,7 @@ def fit_fingerprint(campaign: Campaign, conf: Configuration, model_data: dict) -
     (every value after the campaign's ``sets``).  A stored fit is reused only while it is
     unchanged."""
     space = campaign.fit.space
-    space_file = None if space.lower() in THESIS_SPACES else campaign.folder / space
+    space_file = None if space.lower() in THESIS_SPACES + DERIVED_SPACES else campaign.folder / space
     inputs = {"version": FIT_VERSION, "height": conf.height, "load": conf.load,
               "recording": _file_digest(conf.measurement), "markers": conf.markers,
               "release_time": conf.release_time, "fit": _result_settings(campaign.fit),
@@ -112,10 +112,11 @@ def finished_fits(campaign: Campaign, out: Path, prints: dict[str, str] | None =
 
 def run_campaign(campaign: Campaign, out: str | Path, fit_func: FitFunc, scheduler: str | None = None,
                  on_row: Callable[[CampaignRow], None] | None = None,
-                 note: Callable[[str], None] | None = None) -> list[CampaignRow]:
+                 note: Callable[[str], None] | None = None, progress: bool = False) -> list[CampaignRow]:
     """Fit the configurations not yet stored in ``out`` (or whose inputs changed); write the
     table and maps; rows in campaign order.  ``note`` receives one line per stage (progress
-    of the long ones included).
+    of the long ones included); ``progress`` draws a bar with the time left on stderr for the
+    fits and the joint map's fits.
 
     The map forms are checked against the configurations before any fit runs,
     so a campaign that cannot support its maps fails at once (one line).
@@ -143,8 +144,8 @@ def run_campaign(campaign: Campaign, out: str | Path, fit_func: FitFunc, schedul
         if on_row:
             on_row(done[key])
 
-    with TaskRunner(scheduler) as runner:
-        runner.run(fit_func, todo, on_result=store)
+    with TaskRunner(scheduler, progress=progress) as runner:
+        runner.run(fit_func, todo, on_result=store, desc="configuration fits")
         rows = [done[c.key] for c in campaign.configurations]
         write_tables(rows, out)
         write_maps(campaign, rows, out, runner, say)

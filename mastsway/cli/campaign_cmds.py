@@ -34,7 +34,8 @@ def campaign() -> None:
               help="tls://HOST:PORT of a Dask scheduler, with Dask's TLS configuration (tcp:// works "
                    "unauthenticated; default: a local cluster, TLS on 127.0.0.1).")
 @dashboard_option
-def run(file, out, scheduler):
+@click.option("--no-progress", is_flag=True, help="No progress bars (done, elapsed, time left).")
+def run(file, out, scheduler, no_progress):
     """Fit every configuration (resumably) and write table.csv, table.md and maps/."""
     from mastsway.campaign.runner import run_campaign
     from mastsway.campaign.spec import load_campaign
@@ -48,9 +49,18 @@ def run(file, out, scheduler):
         case_from_options(conf.height, conf.load, None if spec.model is None else str(spec.model), spec.sets,
                           spec.base_parameters, sway_seconds=duration)
     out = Path(out) if out else spec.folder / f"{Path(file).stem}-results"
-    rows = run_campaign(spec, out, _fit_function(), scheduler, on_row=_print_row,
-                        note=lambda line: click.echo(f"campaign: {line}", err=True))
+    rows = run_campaign(spec, out, _fit_function(), scheduler, on_row=_print_row, note=_note,
+                        progress=not no_progress)
     click.echo(f"{len(rows)} configurations -> {out / 'table.md'}, {out / 'table.csv'}, {out / 'maps'}")
+
+
+def _note(line: str) -> None:
+    """A stage line on stderr, above any progress bar (tqdm.write keeps the bar whole)."""
+    import sys
+
+    from tqdm import tqdm
+
+    tqdm.write(f"campaign: {line}", file=sys.stderr)
 
 
 def _print_row(row) -> None:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 import click
 
@@ -207,7 +208,12 @@ def shape(height, load, model_file, sets, params, axis, distance, v_max, a_max, 
         par = Parameters.from_dict(pmap.predict(h, m), parameters) if pmap else parameters
         off.append((vary, v, build_system(model, h, m), par))
     mode = (frequency, damping) if frequency is not None else None
-    result = study(system, parameters, command, names, mode, window, off_design=off)
+    began = time.perf_counter()
+
+    def progress(text: str) -> None:
+        click.echo(f"shape: simulating {text} ({time.perf_counter() - began:.0f} s)", err=True)
+
+    result = study(system, parameters, command, names, mode, window, off_design=off, progress=progress)
     summary = json_safe(result.as_json())
     with StagedOutputs("--out") as staged:      # all files or none, never through a link
         staged.folder(folder)
