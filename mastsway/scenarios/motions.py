@@ -21,6 +21,16 @@ Numbers in the tables may be constant expressions of the scenario
 parameters (strings).  ``[lift]`` commands the fork height: a trapezoid from
 the configuration's height to ``target`` mm.  Units: x, z and distances mm,
 pitch rad (positive = tilting forward), time s.
+
+A motion no reach truck performs is refused with one line naming the field:
+an acceleration phase (of a trapezoid, a brake or the lift) or a ``jerk_time``
+shorter than :data:`MIN_PHASE` (an impulse the mast model cannot represent;
+today's Adams ``STEP`` has the same minimum width), and a speed or
+acceleration beyond the bounds below, which are generous for any real truck
+(reach-truck data sheets give travel speeds up to about 14 km/h = 3900 mm/s
+and lift speeds up to about 800 mm/s).  Trapezoid, brake and lift fields are checked
+as written; expressions and CSV series at their largest rate and acceleration
+(:func:`peak_rates`).
 """
 from __future__ import annotations
 
@@ -30,8 +40,8 @@ from pathlib import Path
 import numpy as np
 
 from mastsway.errors import MastswayInputError
-from mastsway.physics.expressions import MAX_MAGNITUDE, Expression
-from mastsway.physics.profiles import NCOEF, Profile
+from mastsway.physics.expressions import MAX_MAGNITUDE, MIN_STEP_WIDTH, Expression
+from mastsway.physics.profiles import DEGREE, NCOEF, Profile
 from mastsway.scenarios.series import read_series
 
 BASE_CHANNELS = ("x", "z", "pitch")
@@ -42,6 +52,24 @@ MOTION_FORMS = {"trapezoid": ("start", "distance", "speed", "accel"),
 OPTIONAL = {"jerk_time": 0.0}          # s: acceleration ramps of trapezoid, brake and lift (0: jumps)
 LIFT_FIELDS = ("target", "speed", "accel", "start")
 RAMP_PIECES = 16
+
+#: s, the shortest acceleration phase of a motion and the shortest jerk_time > 0 (as MIN_STEP_WIDTH)
+MIN_PHASE = MIN_STEP_WIDTH
+#: mm/s, reach-carriage translation (reach, travel, floor rise): 36 km/h
+MAX_TRAVEL_SPEED = 10_000.0
+#: mm/s^2, reach-carriage translation: 2 g
+MAX_TRAVEL_ACCEL = 20_000.0
+#: rad/s, chassis pitch (floor, braking dive)
+MAX_PITCH_RATE = 0.5
+#: rad/s^2, chassis pitch: 20 m/s^2 at 1 m from the pivot
+MAX_PITCH_ACCEL = 20.0
+#: mm/s, fork lift and lowering
+MAX_LIFT_SPEED = 2000.0
+#: mm/s^2, fork lift and lowering: 2 g
+MAX_LIFT_ACCEL = 20_000.0
+#: channel -> (largest speed, largest acceleration) in its unit per s and s^2
+RATE_LIMITS = {"x": (MAX_TRAVEL_SPEED, MAX_TRAVEL_ACCEL), "z": (MAX_TRAVEL_SPEED, MAX_TRAVEL_ACCEL),
+               "pitch": (MAX_PITCH_RATE, MAX_PITCH_ACCEL), "lift": (MAX_LIFT_SPEED, MAX_LIFT_ACCEL)}
 
 
 @dataclass(frozen=True)
@@ -123,6 +151,27 @@ def accelerating_span(profile: Profile, rel: float = 1e-9) -> tuple[float, float
     return float(profile.breaks[moving[0]]), float(profile.breaks[moving[-1] + 1])
 
 
+def peak_rates(profile: Profile, samples: int = 33) -> tuple[tuple[float, float], tuple[float, float]]:
+    """((largest |rate|, its time s), (largest |acceleration|, its time s)) of ``profile``.
+
+    Evaluated at ``samples`` evenly spaced points of every piece, its ends
+    included (within 0.1 % of the true maxima of a quintic piece's quartic rate
+    and cubic acceleration).  Units: the profile's per s and per s^2.
+    """
+    c, x = profile.coefs, profile.breaks
+    width = np.diff(x)
+    dt = np.linspace(0.0, 1.0, samples)[:, None] * width[None, :]          # (samples, pieces)
+    powers = np.arange(DEGREE, -1, -1)                                     # 5 .. 0
+    rate = sum(c[k] * powers[k] * dt ** (powers[k] - 1) for k in range(DEGREE))
+    accel = sum(c[k] * powers[k] * (powers[k] - 1) * dt ** (powers[k] - 2) for k in range(DEGREE - 1))
+    times = x[:-1][None, :] + dt
+    out = []
+    for arr in (np.abs(rate), np.abs(accel)):
+        i = np.unravel_index(int(np.argmax(arr)), arr.shape)
+        out.append((float(arr[i]), float(times[i])))
+    return out[0], out[1]
+
+
 def acceleration_steps(jumps, t_end: float, speed0: float = 0.0, jerk_time: float = 0.0) -> Profile:
     """Position (u, from 0 at t = 0) of a motion whose acceleration jumps by ``da`` at ``time``.
 
@@ -171,6 +220,12 @@ def trapezoid_jumps(start: float, distance: float, speed: float, accel: float) -
         t_acc, t_cruise = (d / accel) ** 0.5, 0.0
     a = sign * accel
     return [(start, a), (start + t_acc, -a), (start + t_acc + t_cruise, -a), (start + 2 * t_acc + t_cruise, a)]
+
+
+def trapezoid_phase(distance: float, speed: float, accel: float) -> float:
+    """Duration (s) of the acceleration phase of a trapezoid move by ``distance``
+    (a triangle's when the move is too short to reach ``speed``)."""
+    return min(speed / accel, (abs(distance) / accel) ** 0.5)
 
 
 def brake_profile(start: float, speed: float, decel: float, t_end: float, jerk_time: float = 0.0) -> Profile:
@@ -235,7 +290,8 @@ class ChannelBuilder:
         """Profile of base channel ``name`` from its scenario entry."""
         where = f"base.{name}"
         if isinstance(spec, str):
-            return Expression.parse(spec, f"{self.source}: {where}", self.constants).to_profile(self.t_end)
+            prof = Expression.parse(spec, f"{self.source}: {where}", self.constants).to_profile(self.t_end)
+            return self.within_limits(prof, name, where, spec)
         if isinstance(spec, (int, float)) and not isinstance(spec, bool):
             return Profile.constant(self.number(spec, where))
         if not isinstance(spec, dict):
@@ -245,7 +301,8 @@ class ChannelBuilder:
             self._keys(spec, {"csv", "column"}, where)
             if "column" not in spec:
                 raise MastswayInputError(f"{self.source}: missing field '{where}.column'")
-            return read_series(self.folder / str(spec["csv"]), str(spec["column"]), f"{self.source}: {where}")
+            prof = read_series(self.folder / str(spec["csv"]), str(spec["column"]), f"{self.source}: {where}")
+            return self.within_limits(prof, name, where, spec)
         forms = [k for k in spec if k in MOTION_FORMS]
         if len(spec) != 1 or len(forms) != 1 or not isinstance(spec[forms[0]], dict):
             raise MastswayInputError(f"{self.source}: {where} = {spec!r}: expected one of "
@@ -257,19 +314,56 @@ class ChannelBuilder:
         unit = CHANNEL_UNITS[name]
         jerk = self.jerk_time(args, sub)
         start = self.number(args["start"], f"{sub}.start")
+        v_max, a_max = RATE_LIMITS[name]
+        speed = self.bounded(args["speed"], f"{sub}.speed", f"{unit}/s", v_max)
         if form == "trapezoid":
-            return trapezoid_profile(start, self.number(args["distance"], f"{sub}.distance"),
-                                     self.positive(args["speed"], f"{sub}.speed", f"{unit}/s"),
-                                     self.positive(args["accel"], f"{sub}.accel", f"{unit}/s^2"), self.t_end, jerk)
-        return brake_profile(start, self.positive(args["speed"], f"{sub}.speed", f"{unit}/s"),
-                             self.positive(args["decel"], f"{sub}.decel", f"{unit}/s^2"), self.t_end, jerk)
+            distance = self.number(args["distance"], f"{sub}.distance")
+            accel = self.bounded(args["accel"], f"{sub}.accel", f"{unit}/s^2", a_max)
+            if distance:
+                self.long_enough(trapezoid_phase(distance, speed, accel), sub,
+                                 f"distance {distance:g} {unit}, accel {accel:g} {unit}/s^2")
+            return trapezoid_profile(start, distance, speed, accel, self.t_end, jerk)
+        decel = self.bounded(args["decel"], f"{sub}.decel", f"{unit}/s^2", a_max)
+        self.long_enough(speed / decel, sub, f"speed {speed:g} {unit}/s, decel {decel:g} {unit}/s^2")
+        return brake_profile(start, speed, decel, self.t_end, jerk)
+
+    def bounded(self, value, where: str, unit: str, limit: float) -> float:
+        """A number > 0 and <= ``limit`` (a rate of :data:`RATE_LIMITS`)."""
+        x = self.positive(value, where, unit)
+        if x > limit:
+            raise MastswayInputError(f"{self.source}: {where} = {_show(value, x)}: more than any truck "
+                                     f"reaches (at most {limit:g} {unit})")
+        return x
+
+    def long_enough(self, phase: float, where: str, what: str) -> None:
+        """Refuse an acceleration phase shorter than :data:`MIN_PHASE` s."""
+        if phase < MIN_PHASE:
+            raise MastswayInputError(f"{self.source}: {where}: {what}: the acceleration phase lasts {phase:.3g} s, "
+                                     f"less than {MIN_PHASE:g} s (an impulse the mast model cannot represent)")
+
+    def within_limits(self, profile: Profile, name: str, where: str, spec) -> Profile:
+        """``profile`` if its largest rate and acceleration are within :data:`RATE_LIMITS`."""
+        unit = CHANNEL_UNITS[name]
+        (rate, t_rate), (accel, t_accel) = peak_rates(profile)
+        v_max, a_max = RATE_LIMITS[name]
+        shown = repr(spec) if len(repr(spec)) <= 80 else repr(spec)[:60] + "..."
+        if rate > v_max:
+            raise MastswayInputError(f"{self.source}: {where} = {shown}: moves at {rate:.4g} {unit}/s at "
+                                     f"{t_rate:.4g} s, faster than any truck (at most {v_max:g} {unit}/s)")
+        if accel > a_max:
+            raise MastswayInputError(f"{self.source}: {where} = {shown}: accelerates at {accel:.4g} {unit}/s^2 "
+                                     f"at {t_accel:.4g} s, more than any truck (at most {a_max:g} {unit}/s^2)")
+        return profile
 
     def jerk_time(self, table: dict, where: str) -> float:
-        """The optional acceleration ramp time, s (>= 0)."""
+        """The optional acceleration ramp time, s (0, or at least :data:`MIN_PHASE`)."""
         value = self.number(table.get("jerk_time", OPTIONAL["jerk_time"]), f"{where}.jerk_time")
         if value < 0:
             raise MastswayInputError(f"{self.source}: {where}.jerk_time = {_show(table['jerk_time'], value)}: "
                                      f"must be >= 0 s")
+        if 0 < value < MIN_PHASE:
+            raise MastswayInputError(f"{self.source}: {where}.jerk_time = {_show(table['jerk_time'], value)}: "
+                                     f"must be 0 (jumps) or at least {MIN_PHASE:g} s")
         return value
 
     def lift(self, spec: dict, height: float, h_range: tuple[float, float]) -> Profile:
@@ -280,12 +374,17 @@ class ChannelBuilder:
         if not lo <= target <= hi:
             raise MastswayInputError(f"{self.source}: lift.target = {_show(spec['target'], target)}: outside "
                                      f"the mast's range [{lo:g}, {hi:g}] mm (configuration height {height:g} mm)")
-        speed = self.positive(spec["speed"], "lift.speed", "mm/s")
-        accel = self.positive(spec["accel"], "lift.accel", "mm/s^2")
+        v_max, a_max = RATE_LIMITS["lift"]
+        speed = self.bounded(spec["speed"], "lift.speed", "mm/s", v_max)
+        accel = self.bounded(spec["accel"], "lift.accel", "mm/s^2", a_max)
         start = self.number(spec["start"], "lift.start")
         if start < 0:
             raise MastswayInputError(f"{self.source}: lift.start = {_show(spec['start'], start)}: must be >= 0 s")
-        return trapezoid_profile(start, target - height, speed, accel, self.t_end, self.jerk_time(spec, "lift"))
+        distance = target - height
+        if distance:
+            self.long_enough(trapezoid_phase(distance, speed, accel), "lift",
+                             f"distance {distance:g} mm, accel {accel:g} mm/s^2")
+        return trapezoid_profile(start, distance, speed, accel, self.t_end, self.jerk_time(spec, "lift"))
 
     def _keys(self, table: dict, allowed: set, where: str, required: bool = False,
               optional: set = frozenset()) -> None:

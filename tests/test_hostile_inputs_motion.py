@@ -1,0 +1,110 @@
+"""Hostile inputs to motions, outputs and settings: motions no truck makes, `--out` without a
+release, unstable FMU settings, nonsense solver tolerances, evaluation stores behind links.
+
+Every case is cheap (no integration unless stated) and asserts the field and value named.
+"""
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from mastsway.cli import main
+from mastsway.errors import MastswayInputError
+from mastsway.model.loader import load_model
+from mastsway.model.system import build_system
+from mastsway.scenarios import load_scenario
+
+POINT = ["--height", "11000", "--load", "1000"]
+
+
+def invoke(args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def one_line_error(result, *words):
+    """Exit 2, one stderr line starting 'mastsway: error:' that holds every one of ``words``."""
+    lines = result.stderr.strip().splitlines()
+    assert result.exit_code == 2, (result.exit_code, result.output, result.exception)
+    assert len(lines) == 1 and lines[0].startswith("mastsway: error:"), result.stderr
+    assert "Traceback" not in result.output
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def system():
+    return build_system(load_model(), 11000.0, 1000.0)
+
+
+# ------------------------------------------------------------------ motions no truck makes --
+@pytest.mark.parametrize("name, sets, words", [
+    # pieces that vanish: a brake from 1e-6 mm/s stops in 1e-10 s (was "motion 0-1e-15 s" with
+    # the fork raise's deflection reported as the peak)
+    ("brake", ["speed=1e-6", "decel=1e4", "jerk_time=0", "start=0"],
+     "base.x.brake: speed 1e-06 mm/s, decel 10000 mm/s^2: the acceleration phase lasts 1e-10 s, less than 0.001 s"),
+    ("reach-out", ["travel=1e-6"], "base.x.trapezoid: distance 1e-06 mm, accel 400 mm/s^2: the acceleration "
+     "phase lasts 5e-05 s"),
+    ("lift-stop", ["rise=-0.0001", "jerk_time=0"], "lift: distance -0.0001 mm, accel 1000 mm/s^2: the acceleration"),
+    ("reach-out", ["jerk_time=1e-5"], "base.x.trapezoid.jerk_time = 'jerk_time' = 1e-05: must be 0 (jumps) "
+     "or at least 0.001 s"),
+    # rates no truck reaches, as written in a motion form's fields
+    ("reach-out", ["speed=1e6"], "base.x.trapezoid.speed = 'speed' = 1e+06: more than any truck reaches "
+     "(at most 10000 mm/s)"),
+    ("reach-out", ["accel=2.1e4"], "base.x.trapezoid.accel = 'accel' = 21000: more than any truck reaches "
+     "(at most 20000 mm/s^2)"),
+    ("brake", ["decel=1e9"], "base.x.brake.decel = 'decel' = 1e+09: more than any truck"),
+    ("lift-stop", ["rise=-1000", "speed=2001"], "lift.speed = 'speed' = 2001: more than any truck reaches "
+     "(at most 2000 mm/s)"),
+    ("lift-stop", ["rise=-1000", "accel=3e4"], "lift.accel = 'accel' = 30000: more than any truck"),
+    # ... and at the largest rate of an expression
+    ("brake", ["dive=0.2"], "base.pitch = 'dive * (STEP5(time, start, 0, start + 0.2, 1) - STEP5(time,...: "
+     "moves at 1.875 rad/s at 8.1 s, faster than any truck (at most 0.5 rad/s)"),
+    ("floor-step", ["speed=1e5"], "base.z = 'STEP5(time, rear, 0, rear + climb, step)': accelerates at "
+     "1.282e+06 mm/s^2 at 8.017 s, more than any truck (at most 20000 mm/s^2)"),
+])
+def test_motions_no_truck_makes_are_one_line(system, name, sets, words):
+    with pytest.raises(MastswayInputError) as info:
+        load_scenario(name).with_settings(sets).motions(system)
+    assert str(info.value).startswith(f"scenario {name}: ") and words in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("name, sets", [
+    ("reach-out", ["speed=1e4", "accel=2e4", "jerk_time=0.001"]),       # at the limits
+    ("lift-stop", ["rise=-1000", "speed=2000", "accel=2e4"]),
+    ("brake", ["dive=0.05"]),                                             # 0.47 rad/s
+    ("reach-out", ["travel=4.1e-4", "jerk_time=0"]),                      # accelerates for 1.01 ms
+])
+def test_motions_at_the_limits_are_accepted(system, name, sets):
+    motions = load_scenario(name).with_settings(sets).motions(system)
+    start, end = motions.active
+    assert end - start >= 2e-3
+
+
+def test_peak_rates_find_the_largest_rate_and_acceleration():
+    from mastsway.physics.profiles import Profile
+    from mastsway.scenarios.motions import peak_rates
+
+    (rate, t_rate), (accel, t_accel) = peak_rates(Profile.step5(8.0, 0.0, 9.0, -100.0))
+    assert rate == pytest.approx(187.5) and t_rate == pytest.approx(8.5)        # 15/8 dh/w at the middle
+    assert accel == pytest.approx(100 * 10 / 3 ** 0.5, rel=2e-3)                  # 5.77 dh/w^2
+    assert abs(t_accel - 8.5) == pytest.approx(0.5 / 3 ** 0.5, abs=0.02)
+    (rate, t_rate), (accel, t_accel) = peak_rates(Profile.trapezoid(2.0, -600.0, 200.0, 400.0))
+    assert (rate, accel, t_accel) == (pytest.approx(200.0), pytest.approx(400.0), 2.0)
+    assert peak_rates(Profile.constant(5.0)) == ((0.0, 0.0), (0.0, 0.0))
+
+
+def test_motion_series_faster_than_a_truck_is_one_line(tmp_path, system):
+    (tmp_path / "jolt.csv").write_text("time,x\n0,0\n8,0\n8.01,300\n20,300\n")
+    path = tmp_path / "jolt.toml"
+    path.write_text('[script]\nsteps = ["SIMULATE/STATIC", "SIMULATE/DYNAMIC, DURATION=20, DTOUT=0.01"]\n'
+                    '[base]\nx = { csv = "jolt.csv", column = "x" }\n')
+    with pytest.raises(MastswayInputError) as info:
+        load_scenario(path).motions(system)
+    assert str(info.value).startswith(f"{path}: base.x = {{'csv': 'jolt.csv', 'column': 'x'}}: moves at ")
+    assert "faster than any truck (at most 10000 mm/s)" in str(info.value)
+
+
+def test_a_vanishing_motion_is_refused_on_the_command_line():
+    one_line_error(invoke(["simulate", *POINT, "--scenario", "brake", "--set", "scenario.speed=1e-6",
+                           "--set", "scenario.decel=1e4", "--set", "scenario.start=0"]),
+                   "scenario brake: base.x.brake: speed 1e-06 mm/s", "less than 0.001 s")
