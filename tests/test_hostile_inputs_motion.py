@@ -108,3 +108,49 @@ def test_a_vanishing_motion_is_refused_on_the_command_line():
     one_line_error(invoke(["simulate", *POINT, "--scenario", "brake", "--set", "scenario.speed=1e-6",
                            "--set", "scenario.decel=1e4", "--set", "scenario.start=0"]),
                    "scenario brake: base.x.brake: speed 1e-06 mm/s", "less than 0.001 s")
+
+
+# ------------------------------------------------------------------ --out needs a release --
+def test_out_of_a_scenario_without_a_release_is_refused_before_it_runs(tmp_path, monkeypatch):
+    """reach-out switches the pull off before it acts: its --out was a 'sway after release' from
+    7 s holding the reach. Refused, pointing to --trace, before anything is simulated."""
+    from mastsway.simulation import simulate
+
+    def no_run(self):
+        raise AssertionError("simulated before refusing --out")
+
+    monkeypatch.setattr(simulate.Simulation, "run", no_run)
+    out = tmp_path / "sway.csv"
+    one_line_error(invoke(["simulate", *POINT, "--scenario", "reach-out", "--out", out]),
+                   f"--out {out}: scenario 'reach-out' releases no pull", "use --trace FILE")
+    assert not out.exists()
+
+
+def test_pull_release_is_the_release_of_a_pull_that_acts(system):
+    from mastsway.simulation.script import pull_release
+
+    start = float(system.km.pull_prof[0])
+    assert start == 7.5
+    assert pull_release(load_scenario("sway-test").script(system.model), start) == 11.0
+    for name in ("reach-out", "brake", "lift-stop"):           # off at t = 0, before the pull begins
+        assert pull_release(load_scenario(name).script(system.model), start) is None
+    from mastsway.simulation.script import parse_script
+
+    steps = lambda *s: parse_script(list(s), "t", system.model)
+    dyn = "SIMULATE/DYNAMIC, DURATION=4, DTOUT=0.1"
+    assert pull_release(steps(dyn, "DEACTIVATE/GFORCE, pull", dyn), start) is None      # at 4 s < 7.5 s
+    assert pull_release(steps(dyn, dyn, "DEACTIVATE/GFORCE, pull", dyn), start) == 8.0
+    assert pull_release(steps(dyn, "DEACTIVATE/GFORCE, pull", dyn, "ACTIVATE/GFORCE, pull", dyn,
+                              "DEACTIVATE/GFORCE, pull", dyn), start) == 12.0        # on again, released again
+    assert pull_release(steps(dyn, dyn, "DEACTIVATE/GFORCE, pull", dyn, "DEACTIVATE/GFORCE, pull", dyn),
+                        start) == 8.0                                               # released once
+
+
+def test_out_of_the_sway_test_scenario_is_the_sway_after_its_release(tmp_path):
+    out = tmp_path / "sway.csv"
+    result = invoke(["simulate", *POINT, "--scenario", "sway-test", "--out", out])
+    assert result.exit_code == 0, result.output
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert out.read_text().startswith("time,mast_frame,middle_guide,inner_guide\n")
+    assert data[0, 0] == 0.0 and data[-1, 0] == pytest.approx(10.0, abs=1e-6)   # 10 s from the release
+    assert 50.0 < data[0, 1] < 80.0                                             # released from the full pull

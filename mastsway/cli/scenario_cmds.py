@@ -53,6 +53,7 @@ def simulate_scenario(system, parameters, scenario_arg: str, scenario_sets, out,
 
     from mastsway.cli.options import check_script
     from mastsway.outputs import StagedOutputs
+    from mastsway.simulation.script import pull_release
 
     if animate and Path(animate).suffix.lower() != ".gif":
         raise MastswayInputError(f"--animate {animate}: expected a .gif file")
@@ -60,12 +61,13 @@ def simulate_scenario(system, parameters, scenario_arg: str, scenario_sets, out,
         raise MastswayInputError(f"--band {band:g}: must be > 0 mm")
     start = time.perf_counter()
     scenario = load_scenario(scenario_arg).with_settings(scenario_sets)
-    check_script(system.model, scenario.script(system.model))
+    steps = scenario.script(system.model)
+    check_script(system.model, steps)
+    if out and pull_release(steps, float(system.km.pull_prof[0])) is None:
+        raise MastswayInputError(f"--out {out}: scenario {scenario.name!r} releases no pull, so it has no "
+                                 f"sway after a release; use --trace FILE for the sway in operation")
     res = run_scenario(scenario, system, parameters, band=band)
     sim = res.simulation
-    if out and sim.release_time is None:
-        raise MastswayInputError(f"--out {out}: scenario {scenario.name!r} releases no pull; "
-                                 f"use --trace for the sway in operation")
     factor = None
     with StagedOutputs() as staged:   # all outputs appear together, only once all succeeded
         if out:

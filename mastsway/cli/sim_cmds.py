@@ -39,7 +39,8 @@ def check_writable(path: str | None, option: str) -> None:
 @click.command()
 @with_mast_options
 @click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
-              help="Sway CSV after the release: time,mast_frame,middle_guide,inner_guide (s, mm).")
+              help="Sway CSV after the release: time,mast_frame,middle_guide,inner_guide (s, mm); "
+                   "with --scenario only one that releases a pull (sway-test).")
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None, help="PNG plot of the sway.")
 @click.option("--full", "full", type=click.Path(dir_okay=False), default=None,
               help="CSV of every output of the whole script (angles, torques, tensions, bodies).")

@@ -101,3 +101,22 @@ def parse_script(steps, source: str, model) -> list[Step]:
         raise MastswayInputError(f"{source}: script.steps = {steps!r}: no SIMULATE/DYNAMIC step, "
                                  f"so nothing moves")
     return parsed
+
+
+def pull_release(steps: list[Step], pull_start: float) -> float | None:
+    """Script time (s) of the last ``DEACTIVATE/GFORCE, pull`` that releases a pull which acts,
+    or None.
+
+    The pull acts once it is active (it is at the start) and the script's time is past
+    ``pull_start`` (s, the start of its STEP5 profile); deactivating it before then, as the
+    operation scenarios do to switch it off, releases nothing.
+    """
+    t, active, release = 0.0, True, None
+    for step in steps:
+        if step.kind == "dynamic":
+            t += step.duration
+        elif step.category == "GFORCE":
+            if step.kind == "deactivate" and active and t > pull_start:
+                release = t
+            active = step.kind == "activate"
+    return release
