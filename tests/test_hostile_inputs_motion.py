@@ -154,3 +154,23 @@ def test_out_of_the_sway_test_scenario_is_the_sway_after_its_release(tmp_path):
     assert out.read_text().startswith("time,mast_frame,middle_guide,inner_guide\n")
     assert data[0, 0] == 0.0 and data[-1, 0] == pytest.approx(10.0, abs=1e-6)   # 10 s from the release
     assert 50.0 < data[0, 1] < 80.0                                             # released from the full pull
+
+
+# ------------------------------------------------------------------ FMU of an unstable mast --
+def test_fmu_of_a_mast_without_a_stable_equilibrium_is_one_line(tmp_path):
+    pytest.importorskip("pythonfmu")
+    out = tmp_path / "mast.fmu"
+    one_line_error(invoke(["fmu", *POINT, "--set", "kappa1=1e3", "--out", out]),
+                   "built-in mast triplex-hilo-1.6t with --set kappa1=1e3: no FMU: the equilibrium is unstable")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_fmu_config_checks_the_equilibrium_both_ways():
+    from mastsway.errors import NoEquilibriumError
+    from mastsway.export.fmu import fmu_config
+
+    config = fmu_config(None, ["kappa1=2e9"], 11000.0, 1000.0, None, None)
+    assert config["parameters"]["kappa1"] == 2e9 and config["sets"] == ["kappa1=2e9"]
+    with pytest.raises(NoEquilibriumError, match=r"with --set kappa2=1e3: no FMU: the equilibrium is unstable"):
+        fmu_config(None, ["kappa2=1e3"], 11000.0, 1000.0, None, None)
+

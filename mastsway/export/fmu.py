@@ -51,13 +51,15 @@ def _model_text(model_file: str | None) -> str:
 
 def fmu_config(model_file: str | None, sets, height: float, load: float, params: str | None,
                rtol: float | None) -> dict:
-    """The JSON configuration an FMU carries (validated by building the system once)."""
+    """The JSON configuration an FMU carries (validated by building the system once and
+    solving its equilibrium before the pull, which must be stable)."""
     if rtol is not None and not (isinstance(rtol, (int, float)) and 0 < rtol <= MAX_RTOL):
         raise MastswayInputError(f"--rtol {rtol:g}: the integrator's relative tolerance must be a number > 0 "
                                  f"and <= {MAX_RTOL:g} (the model's [solver].rtol obeys the same bound)")
     model = load_model(model_file, list(sets))
     system = build_system(model, height, load)
     parameters = resolve_parameters(model, params, height, load)
+    check_stable(model, system, parameters, sets)
     units = {n: ("N mm/rad" if n.startswith("kappa") else "N mm s/rad") for n in parameters.names}
     markers = list(system.markers)
     joints = [c for c in system.coordinate_names if c.startswith("theta")]
@@ -67,6 +69,19 @@ def fmu_config(model_file: str | None, sets, height: float, load: float, params:
     return {"height": float(height), "load": float(load), "parameters": parameters.as_dict(), "sets": list(sets),
             "rtol": float(rtol if rtol is not None else system.solver["rtol"]),
             "outputs": markers + joints + ["base_x"], "units": units}
+
+
+def check_stable(model, system, parameters: Parameters, sets=()) -> None:
+    """Refuse a mast whose equilibrium before the pull (the FMU's time 0) is not stable: its
+    slave could not initialise, and an FMU importer rejects the FMU."""
+    from mastsway.errors import NoEquilibriumError
+    from mastsway.simulation.modes import pre_pull_equilibrium
+
+    try:
+        pre_pull_equilibrium(system, parameters)
+    except NoEquilibriumError as exc:
+        settings = f" with --set {' '.join(sets)}" if sets else ""
+        raise NoEquilibriumError(f"{model.source}{settings}: no FMU: {exc}") from None
 
 
 def build_fmu(out: str | Path, height: float, load: float, model_file: str | None = None, sets=(),
