@@ -174,3 +174,46 @@ def test_fmu_config_checks_the_equilibrium_both_ways():
     with pytest.raises(NoEquilibriumError, match=r"with --set kappa2=1e3: no FMU: the equilibrium is unstable"):
         fmu_config(None, ["kappa2=1e3"], 11000.0, 1000.0, None, None)
 
+
+# ------------------------------------------------------------------ solver tolerances --
+@pytest.mark.parametrize("item, shown", [
+    ("solver.atol_angle=0", "built-in mast triplex-hilo-1.6t: solver.atol_angle = 0.0: must be > 0"),
+    ("solver.atol_rate=-1e-5", "solver.atol_rate = -1e-05: must be > 0"),
+    ("solver.atol_slide=nan", "solver.atol_slide=nan: not a finite number"),
+    ("solver.atol_rate=1e9", "solver.atol_rate = 1000000000.0: must be <= 10 rad/s (mm/s for a slide)"),
+    ("solver.atol_angle=0.02", "solver.atol_angle = 0.02: must be <= 0.01 rad"),
+    ("solver.atol_slide=101", "solver.atol_slide = 101.0: must be <= 100 mm"),
+])
+def test_nonsense_absolute_tolerances_are_one_line(item, shown):
+    with pytest.raises(MastswayInputError) as info:
+        load_model(None, [item])
+    assert shown in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("item, warned", [
+    ("solver.atol_angle=2e-6", "solver.atol_angle = 2e-06 is looser than 1e-06 rad"),
+    ("solver.atol_slide=0.5", "solver.atol_slide = 0.5 is looser than 0.1 mm"),
+    ("solver.atol_rate=0.01", "solver.atol_rate = 0.01 is looser than 0.001 rad/s"),
+])
+def test_loose_absolute_tolerances_warn(item, warned):
+    with pytest.warns(UserWarning, match=warned.replace("(", r"\(").replace(".", r"\.")):
+        model = load_model(None, [item])
+    key, value = item.split("=")
+    assert model.field(key) == float(value)                   # warned, still used
+
+
+def test_tolerances_within_the_stated_accuracy_do_not_warn():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_model(None, ["solver.atol_angle=1e-6", "solver.atol_slide=0.1", "solver.atol_rate=1e-3"])
+        load_model(None, ["solver.atol_angle=1e-13", "solver.atol_slide=1e-10", "solver.atol_rate=1e-12"])
+
+
+def test_a_loose_tolerance_is_one_warning_line_on_the_command_line():
+    result = invoke(["static", *POINT, "--set", "solver.atol_rate=0.01"])
+    assert result.exit_code == 0, result.output
+    assert [line for line in result.stderr.splitlines() if "warning" in line] == [
+        "mastsway: warning: built-in mast triplex-hilo-1.6t: solver.atol_rate = 0.01 is looser than 0.001 rad/s "
+        "(mm/s for a slide): results may miss the accuracy the README states"]

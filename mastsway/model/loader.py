@@ -11,6 +11,7 @@ import copy
 import math
 import re
 import tomllib
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -79,6 +80,15 @@ FIT_METHODS = ("rosenbrock", "bdf")
 FIT_METHOD_CHOICES = ("rosenbrock", "rodas", "bdf", "auto")
 #: optional [solver] fields and their values when a model file leaves them out
 SOLVER_DEFAULTS = {"fit_method": "auto"}
+#: [solver] absolute tolerances: field -> (unit, loosest value within the stated accuracy, largest
+#: value accepted).  Up to the first the scripted sway stays within 0.005 mm of an rtol 1e-8 run
+#: (measured: 11 m / 1000 kg and 7 m / 500 kg, each tolerance alone at 100 times the built-in
+#: masts' 1e-8 rad, 1e-3 mm, 1e-5 rad/s); a looser one is warned about.  Beyond the second a
+#: tolerance is larger than what it measures (joint angles ~1e-3 rad, fork slide and chain
+#: stretch ~1 mm, rates ~0.1 rad/s), so it controls nothing: refused (at atol_rate = 1e9 the
+#: integrator divided by zero).
+ATOL_BOUNDS = {"atol_angle": ("rad", 1e-6, 1e-2), "atol_slide": ("mm", 0.1, 100.0),
+               "atol_rate": ("rad/s (mm/s for a slide)", 1e-3, 10.0)}
 
 
 def load_model(path: str | Path | None = None, sets: tuple[str, ...] | list[str] = (),
@@ -307,6 +317,14 @@ def validate(model: MastModel) -> None:
         if c.number(f"solver.{key}") > most:
             c.fail(f"solver.{key}", c.get(f"solver.{key}"),
                    f"must be <= {most:g}: the stated accuracy of the results needs it")
+    for key, (unit, loose, most) in ATOL_BOUNDS.items():
+        value = c.number(f"solver.{key}")
+        if value > most:
+            c.fail(f"solver.{key}", c.get(f"solver.{key}"), f"must be <= {most:g} {unit}: a larger absolute "
+                   f"tolerance is larger than the quantity it controls")
+        if value > loose:
+            warnings.warn(f"{c.src}: solver.{key} = {value:g} is looser than {loose:g} {unit}: results may "
+                          f"miss the accuracy the README states", UserWarning)
 
 
 def _check_mast(c: _Checker) -> None:
