@@ -217,3 +217,73 @@ def test_a_loose_tolerance_is_one_warning_line_on_the_command_line():
     assert [line for line in result.stderr.splitlines() if "warning" in line] == [
         "mastsway: warning: built-in mast triplex-hilo-1.6t: solver.atol_rate = 0.01 is looser than 0.001 rad/s "
         "(mm/s for a slide): results may miss the accuracy the README states"]
+
+
+# ------------------------------------------------------------------ evaluation store files --
+def _a_store(path):
+    from mastsway.identification.store import EvaluationStore
+
+    with EvaluationStore(path) as st:
+        st.add_config("cfg", {"height": 11000})
+    return path.read_bytes()
+
+
+def test_a_store_behind_a_link_is_refused_and_its_target_left_alone(tmp_path):
+    from mastsway.identification.store import EvaluationStore
+
+    target = tmp_path / "elsewhere" / "ev.sqlite"
+    target.parent.mkdir()
+    before = _a_store(target)
+    link = tmp_path / "ev.sqlite"
+    link.symlink_to(target)
+    with pytest.raises(MastswayInputError, match=r"^--store .*ev\.sqlite: a symbolic link; an evaluation store "
+                                                 r"is opened at its own path only"):
+        EvaluationStore(link)
+    assert target.read_bytes() == before and sorted(p.name for p in target.parent.iterdir()) == ["ev.sqlite"]
+    dangling = tmp_path / "new.sqlite"
+    dangling.symlink_to(tmp_path / "nowhere.sqlite")
+    with pytest.raises(MastswayInputError, match="a symbolic link"):
+        EvaluationStore(dangling)
+    assert not (tmp_path / "nowhere.sqlite").exists()
+    with EvaluationStore(target) as st:                        # at its own path it opens
+        assert st.format == 3
+
+
+@pytest.mark.parametrize("content, words", [
+    (b"time,mast_frame\n0,1\n", "not an evaluation store (not an SQLite file)"),
+    ("sqlite", "an SQLite file that is not an evaluation store (no evaluations table)"),
+])
+def test_an_existing_file_that_is_not_a_store_is_refused_and_left_alone(tmp_path, content, words):
+    import sqlite3
+
+    from mastsway.identification.store import EvaluationStore
+
+    path = tmp_path / "results.db"
+    if content == "sqlite":
+        with sqlite3.connect(path) as con:
+            con.execute("CREATE TABLE customers (name TEXT)")
+            con.execute("INSERT INTO customers VALUES ('x')")
+        con.close()
+    else:
+        path.write_bytes(content)
+    before = path.read_bytes()
+    with pytest.raises(MastswayInputError) as info:
+        EvaluationStore(path)
+    assert str(info.value).startswith(f"--store {path}: ") and words in str(info.value)
+    assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["results.db"]
+
+
+def test_a_store_that_is_no_regular_file_is_refused_and_an_empty_file_is_a_new_store(tmp_path):
+    import os
+
+    from mastsway.identification.store import EvaluationStore
+
+    fifo = tmp_path / "ev.fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(MastswayInputError, match="not a regular file"):
+        EvaluationStore(fifo)
+    empty = tmp_path / "empty.sqlite"
+    empty.write_bytes(b"")
+    with EvaluationStore(empty) as st:
+        assert st.format == 3 and st.get_many(["k"]) == {}
+

@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import sqlite3
+import stat
 import struct
 import time
 import warnings
@@ -66,6 +67,7 @@ _FIXED, _FLOAT = 0, 1      # deflection coding
 _EVEN, _LISTED = 0, 1      # time coding
 MAX_SAMPLES = 10_000_000  #: the most samples a stored trace may claim (a damaged row claims any number)
 MAX_MARKERS = 64
+SQLITE_MAGIC = b"SQLite format 3\x00"   #: the first 16 bytes of every SQLite database file
 #: what a row that cannot be decoded raises (a damaged or foreign file)
 _DAMAGE = (ValueError, TypeError, KeyError, AttributeError, IndexError, OverflowError, RecursionError, zlib.error,
            struct.error)
@@ -77,16 +79,57 @@ class EvaluationStore:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self._stale: set[str] = set()     # keys of damaged rows, replaced when simulated again
+        self._check_file()
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.db = sqlite3.connect(str(self.path), isolation_level=None, timeout=30.0)
+            self._check_tables()                                # before anything is written
             self.db.execute(f"PRAGMA page_size={PAGE_SIZE}")   # takes effect in a new file only
             self.db.execute("PRAGMA journal_mode=WAL")
             self.db.execute("PRAGMA synchronous=NORMAL")
             self.format = self._format()
             self.db.executescript(SCHEMA)
         except (OSError, sqlite3.DatabaseError) as exc:
+            self._close_quietly()
             raise MastswayInputError(f"--store {self.path}: cannot open the evaluation store ({exc})") from None
+        except MastswayInputError:
+            self._close_quietly()
+            raise
+
+    def _close_quietly(self) -> None:
+        db = getattr(self, "db", None)
+        if db is not None:
+            db.close()
+
+    def _check_file(self) -> None:
+        """Refuse a symbolic link at the store's path (the store is opened at its own path only,
+        never where a link points), anything but a regular file there, and an existing file
+        that is not an SQLite database."""
+        try:
+            info = self.path.lstat()
+        except FileNotFoundError:
+            return
+        except OSError as exc:
+            raise MastswayInputError(f"--store {self.path}: cannot open the evaluation store "
+                                     f"({exc.strerror or type(exc).__name__})") from None
+        if stat.S_ISLNK(info.st_mode):
+            raise MastswayInputError(f"--store {self.path}: a symbolic link; an evaluation store is opened "
+                                     f"at its own path only (give the file it points to, or another --store)")
+        if not stat.S_ISREG(info.st_mode):
+            raise MastswayInputError(f"--store {self.path}: not a regular file, so not an evaluation store")
+        if info.st_size:
+            with open(self.path, "rb") as fh:
+                head = fh.read(len(SQLITE_MAGIC))
+            if head != SQLITE_MAGIC:
+                raise MastswayInputError(f"--store {self.path}: not an evaluation store (not an SQLite file); "
+                                         f"move it away or give another --store")
+
+    def _check_tables(self) -> None:
+        """Refuse an SQLite database of something else (tables, none of them ``evaluations``)."""
+        tables = {r[0] for r in self.db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if tables and "evaluations" not in tables:
+            raise MastswayInputError(f"--store {self.path}: an SQLite file that is not an evaluation store "
+                                     f"(no evaluations table); move it away or give another --store")
 
     def _format(self) -> int:
         """The file's store format; a new file gets :data:`FORMAT`."""
