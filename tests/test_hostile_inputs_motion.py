@@ -287,3 +287,24 @@ def test_a_store_that_is_no_regular_file_is_refused_and_an_empty_file_is_a_new_s
     with EvaluationStore(empty) as st:
         assert st.format == 3 and st.get_many(["k"]) == {}
 
+
+
+@pytest.mark.parametrize("command", [
+    ["fit", "rec.csv", "--method", "grid"],
+    ["sweep", "--parameter", "kappa1"],
+    ["sensitivity"],
+])
+def test_fit_sweep_and_sensitivity_refuse_a_linked_store_before_any_work(tmp_path, monkeypatch, command):
+    from mastsway.cli import fit_cmds
+
+    target = tmp_path / "ev.sqlite"
+    before = _a_store(target)
+    link = tmp_path / "link.sqlite"
+    link.symlink_to(target)
+    (tmp_path / "rec.csv").write_text("time,mast_frame\n0,1\n0.01,2\n")     # not even read
+    monkeypatch.setattr(fit_cmds, "_setup", lambda *a, **k: pytest.fail("worked before refusing the store"))
+    monkeypatch.setattr(fit_cmds, "fit_problem", lambda *a, **k: pytest.fail("worked before refusing the store"))
+    args = [tmp_path / a if a == "rec.csv" else a for a in command]
+    one_line_error(invoke([*args, *POINT, "--store", link, "--out", tmp_path / "out"]),
+                   f"--store {link}: a symbolic link")
+    assert target.read_bytes() == before

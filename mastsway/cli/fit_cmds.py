@@ -69,6 +69,13 @@ def _store(store: str | None, out: Path):
     return EvaluationStore(store or out / "evaluations.sqlite")
 
 
+def _check_store(store: str | None, out: Path) -> None:
+    """Refuse a store path that cannot be a store (a link, a foreign file) before any work."""
+    from mastsway.identification.store import check_store_file
+
+    check_store_file(store or out / "evaluations.sqlite")
+
+
 def _sway_duration(model) -> float:
     from mastsway.simulation.script import parse_script
 
@@ -236,6 +243,7 @@ def fit(measurement, height, load, model_file, sets, params, marker_map, axis, r
     if not (math.isfinite(screen) and screen >= 0):
         raise MastswayInputError(f"--screen {screen:g}: must be a number of seconds >= 0")
     outdir = _out_dir(out)
+    _check_store(store, outdir)
     problem = fit_problem(measurement, height, load, model_file, sets, params, marker_map, axis,
                           release_time, sway_csv, space, markers, window, max_shift, fit_offset)
     resolved, criterion = problem.setup.space, problem.setup.criterion
@@ -347,6 +355,7 @@ def sweep(height, load, model_file, sets, params, parameters, values, duration, 
     from mastsway.model.loader import load_model
 
     outdir = _out_dir(out)
+    _check_store(store, outdir)
     model0 = load_model(model_file, sets)
     config, model, base = _setup(model_file, sets, height, load, params,
                                  duration or _sway_duration(model0))
@@ -468,6 +477,7 @@ def sensitivity(height, load, model_file, sets, params, parameters, ranges, outp
     if samples < 2:
         raise MastswayInputError(f"--samples {samples}: need at least 2")
     outdir = _out_dir(out)
+    _check_store(store, outdir)
     window = duration or 6.0
     objective = None
     if measurement:

@@ -73,6 +73,31 @@ _DAMAGE = (ValueError, TypeError, KeyError, AttributeError, IndexError, Overflow
            struct.error)
 
 
+def check_store_file(path: str | Path) -> None:
+    """Refuse a symbolic link at a store's path (a store is opened at its own path only, never
+    where a link points), anything but a regular file there, and an existing non-empty file
+    that is not an SQLite database; a missing or empty file is a new store."""
+    path = Path(path)
+    try:
+        info = path.lstat()
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise MastswayInputError(f"--store {path}: cannot open the evaluation store "
+                                 f"({exc.strerror or type(exc).__name__})") from None
+    if stat.S_ISLNK(info.st_mode):
+        raise MastswayInputError(f"--store {path}: a symbolic link; an evaluation store is opened "
+                                 f"at its own path only (give the file it points to, or another --store)")
+    if not stat.S_ISREG(info.st_mode):
+        raise MastswayInputError(f"--store {path}: not a regular file, so not an evaluation store")
+    if info.st_size:
+        with open(path, "rb") as fh:
+            head = fh.read(len(SQLITE_MAGIC))
+        if head != SQLITE_MAGIC:
+            raise MastswayInputError(f"--store {path}: not an evaluation store (not an SQLite file); "
+                                     f"move it away or give another --store")
+
+
 class EvaluationStore:
     """SQLite file of evaluations; one writer (the process running the batch)."""
 
@@ -102,27 +127,7 @@ class EvaluationStore:
             db.close()
 
     def _check_file(self) -> None:
-        """Refuse a symbolic link at the store's path (the store is opened at its own path only,
-        never where a link points), anything but a regular file there, and an existing file
-        that is not an SQLite database."""
-        try:
-            info = self.path.lstat()
-        except FileNotFoundError:
-            return
-        except OSError as exc:
-            raise MastswayInputError(f"--store {self.path}: cannot open the evaluation store "
-                                     f"({exc.strerror or type(exc).__name__})") from None
-        if stat.S_ISLNK(info.st_mode):
-            raise MastswayInputError(f"--store {self.path}: a symbolic link; an evaluation store is opened "
-                                     f"at its own path only (give the file it points to, or another --store)")
-        if not stat.S_ISREG(info.st_mode):
-            raise MastswayInputError(f"--store {self.path}: not a regular file, so not an evaluation store")
-        if info.st_size:
-            with open(self.path, "rb") as fh:
-                head = fh.read(len(SQLITE_MAGIC))
-            if head != SQLITE_MAGIC:
-                raise MastswayInputError(f"--store {self.path}: not an evaluation store (not an SQLite file); "
-                                         f"move it away or give another --store")
+        check_store_file(self.path)
 
     def _check_tables(self) -> None:
         """Refuse an SQLite database of something else (tables, none of them ``evaluations``)."""
