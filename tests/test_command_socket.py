@@ -23,6 +23,15 @@ needs_root = pytest.mark.skipif(not ROOT, reason="a second user id needs root")
 
 
 @pytest.fixture
+def tmp_path():
+    """A short private folder per test: under xdist pytest's own tmp_path
+    (``.../pytest-N/popen-gw1/test_<name>0``) makes socket paths longer than a Unix socket
+    allows, and the launcher then rightly runs without a server."""
+    with tempfile.TemporaryDirectory(prefix="ms-", dir="/tmp") as folder:
+        yield Path(folder)
+
+
+@pytest.fixture
 def srv(tmp_path, monkeypatch):
     """A private (0700) socket folder for this test, and the socket path in it."""
     folder = tmp_path / "srv"

@@ -277,11 +277,12 @@ def test_cli_bad_input_one_line_exit_2(tmp_path):
     for extra, text in cases:
         code, err = cli(*base, *extra)
         assert code == 2, err
-        assert text in err and len(err.strip().splitlines()) == 1, err
+        errors = [line for line in err.strip().splitlines() if not line.startswith("mastsway: warning: ")]
+        assert len(errors) == 1 and errors[0].startswith("mastsway: error: ") and text in errors[0], err
     assert not (tmp_path / "c.toml").exists()
     proc = run(*base, "--jerk-limit", "0")          # and as a process: one line, no traceback
-    assert proc.returncode == 2 and proc.stderr.strip() == (
-        "mastsway: error: limits.jerk = 0.0: must be a number > 0 mm/s^3")
+    errors = [line for line in proc.stderr.strip().splitlines() if not line.startswith("mastsway: warning: ")]
+    assert proc.returncode == 2 and errors == ["mastsway: error: limits.jerk = 0.0: must be a number > 0 mm/s^3"]
 
 
 def test_controller_for_another_mast_is_refused(tmp_path):

@@ -179,5 +179,8 @@ def test_blocks_are_found_and_only_marked_blocks_opt_out():
     assert mastsway_commands("python3 -m pytest -n 2 -q") == []
     readme = [c for _, lines, skip in bash_blocks((ROOT / "README.md").read_text()) if not skip
               for line in lines for c in mastsway_commands(line)]
-    assert any(c.startswith("mastsway sensitivity --height 11000 --load 1000") for c in readme)
     assert any(c.startswith("mastsway simulate --height 11000 --load 1000 --params table-7.2") for c in readme)
+    assert any(c.startswith("mastsway fit m11.tsv --height 11000") for c in readme)       # the tour
+    workflow = [c for _, lines, skip in bash_blocks((ROOT / "docs" / "workflow.md").read_text()) if not skip
+                for line in lines for c in mastsway_commands(line)]
+    assert any(c.startswith("mastsway sensitivity --height 11000 --load 1000") for c in workflow)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import click
@@ -34,7 +35,8 @@ def campaign() -> None:
               help="tls://HOST:PORT of a Dask scheduler, with Dask's TLS configuration (tcp:// works "
                    "unauthenticated; default: a local cluster, TLS on 127.0.0.1).")
 @dashboard_option
-@click.option("--no-progress", is_flag=True, help="No progress bars (done, elapsed, time left).")
+@click.option("--no-progress", is_flag=True, help="No progress bars (done, elapsed, time left); they are "
+                                                        "drawn only when stderr is a terminal.")
 def run(file, out, scheduler, no_progress):
     """Fit every configuration (resumably) and write table.csv, table.md and maps/."""
     from mastsway.campaign.runner import run_campaign
@@ -50,7 +52,7 @@ def run(file, out, scheduler, no_progress):
                           spec.base_parameters, sway_seconds=duration)
     out = Path(out) if out else spec.folder / f"{Path(file).stem}-results"
     rows = run_campaign(spec, out, _fit_function(), scheduler, on_row=_print_row, note=_note,
-                        progress=not no_progress)
+                        progress=not no_progress and sys.stderr.isatty())
     click.echo(f"{len(rows)} configurations -> {out / 'table.md'}, {out / 'table.csv'}, {out / 'maps'}")
 
 

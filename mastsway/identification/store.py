@@ -117,7 +117,7 @@ class EvaluationStore:
             self.db.executescript(SCHEMA)
         except (OSError, sqlite3.DatabaseError) as exc:
             self._close_quietly()
-            raise MastswayInputError.of("store", f"{self.path}", f"cannot open the evaluation store ({exc})") from None
+            raise MastswayInputError(f"--store {self.path}: cannot open the evaluation store ({exc})") from None
         except MastswayInputError:
             self._close_quietly()
             raise
