@@ -273,11 +273,14 @@ def test_cli_bad_input_one_line_exit_2(tmp_path):
              (["--travel-limit", "0"], "limits.travel = 0.0"),
              (["--accel-limit", "-1"], "limits.accel = -1.0"),
              (["--modes", "9"], "design.modes = 9: the mast has 4 oscillating modes"),
-             (["--filter-hz", "60"], "design.filter_hz = 60: must lie below half the sample rate")]
+             (["--filter-hz", "60"], "design.filter_hz = 60: must lie below half the sample rate"),
+             (["--washout-hz", "-1"], "--washout-hz = -1.0: must be a number >= 0 Hz"),
+             (["--washout-hz", "2"], "--washout-hz = 2: must lie below --filter-hz = 1")]
     for extra, text in cases:
         code, err = cli(*base, *extra)
         assert code == 2, err
-        assert text in err and len(err.strip().splitlines()) == 1, err
+        errors = [line for line in err.strip().splitlines() if not line.startswith("mastsway: warning:")]
+        assert text in err and len(errors) == 1 and errors[0].startswith("mastsway: error:"), err
     assert not (tmp_path / "c.toml").exists()
     proc = run(*base, "--jerk-limit", "0")          # and as a process: one line, no traceback
     assert proc.returncode == 2 and proc.stderr.strip() == (
@@ -403,3 +406,20 @@ def test_schedule_over_load_from_a_map_and_the_nearest_point(tmp_path):
     code, err = cli("control", "design", "--map", str(tmp_path / "map.json"), "--height", "11000", "--load", "0",
                     "--out", str(out))
     assert code == 2 and "--heights and --loads" in err
+
+
+def test_washout_filter_removes_a_steady_reading():
+    """The measurement filter with a washout has zero gain at DC (a static lean fades), the
+    low-pass alone passes DC, and both attenuate far above their corners."""
+    from mastsway.control.design import measurement_filter
+
+    def gain(F, f, rate=100.0):
+        A, B, C, D = F
+        z = np.exp(2j * np.pi * f / rate)
+        return abs((C @ np.linalg.solve(z * np.eye(A.shape[0]) - A, B) + D)[0, 0])
+
+    lp, both = measurement_filter(1.0, 100.0), measurement_filter(1.0, 100.0, 0.05)
+    hp = measurement_filter(0.0, 100.0, 0.05)
+    assert gain(lp, 0.0) == pytest.approx(1.0) and gain(both, 0.0) < 1e-9 and gain(hp, 0.0) < 1e-9
+    assert gain(hp, 5.0) == pytest.approx(1.0, abs=0.01) and gain(both, 0.5) > 0.9
+    assert gain(both, 10.0) < 0.02 and measurement_filter(0.0, 100.0) is None

@@ -52,7 +52,10 @@ class Weights:
     """LQG tuning: deflection_ref mm, travel_share (of the travel limit), velocity_ref mm/s, rho (-),
     disturbance N (process noise std per sample of the observer); modes: how many of the lowest
     oscillating modes the design model keeps (:func:`mastsway.control.plant.modal_plant`; 0: all);
-    filter_hz: corner of the second-order Butterworth low-pass on the measurement (0: none)."""
+    filter_hz: corner of the second-order Butterworth low-pass on the measurement (0: none);
+    washout_hz: corner of the first-order Butterworth high-pass (washout) on the measurement
+    (0: none): a steady reading -- a deflection sensor's static lean at a new height -- fades
+    instead of being leaned against."""
 
     deflection_ref: float = 30.0
     travel_share: float = 0.5
@@ -61,18 +64,22 @@ class Weights:
     disturbance: float = 50.0
     modes: int = 1
     filter_hz: float = 1.0
+    washout_hz: float = 0.0
 
     def __post_init__(self):
         for name, value in asdict(self).items():
-            if name == "filter_hz":
+            if name in ("filter_hz", "washout_hz"):
                 if not (math.isfinite(value) and value >= 0):
-                    raise MastswayInputError(f"design.filter_hz = {value!r}: must be a number >= 0 Hz (0: none)")
+                    raise MastswayInputError(f"design.{name} = {value!r}: must be a number >= 0 Hz (0: none)")
             elif name == "modes":
                 if not (isinstance(value, (int, float)) and value == int(value) and value >= 0):
                     raise MastswayInputError(f"design.modes = {value!r}: must be a whole number >= 0 (0: every mode)")
                 object.__setattr__(self, "modes", int(value))
             elif not (math.isfinite(value) and value > 0):
                 raise MastswayInputError(f"design.{name} = {value!r}: must be a number > 0")
+        if self.filter_hz and self.washout_hz >= self.filter_hz:
+            raise MastswayInputError(f"design.washout_hz = {self.washout_hz:g}: must lie below design.filter_hz "
+                                     f"= {self.filter_hz:g}")
 
 
 @dataclass
@@ -154,16 +161,22 @@ def cost(plant: Plant, limits: Limits, weights: Weights, delay_samples: int) -> 
     return Q, np.array([[weights.rho / limits.accel ** 2]])
 
 
-def measurement_filter(corner: float, sample_rate: float):
-    """(A, B, C, D) of the discrete second-order Butterworth low-pass at ``corner`` Hz
-    (``scipy.signal.butter``, bilinear), or None for corner 0."""
-    if not corner:
+def measurement_filter(corner: float, sample_rate: float, washout: float = 0.0):
+    """(A, B, C, D) of the discrete measurement filter: the second-order Butterworth low-pass at
+    ``corner`` Hz in series with the first-order Butterworth high-pass (washout) at ``washout`` Hz
+    (``scipy.signal.butter``, bilinear), or None where both are 0."""
+    if not corner and not washout:
         return None
     from scipy.signal import butter, tf2ss
 
-    if corner >= 0.5 * sample_rate:
-        raise MastswayInputError(f"design.filter_hz = {corner:g}: must lie below half the sample rate")
-    b, a = butter(2, corner, fs=sample_rate)
+    b, a = np.array([1.0]), np.array([1.0])
+    for name, value, order, kind in (("filter_hz", corner, 2, "lowpass"), ("washout_hz", washout, 1, "highpass")):
+        if not value:
+            continue
+        if value >= 0.5 * sample_rate:
+            raise MastswayInputError(f"design.{name} = {value:g}: must lie below half the sample rate")
+        bi, ai = butter(order, value, btype=kind, fs=sample_rate)
+        b, a = np.convolve(b, bi), np.convolve(a, ai)
     return tuple(np.atleast_2d(np.asarray(m, float)) for m in tf2ss(b, a))
 
 
@@ -205,7 +218,7 @@ def design(plant: Plant, sample_rate: float = 100.0, delay: float = 0.01, limits
     T = 1.0 / sample_rate
     d = int(round(delay / T))
     Phi, Gboth, Cm, Dboth = sampled(plant, sample_rate, d)
-    F = measurement_filter(weights.filter_hz, sample_rate)
+    F = measurement_filter(weights.filter_hz, sample_rate, weights.washout_hz)
     if F is not None:                      # the design model sees the filtered measurement
         Phi, Gboth, Cm, Dboth = filtered(Phi, Gboth, Cm, Dboth, F)
     Gam, Gw, Dm = Gboth[:, :1], Gboth[:, 1:], Dboth[:, :1]
