@@ -423,3 +423,63 @@ def test_washout_filter_removes_a_steady_reading():
     assert gain(lp, 0.0) == pytest.approx(1.0) and gain(both, 0.0) < 1e-9 and gain(hp, 0.0) < 1e-9
     assert gain(hp, 5.0) == pytest.approx(1.0, abs=0.01) and gain(both, 0.5) > 0.9
     assert gain(both, 10.0) < 0.02 and measurement_filter(0.0, 100.0) is None
+
+
+def _fit_result(path, **extra):
+    import json
+
+    data = {"parameters": {"kappa1": 4e9, "kappa3": 2e9, "c3": 1e9, "shift": 0.01},
+            "confidence_intervals": {"kappa1": [3.6e9, 4.2e9], "kappa3": [1e9, 4e9], "c3": [0.5e9, 1.5e9],
+                                     "shift": [0.0, 0.02]},
+            "undetermined": ["kappa3"], "height": 11000.0, "load": 1000.0}
+    data.update(extra)
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_check_sets_from_a_fits_95_percent_intervals(thesis, tmp_path):
+    """A fit's result.json: its determined intervals, as factors of the fitted values, set the
+    parameters' ends (kappa1 x0.9..x1.05, c3 x0.5..x1.5); an undetermined one (kappa3) and those
+    it did not fit keep +-vary; a broken file is one line naming the field."""
+    from mastsway.control.robustness import fit_intervals, parameter_sets
+
+    _, parameters = thesis
+    names = list(parameters.as_dict())
+    factors = fit_intervals(_fit_result(tmp_path / "result.json"), names)
+    assert set(factors) == {"kappa1", "c3"}
+    assert factors["kappa1"] == pytest.approx((0.9, 1.05)) and factors["c3"] == pytest.approx((0.5, 1.5))
+    sets = dict(parameter_sets(parameters, 0.3, factors))
+    assert len(sets) == 21
+    assert sets["kappa1 low (95 %)"].kappa[0] == pytest.approx(0.9 * parameters.kappa[0])
+    assert sets["kappa1 high (95 %)"].kappa[0] == pytest.approx(1.05 * parameters.kappa[0])
+    assert sets["kappa3 -30%"].kappa[2] == pytest.approx(0.7 * parameters.kappa[2])
+    both = sets["kappa +, c - (95 % ends)"].as_dict()
+    assert both["kappa1"] == pytest.approx(4.2e9) and both["c3"] == pytest.approx(0.5e9)
+    assert both["kappa2"] == pytest.approx(1.3 * 1.8e9)
+    bad = _fit_result(tmp_path / "bad.json", confidence_intervals={"kappa1": [4.2e9, "x"]})
+    with pytest.raises(MastswayInputError, match=r"bad.json: confidence_intervals.kappa1 = \[4200000000.0, 'x'\]"):
+        fit_intervals(bad, names)
+    with pytest.raises(MastswayInputError, match="no determined interval"):
+        fit_intervals(_fit_result(tmp_path / "none.json", confidence_intervals={}), names)
+
+
+def test_check_runs_the_worst_linear_case_in_the_nonlinear_mast(ctrl, tmp_path):
+    """control check --fit --nonlinear 1: the worst linear case runs again in the nonlinear mast
+    (limits, noise), and there the controller still settles the reach-out much sooner."""
+    import json
+
+    from click.testing import CliRunner
+
+    from mastsway.cli import main
+
+    res = CliRunner().invoke(main, ["control", "check", ctrl.source, "--fit", str(_fit_result(tmp_path / "r.json")),
+                                    "--nonlinear", "1", "--json"])
+    assert res.exit_code == 0, (res.stderr, res.exception)
+    out = json.loads(res.stdout)
+    assert out["intervals"]["kappa1"] == pytest.approx([0.9, 1.05])
+    assert "kappa1 low (95 %)" in [c["parameters"] for c in out["cases"]]
+    [nl] = out["nonlinear"]
+    assert nl["parameters"] == out["worst"]["parameters"] and nl["load"] == out["worst"]["load"]
+    assert nl["nonlinear"]["ratio"] >= 5 and nl["nonlinear"]["actuator"]["travel"] <= 50
+    res = CliRunner().invoke(main, ["control", "check", ctrl.source, "--nonlinear", "-1"])
+    assert res.exit_code == 2 and "--nonlinear -1: must be a whole number >= 0" in res.stderr

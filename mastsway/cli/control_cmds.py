@@ -147,12 +147,18 @@ def design_cmd(height, load, model_file, mast, sets, params, sensor, noise, rate
 @click.option("--scenario", "scenario", default="reach-out", show_default=True, metavar="NAME|FILE",
               help="The command whose settling is compared (a reach-carriage motion).")
 @click.option("--band", type=float, default=10.0, show_default=True, help="Settling band half-width, mm.")
+@click.option("--fit", "fit_file", type=click.Path(dir_okay=False), default=None,
+              help="A fit's result.json: its 95 % intervals (as factors of the fitted values) replace "
+                   "+-vary for the parameters it determined.")
+@click.option("--nonlinear", type=int, default=0, show_default=True, metavar="N",
+              help="Run the N worst linear cases again in the nonlinear mast, with the limits and noise.")
 @click.option("--json", "as_json", is_flag=True, help="Print every case and the worst as JSON.")
-def check_cmd(controller_file, model_file, mast, sets, params, map_file, loads, vary, scenario, band, as_json):
+def check_cmd(controller_file, model_file, mast, sets, params, map_file, loads, vary, scenario, band, fit_file,
+              nonlinear, as_json):
     """Robustness: the controller's sampled linear loop over the schedule's heights and loads
     (and --loads) and over parameter sets at +-vary; reports the worst case and any instability."""
     from mastsway.control.controller_file import read_controller
-    from mastsway.control.robustness import check, worst
+    from mastsway.control.robustness import check, check_nonlinear, fit_intervals, worst, worst_cases
     from mastsway.errors import MastswayInputError
     from mastsway.model.parameters import Parameters, resolve_parameters
     from mastsway.scenarios import load_scenario
@@ -161,6 +167,8 @@ def check_cmd(controller_file, model_file, mast, sets, params, map_file, loads, 
         raise MastswayInputError(f"--vary {vary:g}: must lie in (0, 1)")
     if not band > 0:
         raise MastswayInputError(f"--band {band:g}: must be > 0 mm")
+    if nonlinear < 0:
+        raise MastswayInputError(f"--nonlinear {nonlinear}: must be a whole number >= 0")
     ctrl = read_controller(controller_file)
     model = _model(model_file, mast, sets)
     ctrl.check_mast(model)
@@ -178,13 +186,20 @@ def check_cmd(controller_file, model_file, mast, sets, params, map_file, loads, 
         return Parameters.from_dict(ctrl.at(h, m).parameters, resolve_parameters(model, None, h, m))
 
     extra = _floats(loads, "--loads") if loads else []
-    cases = check(model, ctrl, load_scenario(scenario), nominal_at, extra, vary, band)
+    first = ctrl.points[0]
+    names = [k for k in nominal_at(first.height, first.load).as_dict() if k.startswith(("kappa", "c"))]
+    intervals = fit_intervals(fit_file, names) if fit_file else None
+    sc = load_scenario(scenario)
+    cases = check(model, ctrl, sc, nominal_at, extra, vary, band, intervals=intervals)
     w = worst(cases)
     unstable = [c for c in cases if not c.stable]
+    nl = check_nonlinear(model, ctrl, sc, [c for c in worst_cases(cases, nonlinear) if c.stable], nominal_at,
+                         vary, band, intervals) if nonlinear else []
     if as_json:
         click.echo(json.dumps({"controller": controller_file, "vary": vary, "scenario": scenario,
-                               "cases": [c.as_dict() for c in cases], "worst": w.as_dict(),
-                               "unstable": [c.as_dict() for c in unstable]}, indent=2))
+                               "intervals": intervals, "cases": [c.as_dict() for c in cases],
+                               "worst": w.as_dict(), "unstable": [c.as_dict() for c in unstable],
+                               "nonlinear": [c.as_dict() for c in nl]}, indent=2))
         return
 
     def fmt(x):
@@ -204,6 +219,16 @@ def check_cmd(controller_file, model_file, mast, sets, params, map_file, loads, 
     if ratios:
         click.echo(f"settling ratio open / closed over the stable cases: min {min(ratios):.1f}, "
                    f"median {float(np.median(ratios)):.1f}")
+    if intervals:
+        click.echo("95 % intervals from " + fit_file + ": " + ", ".join(
+            f"{k} x{lo:.3g}..x{hi:.3g}" for k, (lo, hi) in intervals.items()) + f"; the others +-{vary:.0%}")
+    for c in nl:
+        a = c.actuator
+        click.echo(f"nonlinear: h = {c.case.height:g} mm, load = {c.case.load:g} kg, {c.case.label}: settling open "
+                   f"{fmt(c.settling_open)} s, closed {fmt(c.settling_closed)} s"
+                   + (f", {c.ratio:.1f}x sooner" if c.ratio else "")
+                   + f"; correction {a['peak_acceleration']:.0f} mm/s^2, {a['travel']:.1f} mm, final error "
+                     f"{a['final_position_error']:.2f} mm")
 
 
 def simulate_controlled(system, parameters, scenario_arg, scenario_sets, controller_file, seed, plot, band,
