@@ -1,6 +1,7 @@
 """Sway controller targets (issue 30) on the thesis mast, Table 7.2 at 11 m / 1000 kg.
 
     python benchmarks/bench_control.py [--scenarios reach-out,brake,lift-stop] [--seed 0] [--json]
+        [--sensor deflection:inner_guide] [--load 0]
 
 Designs the default controller (accelerometer at the mast frame, 100 Hz, one
 sample of delay, limits 1 m/s^2, 20 m/s^3, +-50 mm) and runs each scenario
@@ -10,8 +11,10 @@ with the controller in the loop, sensor noise seeded).  Reports, per scenario,
 the inner guide's and the load's settling time into +-10 mm after the motion
 ends, open and closed, their ratio (target >= 5), the correction's peak
 acceleration, jerk and travel against the limits, and the carriage's final
-position error (target <= 5 mm).  ``lift-stop`` runs with rise = -1000 mm: at
-11 m (the mast's h_max) the forks can only come down before they stop.  ``--shaper zvd`` adds
+position error (target <= 5 mm).  ``lift-stop`` rises from 10 m to 11 m (the mast's
+h_max: a lift stop that ends at the design height); the controller designed at 11 m runs there as
+its nearest (only) point.  ``--load`` runs the truck with another load (kg) under the same
+controller, designed at 1000 kg with Table 7.2 (those parameters at every load).  ``--shaper zvd`` adds
 reach-out with its command shaped (ZV/ZVD on the linear first mode; the shaped motion ends
 later, by the shaper's duration, and settling counts from its end: see ``motion_end_s``).
 """
@@ -25,7 +28,7 @@ import time
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 from mastsway.control.closed_loop import compare  # noqa: E402
-from mastsway.control.design import Weights  # noqa: E402
+from mastsway.control.design import default_weights  # noqa: E402
 from mastsway.control.feedforward import shaped  # noqa: E402
 from mastsway.control.schedule import design_schedule  # noqa: E402
 from mastsway.model.loader import load_model  # noqa: E402
@@ -33,7 +36,9 @@ from mastsway.model.parameters import resolve_parameters  # noqa: E402
 from mastsway.model.system import build_system  # noqa: E402
 from mastsway.scenarios import load_scenario  # noqa: E402
 
-SETTINGS = {"lift-stop": ["rise=-1000"]}
+SETTINGS = {"lift-stop": []}
+#: mm: the fork height a scenario starts from (lift-stop: 10 m, rising 1000 mm to 11 m)
+START_HEIGHT = {"lift-stop": 10000.0}
 CHANNELS = ("inner_guide", "load")
 
 
@@ -47,16 +52,18 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--sensor", default="accel:mast_frame")
-    ap.add_argument("--filter-hz", type=float, default=1.0, help="the design's measurement low-pass (0: none)")
+    ap.add_argument("--filter-hz", type=float, default=None, help="the design's measurement low-pass (0: none)")
+    ap.add_argument("--load", type=float, default=1000.0, help="the truck's load, kg (the design: 1000 kg)")
     ap.add_argument("--shaper", choices=["zv", "zvd"], default=None,
                     help="Also run each reach-carriage scenario with its command shaped (feedforward), "
                          "open loop and with the controller")
     args = ap.parse_args()
     model = load_model()
     h, m = 11000.0, 1000.0
-    system = build_system(model, h, m)
     params = resolve_parameters(model, "table-7.2", h, m)
-    ctrl = design_schedule(model, [(h, m, params)], args.sensor, weights=Weights(filter_hz=args.filter_hz))
+    weights = default_weights(args.sensor.partition(":")[0], filter_hz=args.filter_hz)
+    ctrl = design_schedule(model, [(h, m, params)], args.sensor, weights=weights)
+    system = build_system(model, h, args.load)
     rows = []
     runs_to_do = [(name, load_scenario(name).with_settings(SETTINGS.get(name, []))) for name in args.scenarios.split(",")]
     if args.shaper:
@@ -64,10 +71,13 @@ def main() -> None:
                        if sc.motions(system).base_x is not None and name != "brake"]
     for name, sc in runs_to_do:
         start = time.perf_counter()
-        runs = compare(sc, system, params, ctrl, seed=args.seed)
+        base = name.split("+")[0]
+        at = build_system(model, START_HEIGHT[base], args.load) if base in START_HEIGHT else system
+        runs = compare(sc, at, params, ctrl, seed=args.seed)
         wall = time.perf_counter() - start
         o, c = runs["open_loop"].summary(), runs["closed_loop"].summary()
-        row = {"scenario": name, "settings": SETTINGS.get(name.split("+")[0], []), "wall_s": round(wall, 1),
+        row = {"scenario": name, "settings": SETTINGS.get(base, []), "start_height_mm": at.height,
+               "load_kg": args.load, "wall_s": round(wall, 1),
                "motion_end_s": runs["closed_loop"].result.window[1],
                "actuator": c["actuator"], "limits": vars(ctrl.limits)}
         for ch in CHANNELS:
@@ -79,8 +89,9 @@ def main() -> None:
     if args.json:
         print(json.dumps(rows, indent=2))
         return
-    print(f"thesis mast, Table 7.2, 11 m / 1000 kg; controller: {args.sensor}, filter {args.filter_hz:g} Hz, 100 Hz, "
-          f"delay 1 sample")
+    print(f"thesis mast, Table 7.2, 11 m, load {args.load:g} kg; controller designed at 11 m / 1000 kg: "
+          f"{args.sensor}, filter {weights.filter_hz:g} Hz, washout {weights.washout_hz:g} Hz, observer "
+          f"{weights.disturbance:g} N, 100 Hz, delay 1 sample; lift-stop from 10 m to 11 m")
     print(f"{'scenario':<11}{'channel':<13}{'peak open':>10}{'closed':>8}{'settle open':>13}{'closed':>8}"
           f"{'ratio':>8}   correction: accel / jerk / travel / final error")
     for r in rows:

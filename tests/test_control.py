@@ -483,3 +483,34 @@ def test_check_runs_the_worst_linear_case_in_the_nonlinear_mast(ctrl, tmp_path):
     assert nl["nonlinear"]["ratio"] >= 5 and nl["nonlinear"]["actuator"]["travel"] <= 50
     res = CliRunner().invoke(main, ["control", "check", ctrl.source, "--nonlinear", "-1"])
     assert res.exit_code == 2 and "--nonlinear -1: must be a whole number >= 0" in res.stderr
+
+
+def test_deflection_sensor_design_is_robust_over_the_load_and_comes_back(thesis):
+    """The deflection sensor's defaults (unfiltered, 20 N observer, 0.2 Hz washout), designed at
+    11 m / 1000 kg: the sampled linear loop is stable on the empty mast (nominal and kappa +30 %
+    with c -30 %), where the accelerometer's is not; after a lift stop from 10 m to 11 m the
+    carriage ends within 5 mm of its command (without the washout it leans 10.7 mm off)."""
+    from mastsway.control.design import default_weights
+    from mastsway.control.robustness import check_case, parameter_sets
+    from mastsway.model.parameters import Parameters
+
+    system, parameters = thesis
+    w = default_weights("deflection")
+    assert (w.filter_hz, w.washout_hz, w.disturbance) == (0.0, 0.2, 20.0)
+    assert default_weights("deflection", washout_hz=0.0).washout_hz == 0.0 and default_weights("accel") == Weights()
+    ctrl = design_schedule(system.model, [(system.height, system.load, parameters)], "deflection:inner_guide",
+                           weights=w)
+    sc = load_scenario("reach-out")
+    t = 7.5 + np.arange(0, 40, 0.01)
+    a_cmd = sc.motions(system).base_x.evaluate(t)[2]
+    empty_system, _ = mast(load=0.0, params="table-6.1")
+    nominal = Parameters.from_dict(parameters.as_dict(), parameters)
+    for label, par in [("nominal", nominal), ("kappa +, c -30%", dict(parameter_sets(nominal, 0.3))["kappa +, c -30%"])]:
+        case = check_case(empty_system, par, ctrl, a_cmd, t, 11.7, 10.0, label)
+        assert case.stable and case.settling_closed is not None, case    # open: None = not within the 40 s
+        assert case.settling_open is None or case.ratio >= 3.0, case
+    from mastsway.model.system import build_system
+
+    lower = build_system(system.model, 10000.0, 1000.0)
+    run_ = closed_loop(load_scenario("lift-stop"), lower, parameters, ctrl, seed=0)
+    assert run_.actuator.summary()["final_position_error"] <= 5.0

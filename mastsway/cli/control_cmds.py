@@ -80,10 +80,15 @@ def control():
 @click.option("--rho", type=float, default=1.0, show_default=True, help="LQR: weight of the correction's acceleration.")
 @click.option("--modes", type=int, default=1, show_default=True,
               help="Oscillating modes the design model keeps (0: every mode).")
-@click.option("--filter-hz", type=float, default=1.0, show_default=True,
-              help="Corner of the Butterworth low-pass on the measurement, Hz (0: none).")
-@click.option("--washout-hz", type=float, default=0.0, show_default=True,
-              help="Corner of the first-order high-pass (washout) on the measurement, Hz (0: none).")
+@click.option("--filter-hz", type=float, default=None,
+              help="Corner of the Butterworth low-pass on the measurement, Hz (0: none) "
+                   "[default: 1; deflection sensors 0].")
+@click.option("--disturbance", type=float, default=None,
+              help="Observer: the unknown load-point force's standard deviation per sample, N (lower: a slower, "
+                   "more robust observer) [default: 50; deflection sensors 20].")
+@click.option("--washout-hz", type=float, default=None,
+              help="Corner of the first-order high-pass (washout) on the measurement, Hz (0: none) "
+                   "[default: 0; deflection sensors 0.2].")
 @click.option("--map", "map_file", type=click.Path(dir_okay=False), default=None,
               help="Parameter map JSON (campaign maps/): one design per --heights x --loads point.")
 @click.option("--heights", default=None, help="Schedule heights, mm, comma-separated (parameters from --map or --params).")
@@ -91,12 +96,13 @@ def control():
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="Controller file (.toml).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def design_cmd(height, load, model_file, mast, sets, params, sensor, noise, rate, delay, accel_limit, jerk_limit,
-               travel_limit, deflection_ref, rho, modes, filter_hz, washout_hz, map_file, heights, loads, out, as_json):
+               travel_limit, deflection_ref, rho, modes, filter_hz, washout_hz, disturbance, map_file, heights, loads,
+               out, as_json):
     """Design a discrete LQG sway controller (Kalman predictor + LQR, ZOH-sampled, sensor delay
     as states) on the linear mast; the reach carriage's acceleration is the actuator."""
     import numpy as np
 
-    from mastsway.control.design import Weights
+    from mastsway.control.design import default_weights
     from mastsway.control.plant import Limits
     from mastsway.control.schedule import design_schedule
     from mastsway.errors import MastswayInputError
@@ -105,13 +111,14 @@ def design_cmd(height, load, model_file, mast, sets, params, sensor, noise, rate
     check_output_file(out, "--out")
     limits = Limits(accel_limit, jerk_limit, travel_limit)
     try:
-        weights = Weights(deflection_ref=deflection_ref, rho=rho, modes=modes, filter_hz=filter_hz,
-                          washout_hz=washout_hz)
+        weights = default_weights(sensor.partition(":")[0].strip(), deflection_ref=deflection_ref, rho=rho,
+                                  modes=modes, filter_hz=filter_hz, washout_hz=washout_hz, disturbance=disturbance)
     except MastswayInputError as exc:
         raise MastswayInputError(str(exc).replace("design.deflection_ref", "--deflection-ref")
                                  .replace("design.rho", "--rho").replace("design.modes", "--modes")
                                  .replace("design.filter_hz", "--filter-hz")
-                                 .replace("design.washout_hz", "--washout-hz")) from None
+                                 .replace("design.washout_hz", "--washout-hz")
+                                 .replace("design.disturbance", "--disturbance")) from None
     model = _model(model_file, mast, sets)
     points = _points(model, height, load, params, map_file, heights, loads)
     cfile = design_schedule(model, points, sensor, noise, rate, delay, limits, weights)

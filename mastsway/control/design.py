@@ -82,6 +82,22 @@ class Weights:
                                      f"= {self.filter_hz:g}")
 
 
+#: the design's defaults that differ by sensor kind (the rest: :class:`Weights`'s).  A deflection
+#: sensor reads the sway itself, unfiltered; a slow observer (20 N) and a 0.2 Hz washout keep it
+#: stable over 0-1000 kg and +-30 % on kappa and c with the 1000 kg design, and let the static lean
+#: of a new fork height fade (docs/control.md, Robustness).
+SENSOR_DEFAULTS = {"accel": {}, "angle": {},
+                   "deflection": {"filter_hz": 0.0, "washout_hz": 0.2, "disturbance": 20.0}}
+
+
+def default_weights(sensor_kind: str, **given) -> Weights:
+    """:class:`Weights` with the defaults of ``sensor_kind`` (:data:`SENSOR_DEFAULTS`) and the
+    ``given`` values (None: the default)."""
+    values = dict(SENSOR_DEFAULTS.get(sensor_kind, {}))
+    values.update({k: v for k, v in given.items() if v is not None})
+    return Weights(**values)
+
+
 @dataclass
 class Controller:
     """A discrete controller x+ = A x + B [y, a_cmd, u_applied], u = C x + D [...] at sample_rate Hz.
