@@ -318,7 +318,7 @@ def test_the_docs_commands_run_and_show_the_targets(tmp_path, monkeypatch):
 
     commands = _doc_commands()
     assert [c[:2] for c in commands] == [["control", "design"], ["simulate", "--height"], ["control", "check"],
-                                         ["control", "design"]]
+                                         ["control", "design"], ["control", "design"], ["control", "check"]]
     monkeypatch.chdir(tmp_path)
     from click.testing import CliRunner
 
@@ -339,6 +339,9 @@ def test_the_docs_commands_run_and_show_the_targets(tmp_path, monkeypatch):
                     outputs[1]).groups()
     assert float(act[0]) <= 1000 and float(act[1]) <= 20000 and float(act[2]) <= 50 and float(act[3]) <= 5
     assert "worst: h = 11000 mm, load = 1000 kg" in outputs[2] and "UNSTABLE" not in outputs[2]
+    assert "63 cases" in outputs[5] and "UNSTABLE" not in outputs[5]                  # the robust design
+    ratio = float(re.search(r"nonlinear: .*?, ([\d.]+)x sooner", outputs[5]).group(1))
+    assert ratio >= 3.0
 
 
 def test_check_finds_where_the_nominal_controller_goes_unstable(thesis, ctrl):

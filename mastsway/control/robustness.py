@@ -16,8 +16,9 @@ loop (:func:`mastsway.control.design.loop_matrices`, no limits):
 
 The worst case is an unstable one, else one whose closed loop never settles, else the least
 ratio (a case whose open loop never settles within the horizon counts as the best).
-With ``vary`` the half-width of the 95 % intervals is not known to this check;
-give it as vary (default 0.3: +-30 %).
+The ends are the identification's 95 % intervals where a fit's result.json gives them
+(:func:`fit_intervals`), else (1 +- vary) (default 0.3: +-30 %).  :func:`check_nonlinear` runs
+chosen cases (e.g. the worst, :func:`worst_cases`) again in the nonlinear mast with the limits.
 """
 from __future__ import annotations
 
