@@ -508,7 +508,8 @@ def test_deflection_sensor_design_is_robust_over_the_load_and_comes_back(thesis)
     a_cmd = sc.motions(system).base_x.evaluate(t)[2]
     empty_system, _ = mast(load=0.0, params="table-6.1")
     nominal = Parameters.from_dict(parameters.as_dict(), parameters)
-    for label, par in [("nominal", nominal), ("kappa +, c -30%", dict(parameter_sets(nominal, 0.3))["kappa +, c -30%"])]:
+    crossed = dict(parameter_sets(nominal, 0.3))["kappa +, c -30%"]
+    for label, par in [("nominal", nominal), ("kappa +, c -30%", crossed)]:
         case = check_case(empty_system, par, ctrl, a_cmd, t, 11.7, 10.0, label)
         assert case.stable and case.settling_closed is not None, case    # open: None = not within the 40 s
         assert case.settling_open is None or case.ratio >= 3.0, case
