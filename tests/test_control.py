@@ -273,7 +273,9 @@ def test_cli_bad_input_one_line_exit_2(tmp_path):
              (["--travel-limit", "0"], "limits.travel = 0.0"),
              (["--accel-limit", "-1"], "limits.accel = -1.0"),
              (["--modes", "9"], "design.modes = 9: the mast has 4 oscillating modes"),
-             (["--filter-hz", "60"], "design.filter_hz = 60: must lie below half the sample rate")]
+             (["--filter-hz", "60"], "design.filter_hz = 60: must lie below half the sample rate"),
+             (["--washout-hz", "-1"], "--washout-hz = -1.0: must be a number >= 0 Hz"),
+             (["--washout-hz", "2"], "--washout-hz = 2: must lie below --filter-hz = 1")]
     for extra, text in cases:
         code, err = cli(*base, *extra)
         assert code == 2, err
@@ -316,7 +318,7 @@ def test_the_docs_commands_run_and_show_the_targets(tmp_path, monkeypatch):
 
     commands = _doc_commands()
     assert [c[:2] for c in commands] == [["control", "design"], ["simulate", "--height"], ["control", "check"],
-                                         ["control", "design"]]
+                                         ["control", "design"], ["control", "design"], ["control", "check"]]
     monkeypatch.chdir(tmp_path)
     from click.testing import CliRunner
 
@@ -337,6 +339,9 @@ def test_the_docs_commands_run_and_show_the_targets(tmp_path, monkeypatch):
                     outputs[1]).groups()
     assert float(act[0]) <= 1000 and float(act[1]) <= 20000 and float(act[2]) <= 50 and float(act[3]) <= 5
     assert "worst: h = 11000 mm, load = 1000 kg" in outputs[2] and "UNSTABLE" not in outputs[2]
+    assert "63 cases" in outputs[5] and "UNSTABLE" not in outputs[5]                  # the robust design
+    ratio = float(re.search(r"nonlinear: .*?, ([\d.]+)x sooner", outputs[5]).group(1))
+    assert ratio >= 3.0
 
 
 def test_check_finds_where_the_nominal_controller_goes_unstable(thesis, ctrl):
@@ -404,3 +409,112 @@ def test_schedule_over_load_from_a_map_and_the_nearest_point(tmp_path):
     code, err = cli("control", "design", "--map", str(tmp_path / "map.json"), "--height", "11000", "--load", "0",
                     "--out", str(out))
     assert code == 2 and "--heights and --loads" in err
+
+
+def test_washout_filter_removes_a_steady_reading():
+    """The measurement filter with a washout has zero gain at DC (a static lean fades), the
+    low-pass alone passes DC, and both attenuate far above their corners."""
+    from mastsway.control.design import measurement_filter
+
+    def gain(F, f, rate=100.0):
+        A, B, C, D = F
+        z = np.exp(2j * np.pi * f / rate)
+        return abs((C @ np.linalg.solve(z * np.eye(A.shape[0]) - A, B) + D)[0, 0])
+
+    lp, both = measurement_filter(1.0, 100.0), measurement_filter(1.0, 100.0, 0.05)
+    hp = measurement_filter(0.0, 100.0, 0.05)
+    assert gain(lp, 0.0) == pytest.approx(1.0) and gain(both, 0.0) < 1e-9 and gain(hp, 0.0) < 1e-9
+    assert gain(hp, 5.0) == pytest.approx(1.0, abs=0.01) and gain(both, 0.5) > 0.9
+    assert gain(both, 10.0) < 0.02 and measurement_filter(0.0, 100.0) is None
+
+
+def _fit_result(path, **extra):
+    import json
+
+    data = {"parameters": {"kappa1": 4e9, "kappa3": 2e9, "c3": 1e9, "shift": 0.01},
+            "confidence_intervals": {"kappa1": [3.6e9, 4.2e9], "kappa3": [1e9, 4e9], "c3": [0.5e9, 1.5e9],
+                                     "shift": [0.0, 0.02]},
+            "undetermined": ["kappa3"], "height": 11000.0, "load": 1000.0}
+    data.update(extra)
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_check_sets_from_a_fits_95_percent_intervals(thesis, tmp_path):
+    """A fit's result.json: its determined intervals, as factors of the fitted values, set the
+    parameters' ends (kappa1 x0.9..x1.05, c3 x0.5..x1.5); an undetermined one (kappa3) and those
+    it did not fit keep +-vary; a broken file is one line naming the field."""
+    from mastsway.control.robustness import fit_intervals, parameter_sets
+
+    _, parameters = thesis
+    names = list(parameters.as_dict())
+    factors = fit_intervals(_fit_result(tmp_path / "result.json"), names)
+    assert set(factors) == {"kappa1", "c3"}
+    assert factors["kappa1"] == pytest.approx((0.9, 1.05)) and factors["c3"] == pytest.approx((0.5, 1.5))
+    sets = dict(parameter_sets(parameters, 0.3, factors))
+    assert len(sets) == 21
+    assert sets["kappa1 low (95 %)"].kappa[0] == pytest.approx(0.9 * parameters.kappa[0])
+    assert sets["kappa1 high (95 %)"].kappa[0] == pytest.approx(1.05 * parameters.kappa[0])
+    assert sets["kappa3 -30%"].kappa[2] == pytest.approx(0.7 * parameters.kappa[2])
+    both = sets["kappa +, c - (95 % ends)"].as_dict()
+    assert both["kappa1"] == pytest.approx(4.2e9) and both["c3"] == pytest.approx(0.5e9)
+    assert both["kappa2"] == pytest.approx(1.3 * 1.8e9)
+    bad = _fit_result(tmp_path / "bad.json", confidence_intervals={"kappa1": [4.2e9, "x"]})
+    with pytest.raises(MastswayInputError, match=r"bad.json: confidence_intervals.kappa1 = \[4200000000.0, 'x'\]"):
+        fit_intervals(bad, names)
+    with pytest.raises(MastswayInputError, match="no determined interval"):
+        fit_intervals(_fit_result(tmp_path / "none.json", confidence_intervals={}), names)
+
+
+def test_check_runs_the_worst_linear_case_in_the_nonlinear_mast(ctrl, tmp_path):
+    """control check --fit --nonlinear 1: the worst linear case runs again in the nonlinear mast
+    (limits, noise), and there the controller still settles the reach-out much sooner."""
+    import json
+
+    from click.testing import CliRunner
+
+    from mastsway.cli import main
+
+    res = CliRunner().invoke(main, ["control", "check", ctrl.source, "--fit", str(_fit_result(tmp_path / "r.json")),
+                                    "--nonlinear", "1", "--json"])
+    assert res.exit_code == 0, (res.stderr, res.exception)
+    out = json.loads(res.stdout)
+    assert out["intervals"]["kappa1"] == pytest.approx([0.9, 1.05])
+    assert "kappa1 low (95 %)" in [c["parameters"] for c in out["cases"]]
+    [nl] = out["nonlinear"]
+    assert nl["parameters"] == out["worst"]["parameters"] and nl["load"] == out["worst"]["load"]
+    assert nl["nonlinear"]["ratio"] >= 5 and nl["nonlinear"]["actuator"]["travel"] <= 50
+    res = CliRunner().invoke(main, ["control", "check", ctrl.source, "--nonlinear", "-1"])
+    assert res.exit_code == 2 and "--nonlinear -1: must be a whole number >= 0" in res.stderr
+
+
+def test_deflection_sensor_design_is_robust_over_the_load_and_comes_back(thesis):
+    """The deflection sensor's defaults (unfiltered, 20 N observer, 0.2 Hz washout), designed at
+    11 m / 1000 kg: the sampled linear loop is stable on the empty mast (nominal and kappa +30 %
+    with c -30 %), where the accelerometer's is not; after a lift stop from 10 m to 11 m the
+    carriage ends within 5 mm of its command (without the washout it leans 10.7 mm off)."""
+    from mastsway.control.design import default_weights
+    from mastsway.control.robustness import check_case, parameter_sets
+    from mastsway.model.parameters import Parameters
+
+    system, parameters = thesis
+    w = default_weights("deflection")
+    assert (w.filter_hz, w.washout_hz, w.disturbance) == (0.0, 0.2, 20.0)
+    assert default_weights("deflection", washout_hz=0.0).washout_hz == 0.0 and default_weights("accel") == Weights()
+    ctrl = design_schedule(system.model, [(system.height, system.load, parameters)], "deflection:inner_guide",
+                           weights=w)
+    sc = load_scenario("reach-out")
+    t = 7.5 + np.arange(0, 40, 0.01)
+    a_cmd = sc.motions(system).base_x.evaluate(t)[2]
+    empty_system, _ = mast(load=0.0, params="table-6.1")
+    nominal = Parameters.from_dict(parameters.as_dict(), parameters)
+    crossed = dict(parameter_sets(nominal, 0.3))["kappa +, c -30%"]
+    for label, par in [("nominal", nominal), ("kappa +, c -30%", crossed)]:
+        case = check_case(empty_system, par, ctrl, a_cmd, t, 11.7, 10.0, label)
+        assert case.stable and case.settling_closed is not None, case    # open: None = not within the 40 s
+        assert case.settling_open is None or case.ratio >= 3.0, case
+    from mastsway.model.system import build_system
+
+    lower = build_system(system.model, 10000.0, 1000.0)
+    run_ = closed_loop(load_scenario("lift-stop"), lower, parameters, ctrl, seed=0)
+    assert run_.actuator.summary()["final_position_error"] <= 5.0
