@@ -38,7 +38,7 @@ import numpy as np
 from mastsway.case import Case, SolverSettings
 from mastsway.errors import MastswayInputError, MastswaySolverError, MastswayWarning
 from mastsway.model.loader import MastModel
-from mastsway.identification.evaluation import Evaluation
+from mastsway.identification.evaluation import Evaluation, candidate_key
 from mastsway.identification.store import encode_trace, stored_form
 from mastsway.model.parameters import Parameters, names_of
 from mastsway.trace import SwayTrace
@@ -150,12 +150,6 @@ def reference_sway(config: SimConfig, parameters: Mapping[str, float] | Paramete
     reference integration (:meth:`SwayTest.reference`, rtol 1e-8) on this process's shared
     raise: one tight simulation (0.06-0.16 s at 11 m)."""
     return sway_test(config).reference(to_parameters(parameters), duration=config.duration)
-
-
-def candidate_key(fingerprint: str, parameters: Mapping[str, float]) -> str:
-    """Store key: hash of the configuration fingerprint and the exact 8 floats."""
-    text = fingerprint + "|" + ";".join(f"{n}={float(parameters[n])!r}" for n in names_of(parameters))
-    return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
 def sway_test(config: SimConfig):

@@ -1,8 +1,11 @@
 """One evaluated candidate: what a worker returns and the store keeps."""
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
+from typing import Mapping
 
+from mastsway.model.torsion import names_of
 from mastsway.trace import SwayTrace
 
 
@@ -26,3 +29,9 @@ class Evaluation:
     cached: bool = False
     transient: bool = False
     encoded: bytes | None = field(default=None, repr=False)
+
+
+def candidate_key(fingerprint: str, parameters: Mapping[str, float]) -> str:
+    """Store key: hash of the configuration fingerprint and the exact 8 floats."""
+    text = fingerprint + "|" + ";".join(f"{n}={float(parameters[n])!r}" for n in names_of(parameters))
+    return hashlib.sha256(text.encode()).hexdigest()[:32]

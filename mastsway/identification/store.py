@@ -1,7 +1,7 @@
 """Crash-safe store of evaluated candidates (SQLite, WAL mode).
 
 One row per candidate, keyed by a hash of the configuration and the 8
-parameters (:func:`mastsway.identification.batch.candidate_key`), written and
+parameters (:func:`mastsway.identification.evaluation.candidate_key`), written and
 committed the moment the candidate comes back from a worker.  A run that is
 killed keeps every row committed so far; started again it finds them here and
 computes only the rest.  Rows hold the simulated trace (time s, deflection mm
@@ -238,7 +238,7 @@ class EvaluationStore:
     def _evaluation(self, row, evaluation_type):
         """The Evaluation of a stored row, checked against its key (the hash of its configuration and
         parameters: a row whose fields were altered or swapped is not used); raises one of _DAMAGE."""
-        from mastsway.identification.batch import candidate_key
+        from mastsway.identification.evaluation import candidate_key
 
         key, config, params, ok, message, seconds, markers, n, data = row
         params = json.loads(params)

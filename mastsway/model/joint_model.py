@@ -40,7 +40,7 @@ from importlib import resources
 
 from mastsway.errors import MastswayInputError
 from mastsway.model.lift import LiftScheme
-from mastsway.model.parameters import Parameters
+from mastsway.model.torsion import Parameters
 
 G = 9.8                 #: N/kg (section 4.2: 9800 mm/s^2)
 CALIBRATED = ("roller_stiffness", "bending_length", "damping_time", "damping_exponent", "kappa_tilt")
