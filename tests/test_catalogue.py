@@ -267,7 +267,7 @@ def test_fleet_chart_resumes_and_skips_loads_above_the_chart(tmp_path, monkeypat
     assert len(rows) == 1 and rows[0]["peak_mm"] > 10 and rows[0]["settling_s"] > 0 and 0.3 < rows[0]["f1_hz"] < 1
     calls = []
     real = fleet.run_cell
-    monkeypatch.setattr(fleet, "run_cell", lambda c, band=10.0: calls.append(c) or real(c, band))
+    monkeypatch.setattr(fleet, "run_cell", lambda c, band=10.0, cap=120.0: calls.append(c) or real(c, band, cap))
     rows = fleet.run_chart(cells, tmp_path)
     assert calls == cells[1:] and len(rows) == 2                  # the first cell was not run again
     assert len(fleet.read_cells(tmp_path / "cells.csv")) == 2
@@ -278,6 +278,28 @@ def test_fleet_chart_resumes_and_skips_loads_above_the_chart(tmp_path, monkeypat
     assert fleet.settling_time(t, np.array([20.0] * 3 + [5.0] * 8), 10.0) == pytest.approx(0.3)
     assert fleet.settling_time(t, np.zeros(11), 10.0) == 0.0
     assert fleet.settling_time(t, np.full(11, 11.0), 10.0) == math.inf
+
+
+def test_fleet_settling_extends_the_sway_up_to_its_cap_and_labels_every_cell(tmp_path):
+    """A tall, lightly damped cell settles only after the script's 10 s: the sway is extended
+    until it settles (numbers, not inf); with a cap below that it is "> cap"."""
+    from mastsway.catalogue import fleet
+
+    cell = fleet.Cell("triplex-hilo-2.0t-10500", 7900.0, 1000.0)
+    row = fleet.run_cell(cell)
+    assert 10.0 < row["settling_s"] < row["sway_s"] <= fleet.SETTLING_CAP, row
+    short = fleet.run_cell(cell, cap=15.0)
+    assert short["settling_s"] == math.inf and short["sway_s"] == 15.0
+    assert short["peak_mm"] == pytest.approx(row["peak_mm"]) and short["f1_hz"] == row["f1_hz"]
+    assert fleet.cell_label(short, "settling_s", False) == "> 15 s"
+    assert fleet.cell_label(row, "f1_hz", False) == f"{row['f1_hz']:.2f}"
+    assert fleet.cell_label(None, "peak_mm", True) == "above\nchart"
+    assert fleet.cell_label(None, "peak_mm", False) == "not run"
+    # resume: a cell not settled within a shorter sway than the cap is run again, a settled one not
+    (tmp_path / "cells.csv").write_text(fleet._csv([short]))
+    assert fleet.run_chart([cell], tmp_path, cap=15.0) == [short]
+    assert fleet.run_chart([cell], tmp_path)[0]["settling_s"] == pytest.approx(row["settling_s"])
+    assert fleet.draw_maps([row], tmp_path)[0].exists()
 
 
 def test_every_command_in_docs_catalogue_runs(tmp_path, monkeypatch):

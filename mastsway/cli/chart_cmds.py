@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import click
 
@@ -32,13 +33,15 @@ def _floats(text: str | None, option: str, default):
 @click.option("--loads", default=None, metavar="KG,KG,..",
               help="Loads, kg (default 0,500,...,2500); those above a build's chart are skipped.")
 @click.option("--band", type=float, default=10.0, show_default=True, help="Settling band half-width, mm.")
+@click.option("--settle-cap", "cap", type=click.FloatRange(min=0, min_open=True), default=120.0, show_default=True,
+              help="Longest free sway simulated for the settling time, s (a cell not settled by then: '> cap').")
 @click.option("--workers", type=int, default=None, help="Local worker processes (default: up to 2).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run the cells on Dask distributed: 'local' (a local cluster of --workers) or "
                    "tcp://HOST:PORT (an existing cluster); default: --workers processes here.")
 @click.option("--no-maps", is_flag=True, help="Only the CSV files, no heat maps.")
 @click.option("--json", "as_json", is_flag=True, help="Print the catalogue table as JSON.")
-def chart(out, masts, kind, klass, heights, loads, band, workers, scheduler, no_maps, as_json):
+def chart(out, masts, kind, klass, heights, loads, band, cap, workers, scheduler, no_maps, as_json):
     """Fleet chart: the sway test over builds x heights x loads; settling time into +-band,
     peak deflection and first frequency as heat maps per build, and one table over the builds.
     Rerun with the same --out to resume."""
@@ -64,17 +67,19 @@ def chart(out, masts, kind, klass, heights, loads, band, workers, scheduler, no_
     if any(not 0 < f <= 1 for f in fractions):
         raise MastswayInputError(f"--heights {heights!r}: fractions of h_max must lie in (0, 1]")
     cells = fleet.plan(names, fractions, _floats(loads, "--loads", fleet.DEFAULT_LOADS))
-    rows = fleet.run_chart(cells, out, workers or fleet.default_workers(), band, scheduler=scheduler)
+    rows = fleet.run_chart(cells, out, workers or fleet.default_workers(), band, scheduler=scheduler,
+                           cap=cap)
     table = fleet.catalogue_table(rows)
     write_text(f"{out}/table.csv", fleet._csv(table), "--out")
     if not no_maps:
-        fleet.draw_maps(rows, out)
+        fleet.draw_maps(rows, out, band)
     if as_json:
         click.echo(json.dumps(table, indent=2))
         return
     click.echo(f"{'build':<28}{'h [mm]':>8}{'m [kg]':>8}{'settling [s]':>13}{'peak [mm]':>11}{'f1 [Hz]':>9}")
     for r in table:
-        click.echo(f"{r['build']:<28}{r['height_mm']:>8g}{r['load_kg']:>8g}{r['settling_s']:>13.2f}"
+        settling = f"{r['settling_s']:.2f}" if math.isfinite(r["settling_s"]) else f"> {r['sway_s']:g}"
+        click.echo(f"{r['build']:<28}{r['height_mm']:>8g}{r['load_kg']:>8g}{settling:>13}"
                    f"{r['peak_mm']:>11.2f}{r['f1_hz']:>9.3f}")
     click.echo(f"{len(rows)} cells -> {out}/cells.csv, {out}/table.csv" + ("" if no_maps else ", heat maps"))
 
