@@ -342,3 +342,29 @@ def test_bad_joint_model_and_capacity_tables_name_the_field(tmp_path):
         load_model(None, ["capacity.chart=[[8000, 1000], [7000, 1400]]"], mast="triplex-tele-1.6t-8000")
     soft = load_model(None, ["joint_model.bending_length=7.5"], mast="triplex-tele-1.6t-8000")
     assert resolve_parameters(soft, None, 8000.0, 500.0).kappa[1] < resolve_parameters(model, None, 8000.0, 500.0).kappa[1]
+
+
+def test_internal_mode_estimates_print_no_linear_validity_warnings(tmp_path):
+    """The fleet chart's f1 and the shaper's mode estimate are labels, not the linear model the
+    user asked for: no `modes at ...: j2's damping` lines; `mastsway modes` still prints them."""
+    import warnings
+
+    from mastsway.export.commands import sway_mode
+    from mastsway.model.loader import load_model
+    from mastsway.model.parameters import resolve_parameters
+    from mastsway.model.system import build_system
+
+    point = ["--mast", "triplex-hilo-2.0t-10500", "--height", "10500", "--load", "1000"]
+    modes = CliRunner().invoke(main, ["modes", *point])
+    assert modes.exit_code == 0 and "mastsway: warning: modes at height=10500 mm" in modes.output
+    result = CliRunner().invoke(main, ["chart", "--out", str(tmp_path / "f"), "--mast", "triplex-hilo-2.0t-10500",
+                                       "--heights", "1", "--loads", "1000", "--workers", "1",
+                                       "--settle-cap", "10", "--no-maps"])
+    assert result.exit_code == 0, result.output
+    assert "warning" not in result.output and "> 10" in result.output
+    model = load_model(None, [], mast="triplex-hilo-2.0t-10500")
+    system = build_system(model, 10500.0, 1000.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        f, zeta = sway_mode(system, resolve_parameters(model, None, 10500.0, 1000.0))
+    assert 0.3 < f < 1.0 and 0 < zeta < 0.2

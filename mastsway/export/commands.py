@@ -11,6 +11,7 @@ equilibrium after the command: after a lift the mast stands at another height).
 """
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -24,6 +25,7 @@ from mastsway.export.statespace import linear_model
 from mastsway.model.parameters import Parameters
 from mastsway.model.system import MastSystem
 from mastsway.physics.profiles import Profile
+from mastsway.simulation.modes import LinearValidityWarning
 from mastsway.simulation.simulate import Simulation
 from mastsway.simulation.sway_test import SwayTest
 
@@ -64,8 +66,12 @@ class CommandRun:
 
 
 def sway_mode(system: MastSystem, parameters: Parameters) -> tuple[float, float]:
-    """(frequency Hz, damping ratio) of the linear model's first oscillating mode at the configuration."""
-    lm = linear_model(system, parameters, ["base_x"], ["markers"])
+    """(frequency Hz, damping ratio) of the linear model's first oscillating mode at the configuration
+    (the shaper's design point; the linear model's validity warnings are not shown, the shaped
+    command is simulated on the nonlinear mast)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LinearValidityWarning)
+        lm = linear_model(system, parameters, ["base_x"], ["markers"])
     if lm.frequencies.size == 0:
         raise MastswayInputError(f"shape: at height={system.height:g} mm, load={system.load:g} kg the mast does "
                                  f"not oscillate (every mode overdamped): no shaper to design")
