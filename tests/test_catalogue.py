@@ -368,3 +368,28 @@ def test_internal_mode_estimates_print_no_linear_validity_warnings(tmp_path):
         warnings.simplefilter("error")
         f, zeta = sway_mode(system, resolve_parameters(model, None, 10500.0, 1000.0))
     assert 0.3 < f < 1.0 and 0 < zeta < 0.2
+
+
+def test_fit_on_a_catalogue_build_recovers_its_stage_stiffness(tmp_path):
+    """synth a build's sway (its physical defaults, c3 changed), then `fit --space default
+    --method refine` on the build: it runs, fits to the noise and the stage stiffness comes
+    back.  (c3 is not checked: the default space fixes c2 = 1 as Table 7.1 does, while the
+    physical model's c2 is ~c3, so c3 ends at its range's top for any truth; docs/catalogue.md.)"""
+    import json
+
+    from mastsway.model.loader import load_model
+    from mastsway.model.parameters import resolve_parameters
+
+    point = ["--mast", "triplex-hilo-2.0t-8500", "--height", "8500", "--load", "1000"]
+    truth = resolve_parameters(load_model(None, [], mast="triplex-hilo-2.0t-8500"), None, 8500.0, 1000.0).as_dict()
+    rec = tmp_path / "rec.tsv"
+    synth = CliRunner().invoke(main, ["synth", *point, "--set", "c3=8e7", "--out", str(rec), "--seed", "1"])
+    assert synth.exit_code == 0, synth.output
+    fit = CliRunner().invoke(main, ["fit", str(rec), *point, "--space", "default", "--method", "refine",
+                                    "--window", "4", "--out", str(tmp_path / "fit")])
+    assert fit.exit_code == 0, fit.output
+    result = json.loads((tmp_path / "fit" / "result.json").read_text())
+    est = result["parameters"]
+    assert result["rms"] < 0.2                                          # the noise is 0.1 mm
+    for name in ("kappa2", "kappa3"):
+        assert abs(est[name] / truth[name] - 1) < 0.3, (name, est[name], truth[name])
