@@ -169,6 +169,9 @@ def test_masts_lists_every_build_as_json_and_shows_one():
     kept = {e["name"] for e in entries if e.get("kept")}
     assert kept == {"triplex-hilo-1.6t", "triplex-hilo-2.0t", "triplex-hilo-2.0t-hd", "triplex-hilo-2.5t",
                     "triplex-tele-1.6t", "duplex-tele-1.6t"}
+    for k in (e for e in entries if e.get("kept")):               # the kept masts' charts: the same rule
+        assert k["capacity"] == capacity_chart(k["rated_load"], k["h_max"]), k["name"]
+    assert next(e for e in entries if e["name"] == "triplex-hilo-1.6t")["capacity"][-1] == [11000.0, 1000.0]
     shown = runner.invoke(main, ["masts", "--show", "duplex-tele-2.0t-5400"])
     assert shown.exit_code == 0 and tomllib.loads(shown.output) == generated_model("duplex-tele-2.0t-5400")
     assert runner.invoke(main, ["masts", "--show", "nope"]).exit_code == 2
@@ -190,6 +193,31 @@ def test_capacity_chart_rule_and_the_warning_above_it():
     with pytest.warns(CapacityWarning, match="load 1100 kg at 11000 mm is above the capacity chart"):
         system = build_system(model, 11000.0, 1100.0)
     assert system.load == 1100.0                             # still simulated
+
+
+def test_kept_masts_have_charts_the_thesis_configurations_stay_on_them():
+    """The six kept masts: a chart by the catalogue's rule, so their rated load at h_max warns (one
+    line on the CLI); the thesis' Table 7.2 / 5.1 configurations (7, 9.5, 11 m x 0, 500, 1000 kg)
+    do not."""
+    from mastsway.model.library import mast_names
+
+    for name in mast_names():
+        model = load_model(None, [], mast=name)
+        h_max, rated = model.data["lift"]["h_max"], model.data["mast"]["rated_load"]
+        assert model.data["capacity"]["chart"] == capacity_chart(rated, h_max), name
+        with pytest.warns(CapacityWarning, match=f"load {rated:g} kg at {h_max:g} mm is above"):
+            build_system(model, h_max, rated)
+    thesis = load_model()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CapacityWarning)
+        for h in (7000.0, 9500.0, 11000.0):
+            for m in (0.0, 500.0, 1000.0):
+                build_system(thesis, h, m)
+    result = CliRunner().invoke(main, ["modes", "--height", "11000", "--load", "1600"])
+    assert result.exit_code == 0, result.output
+    lines = [ln for ln in result.output.splitlines() if "capacity" in ln]
+    assert lines == ["mastsway: warning: built-in mast triplex-hilo-1.6t: load 1600 kg at 11000 mm is above the "
+                     "capacity chart (1000 kg there); simulated anyway"]
 
 
 # ------------------------------------------------------------- joint model --

@@ -1,8 +1,11 @@
 """The built-in mast family: topology as data, lift schemes, stable sway at every listed height."""
+import warnings
+
 import numpy as np
 import pytest
 
 from mastsway.errors import MastswayInputError
+from mastsway.model.catalogue import CapacityWarning, allowed_load
 from mastsway.model.library import catalogue, mast_names
 from mastsway.model.lift import LiftScheme
 from mastsway.model.loader import load_model
@@ -78,10 +81,17 @@ def _first_frequency(name, h, m):
 @pytest.mark.parametrize("entry", [e for e in catalogue()], ids=lambda e: e["name"])
 def test_stable_equilibrium_and_frequency_falls_with_height(entry):
     """At every Table 1.1 height of the class, loads 0, half and rated: a stable equilibrium
-    (``modes`` refuses an unstable one) whose first frequency falls with height."""
+    (``modes`` refuses an unstable one) whose first frequency falls with height.  The rated load
+    above the capacity chart's load at a height (docs/catalogue.md) is accepted with its warning:
+    the mast must stay stable there too."""
     heights = sorted(entry["heights"])
     for load in (0.0, entry["rated_load"] / 2, entry["rated_load"]):
-        freqs = np.array([_first_frequency(entry["name"], h, load) for h in heights])
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always", CapacityWarning)
+            freqs = np.array([_first_frequency(entry["name"], h, load) for h in heights])
+        chart = load_model(None, [], mast=entry["name"]).data["capacity"]["chart"]
+        above = [h for h in heights if load > allowed_load(chart, h)]
+        assert sum(issubclass(w.category, CapacityWarning) for w in seen) == len(above), (load, above)
         assert np.all(freqs > 0.05)
         assert np.all(np.diff(freqs) < 0), (load, freqs)
 

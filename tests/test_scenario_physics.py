@@ -170,10 +170,15 @@ def test_lift_trapezoid_reaches_the_height_at_the_speed_limit_with_chains_taut(h
 @pytest.mark.parametrize("mast", mast_names())
 @pytest.mark.parametrize("name", sorted(library()))
 def test_every_library_scenario_runs_for_every_mast_at_its_highest_height_and_rated_load(mast, name):
-    """h_max and [mast].rated_load, the mast's default parameters; lift-stop cannot rise from
-    h_max, so it starts `rise` lower (the highest height it can run at)."""
+    """h_max and the load its capacity chart allows there (the rated load derated, docs/catalogue.md),
+    the mast's default parameters; lift-stop cannot rise from h_max, so it starts `rise` lower
+    (the highest height it can run at)."""
+    from mastsway.model.catalogue import allowed_load
+
     model = load_model(f"mast:{mast}")
-    h_max, rated = model.data["lift"]["h_max"], model.data["mast"]["rated_load"]
+    h_max = model.data["lift"]["h_max"]
+    rated = allowed_load(model.data["capacity"]["chart"], h_max)
+    assert rated < model.data["mast"]["rated_load"]
     scenario = load_scenario(name)
     height = h_max - (scenario.constants(build_system(model, h_max, rated))["rise"] if name == "lift-stop" else 0.0)
     system = build_system(model, height, rated)

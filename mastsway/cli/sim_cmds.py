@@ -254,7 +254,8 @@ def masts(as_json, show):
         return
     builds = [entry(n) for n in build_names()]
     kept = [{**{k: e[k] for k in ("name", "type", "class", "stages", "h_min", "h_max", "rated_load")},
-             "h_f": _kept_h_f(e["name"]), "capacity": None, "kept": True, "heights": e["heights"],
+             "h_f": _kept_h_f(e["name"]), "capacity": _kept_capacity(e["name"]), "kept": True,
+             "heights": e["heights"],
              "description": e["description"]} for e in catalogue()]
     if as_json:
         click.echo(json.dumps(builds + kept, indent=2))
@@ -267,11 +268,21 @@ def masts(as_json, show):
         click.echo(f"{e['name']:<28}{e['type']:<14}{e['class']:<9}{e['stages']:>6}{e['h_max']:>7g}{h_f:>6}"
                    f"{e['closed_height']:>7g}{e['rated_load']:>7g}{at_top:>9g}")
     click.echo(f"\n{len(builds)} builds (heights mm, loads kg; 'at h_max': the capacity chart's load there).")
-    click.echo("Kept built-in masts (model files, Table 6.1 defaults):")
+    click.echo("Kept built-in masts (model files, Table 6.1 defaults; rated and the chart's load at h_max, kg):")
     for e in kept:
         heights = ", ".join(f"{h / 1000:g}" for h in e["heights"])
+        at_top = f"{e['capacity'][-1][1]:g}" if e["capacity"] else "-"
         click.echo(f"  {e['name']:<22}{e['type'] or '-':<14}{e['class'] or '-':<9}{e['stages']:>3}"
-                   f"{e['h_max']:>8g}{e['rated_load']:>7g}  heights [m] {heights}")
+                   f"{e['h_max']:>8g}{e['rated_load']:>7g}{at_top:>6}  heights [m] {heights}")
+
+
+def _kept_capacity(name: str):
+    """A kept mast's capacity chart ([[height_mm, load_kg], ...]) or None."""
+    import tomllib
+
+    from mastsway.model.library import builtin_mast_text
+
+    return tomllib.loads(builtin_mast_text(name)[0]).get("capacity", {}).get("chart")
 
 
 def _kept_h_f(name: str):

@@ -154,11 +154,17 @@ def complete(data: dict) -> dict:
     from mastsway.model.joint_model import default_constants
 
     b = data["build"]
-    data["capacity"] = {"rule": f"rated load up to {DERATING_HEIGHT:g} mm, above Q_rated x "
-                                f"{DERATING_HEIGHT:g} / h rounded down to {LOAD_STEP:g} kg",
-                        "chart": capacity_chart(b["rated_load"], b["h_max"])}
+    data["capacity"] = capacity_table(b["rated_load"], b["h_max"])
     data.setdefault("joint_model", default_constants())
     return data
+
+
+def capacity_table(rated: float, h_max: float) -> dict:
+    """The ``[capacity]`` table of a mast of rated load ``rated`` kg and ``h_max`` mm: the rule
+    in words and :func:`capacity_chart` (the catalogue's builds and the kept masts alike)."""
+    return {"rule": f"rated load up to {DERATING_HEIGHT:g} mm, above Q_rated x "
+                    f"{DERATING_HEIGHT:g} / h rounded down to {LOAD_STEP:g} kg",
+            "chart": capacity_chart(rated, h_max)}
 
 
 def capacity_at(rated: float, height: float) -> float:

@@ -17,6 +17,8 @@ rule below is an ASSUMPTION, written into the generated file's header:
   ``stiffness_ratio`` (a stiffer section and roller arrangement), so that the
   heavier mast at its height sways like the thesis mast: stable and lightly
   damped at every height and load of the class (tests check it).
+* **Capacity chart**: the catalogue's rule (mastsway/model/catalogue.py) for
+  the class's rated load and highest height.
 * **Heights**: Table 1.1 lost its column alignment; the assignment below is
   one that matches the number of classes offering each height exactly, with
   each class a run of heights: 1.6t 4400-9500 (plus the thesis' 11000, "not
@@ -83,6 +85,9 @@ def derive(base: dict, klass: str, rated: float, mass_ratio: float, stiffness_ra
     d["parameters"] = {"table_6_1": {"kappa": [k * stiffness_ratio for k in t61["kappa"]], "c": t61["c"]}}
     for key in ("parameter_analysis", "parameter_spaces", "test_matrix"):
         d.pop(key, None)
+    from mastsway.model.catalogue import capacity_table
+
+    d["capacity"] = capacity_table(rated, lift["h_max"])   # the catalogue's rule
     return d
 
 
