@@ -398,11 +398,11 @@ def test_internal_mode_estimates_print_no_linear_validity_warnings(tmp_path):
     assert 0.3 < f < 1.0 and 0 < zeta < 0.2
 
 
-def test_fit_on_a_catalogue_build_recovers_its_stage_stiffness(tmp_path):
-    """synth a build's sway (its physical defaults, c3 changed), then `fit --space default
-    --method refine` on the build: it runs, fits to the noise and the stage stiffness comes
-    back.  (c3 is not checked: the default space fixes c2 = 1 as Table 7.1 does, while the
-    physical model's c2 is ~c3, so c3 ends at its range's top for any truth; docs/catalogue.md.)"""
+def test_fit_on_a_catalogue_build_recovers_its_stage_stiffness_and_damping(tmp_path):
+    """synth a build's sway (its physical defaults, c3 moved up or down), then `fit --space
+    default --method refine` on the build: it runs, fits to the noise, the stage stiffness comes
+    back within 10 % and c3 follows its truth (the derived space keeps the build's c1, c2: with
+    Table 7.1's c2 = 1 instead, c3 ends at its range's top for either truth and kappa3 is 20 % off)."""
     import json
 
     from mastsway.model.loader import load_model
@@ -410,14 +410,23 @@ def test_fit_on_a_catalogue_build_recovers_its_stage_stiffness(tmp_path):
 
     point = ["--mast", "triplex-hilo-2.0t-8500", "--height", "8500", "--load", "1000"]
     truth = resolve_parameters(load_model(None, [], mast="triplex-hilo-2.0t-8500"), None, 8500.0, 1000.0).as_dict()
-    rec = tmp_path / "rec.tsv"
-    synth = CliRunner().invoke(main, ["synth", *point, "--set", "c3=8e7", "--out", str(rec), "--seed", "1"])
-    assert synth.exit_code == 0, synth.output
-    fit = CliRunner().invoke(main, ["fit", str(rec), *point, "--space", "default", "--method", "refine",
-                                    "--window", "4", "--out", str(tmp_path / "fit")])
-    assert fit.exit_code == 0, fit.output
-    result = json.loads((tmp_path / "fit" / "result.json").read_text())
-    est = result["parameters"]
-    assert result["rms"] < 0.2                                          # the noise is 0.1 mm
-    for name in ("kappa2", "kappa3"):
-        assert abs(est[name] / truth[name] - 1) < 0.3, (name, est[name], truth[name])
+    found = {}
+    for c3 in (8e7, 2e7):                                              # base c3 = 4.4e7
+        rec = tmp_path / f"rec-{c3:g}.tsv"
+        synth = CliRunner().invoke(main, ["synth", *point, "--set", f"c3={c3:g}", "--out", str(rec), "--seed", "1"])
+        assert synth.exit_code == 0, synth.output
+        out = tmp_path / f"fit-{c3:g}"
+        fit = CliRunner().invoke(main, ["fit", str(rec), *point, "--space", "default", "--method", "refine",
+                                        "--window", "4", "--out", str(out)])
+        assert fit.exit_code == 0, fit.output
+        result = json.loads((out / "result.json").read_text())
+        est = result["parameters"]
+        assert result["rms"] < 0.2                                      # the noise is 0.1 mm
+        assert est["c2"] == pytest.approx(truth["c2"], rel=1e-2)       # kept at the build's value
+        for name in ("kappa2", "kappa3"):
+            assert abs(est[name] / truth[name] - 1) < 0.1, (c3, name, est[name], truth[name])
+        lo, hi = result["confidence_intervals"]["c3"]
+        assert lo <= c3 <= hi, (c3, lo, hi)
+        found[c3] = est["c3"]
+    # the high c3 is identified; the low one (beside c2 = 5.5e7) is undetermined in 4 s, but below
+    assert abs(found[8e7] / 8e7 - 1) < 0.3 and found[2e7] < 0.5 * found[8e7], found

@@ -331,7 +331,9 @@ def derived_space(model: MastModel, base: Parameters, height: float | None = Non
 
     Free, as in Table 7.1: the stiffness of the mast frame and of every stage, and the
     damping of the innermost stage; the frame's and the other stages' damping fixed at
-    1 N mm s/rad; the fork carriage's joint kept at ``base``.  Each free parameter's
+    1 N mm s/rad (Table 7.1) or, for a model with a ``[build]`` (whose physical joint model
+    gives every stage its roller damping), at ``base``; the fork carriage's joint kept at
+    ``base``.  Each free parameter's
     Theta1 and Theta2 ranges are Table 7.1's (11 m / 1000 kg) scaled by the ratio of its
     base value (rounded to 3 significant digits) to Table 7.2's value there, so that
     ``base`` = Table 7.2 at 11 m / 1000 kg gives Table 7.1 itself (6820 candidates).
@@ -347,7 +349,7 @@ def derived_space(model: MastModel, base: Parameters, height: float | None = Non
         if role == "inner":
             free.append((f"c{i}", "inner_damping"))
         elif role in ("frame", "stage"):
-            fixed[f"c{i}"] = FIXED_DAMPING
+            fixed[f"c{i}"] = float(f"{values[f'c{i}']:.3g}") if "build" in model.data else FIXED_DAMPING
         for name, shape in free:
             centre = float(f"{values[name]:.3g}")
             if not (math.isfinite(centre) and centre > 0):
