@@ -169,6 +169,9 @@ def test_masts_lists_every_build_as_json_and_shows_one():
     kept = {e["name"] for e in entries if e.get("kept")}
     assert kept == {"triplex-hilo-1.6t", "triplex-hilo-2.0t", "triplex-hilo-2.0t-hd", "triplex-hilo-2.5t",
                     "triplex-tele-1.6t", "duplex-tele-1.6t"}
+    for k in (e for e in entries if e.get("kept")):               # the kept masts' charts: the same rule
+        assert k["capacity"] == capacity_chart(k["rated_load"], k["h_max"]), k["name"]
+    assert next(e for e in entries if e["name"] == "triplex-hilo-1.6t")["capacity"][-1] == [11000.0, 1000.0]
     shown = runner.invoke(main, ["masts", "--show", "duplex-tele-2.0t-5400"])
     assert shown.exit_code == 0 and tomllib.loads(shown.output) == generated_model("duplex-tele-2.0t-5400")
     assert runner.invoke(main, ["masts", "--show", "nope"]).exit_code == 2
@@ -190,6 +193,31 @@ def test_capacity_chart_rule_and_the_warning_above_it():
     with pytest.warns(CapacityWarning, match="load 1100 kg at 11000 mm is above the capacity chart"):
         system = build_system(model, 11000.0, 1100.0)
     assert system.load == 1100.0                             # still simulated
+
+
+def test_kept_masts_have_charts_the_thesis_configurations_stay_on_them():
+    """The six kept masts: a chart by the catalogue's rule, so their rated load at h_max warns (one
+    line on the CLI); the thesis' Table 7.2 / 5.1 configurations (7, 9.5, 11 m x 0, 500, 1000 kg)
+    do not."""
+    from mastsway.model.library import mast_names
+
+    for name in mast_names():
+        model = load_model(None, [], mast=name)
+        h_max, rated = model.data["lift"]["h_max"], model.data["mast"]["rated_load"]
+        assert model.data["capacity"]["chart"] == capacity_chart(rated, h_max), name
+        with pytest.warns(CapacityWarning, match=f"load {rated:g} kg at {h_max:g} mm is above"):
+            build_system(model, h_max, rated)
+    thesis = load_model()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CapacityWarning)
+        for h in (7000.0, 9500.0, 11000.0):
+            for m in (0.0, 500.0, 1000.0):
+                build_system(thesis, h, m)
+    result = CliRunner().invoke(main, ["modes", "--height", "11000", "--load", "1600"])
+    assert result.exit_code == 0, result.output
+    lines = [ln for ln in result.output.splitlines() if "capacity" in ln]
+    assert lines == ["mastsway: warning: built-in mast triplex-hilo-1.6t: load 1600 kg at 11000 mm is above the "
+                     "capacity chart (1000 kg there); simulated anyway"]
 
 
 # ------------------------------------------------------------- joint model --
@@ -267,7 +295,7 @@ def test_fleet_chart_resumes_and_skips_loads_above_the_chart(tmp_path, monkeypat
     assert len(rows) == 1 and rows[0]["peak_mm"] > 10 and rows[0]["settling_s"] > 0 and 0.3 < rows[0]["f1_hz"] < 1
     calls = []
     real = fleet.run_cell
-    monkeypatch.setattr(fleet, "run_cell", lambda c, band=10.0: calls.append(c) or real(c, band))
+    monkeypatch.setattr(fleet, "run_cell", lambda c, band=10.0, cap=120.0: calls.append(c) or real(c, band, cap))
     rows = fleet.run_chart(cells, tmp_path)
     assert calls == cells[1:] and len(rows) == 2                  # the first cell was not run again
     assert len(fleet.read_cells(tmp_path / "cells.csv")) == 2
@@ -278,6 +306,28 @@ def test_fleet_chart_resumes_and_skips_loads_above_the_chart(tmp_path, monkeypat
     assert fleet.settling_time(t, np.array([20.0] * 3 + [5.0] * 8), 10.0) == pytest.approx(0.3)
     assert fleet.settling_time(t, np.zeros(11), 10.0) == 0.0
     assert fleet.settling_time(t, np.full(11, 11.0), 10.0) == math.inf
+
+
+def test_fleet_settling_extends_the_sway_up_to_its_cap_and_labels_every_cell(tmp_path):
+    """A tall, lightly damped cell settles only after the script's 10 s: the sway is extended
+    until it settles (numbers, not inf); with a cap below that it is "> cap"."""
+    from mastsway.catalogue import fleet
+
+    cell = fleet.Cell("triplex-hilo-2.0t-10500", 7900.0, 1000.0)
+    row = fleet.run_cell(cell)
+    assert 10.0 < row["settling_s"] < row["sway_s"] <= fleet.SETTLING_CAP, row
+    short = fleet.run_cell(cell, cap=15.0)
+    assert short["settling_s"] == math.inf and short["sway_s"] == 15.0
+    assert short["peak_mm"] == pytest.approx(row["peak_mm"]) and short["f1_hz"] == row["f1_hz"]
+    assert fleet.cell_label(short, "settling_s", False) == "> 15 s"
+    assert fleet.cell_label(row, "f1_hz", False) == f"{row['f1_hz']:.2f}"
+    assert fleet.cell_label(None, "peak_mm", True) == "above\nchart"
+    assert fleet.cell_label(None, "peak_mm", False) == "not run"
+    # resume: a cell not settled within a shorter sway than the cap is run again, a settled one not
+    (tmp_path / "cells.csv").write_text(fleet._csv([short]))
+    assert fleet.run_chart([cell], tmp_path, cap=15.0) == [short]
+    assert fleet.run_chart([cell], tmp_path)[0]["settling_s"] == pytest.approx(row["settling_s"])
+    assert fleet.draw_maps([row], tmp_path)[0].exists()
 
 
 def test_every_command_in_docs_catalogue_runs(tmp_path, monkeypatch):
@@ -320,3 +370,63 @@ def test_bad_joint_model_and_capacity_tables_name_the_field(tmp_path):
         load_model(None, ["capacity.chart=[[8000, 1000], [7000, 1400]]"], mast="triplex-tele-1.6t-8000")
     soft = load_model(None, ["joint_model.bending_length=7.5"], mast="triplex-tele-1.6t-8000")
     assert resolve_parameters(soft, None, 8000.0, 500.0).kappa[1] < resolve_parameters(model, None, 8000.0, 500.0).kappa[1]
+
+
+def test_internal_mode_estimates_print_no_linear_validity_warnings(tmp_path):
+    """The fleet chart's f1 and the shaper's mode estimate are labels, not the linear model the
+    user asked for: no `modes at ...: j2's damping` lines; `mastsway modes` still prints them."""
+    import warnings
+
+    from mastsway.export.commands import sway_mode
+    from mastsway.model.loader import load_model
+    from mastsway.model.parameters import resolve_parameters
+    from mastsway.model.system import build_system
+
+    point = ["--mast", "triplex-hilo-2.0t-10500", "--height", "10500", "--load", "1000"]
+    modes = CliRunner().invoke(main, ["modes", *point])
+    assert modes.exit_code == 0 and "mastsway: warning: modes at height=10500 mm" in modes.output
+    result = CliRunner().invoke(main, ["chart", "--out", str(tmp_path / "f"), "--mast", "triplex-hilo-2.0t-10500",
+                                       "--heights", "1", "--loads", "1000", "--workers", "1",
+                                       "--settle-cap", "10", "--no-maps"])
+    assert result.exit_code == 0, result.output
+    assert "warning" not in result.output and "> 10" in result.output
+    model = load_model(None, [], mast="triplex-hilo-2.0t-10500")
+    system = build_system(model, 10500.0, 1000.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        f, zeta = sway_mode(system, resolve_parameters(model, None, 10500.0, 1000.0))
+    assert 0.3 < f < 1.0 and 0 < zeta < 0.2
+
+
+def test_fit_on_a_catalogue_build_recovers_its_stage_stiffness_and_damping(tmp_path):
+    """synth a build's sway (its physical defaults, c3 moved up or down), then `fit --space
+    default --method refine` on the build: it runs, fits to the noise, the stage stiffness comes
+    back within 10 % and c3 follows its truth (the derived space keeps the build's c1, c2: with
+    Table 7.1's c2 = 1 instead, c3 ends at its range's top for either truth and kappa3 is 20 % off)."""
+    import json
+
+    from mastsway.model.loader import load_model
+    from mastsway.model.parameters import resolve_parameters
+
+    point = ["--mast", "triplex-hilo-2.0t-8500", "--height", "8500", "--load", "1000"]
+    truth = resolve_parameters(load_model(None, [], mast="triplex-hilo-2.0t-8500"), None, 8500.0, 1000.0).as_dict()
+    found = {}
+    for c3 in (8e7, 2e7):                                              # base c3 = 4.4e7
+        rec = tmp_path / f"rec-{c3:g}.tsv"
+        synth = CliRunner().invoke(main, ["synth", *point, "--set", f"c3={c3:g}", "--out", str(rec), "--seed", "1"])
+        assert synth.exit_code == 0, synth.output
+        out = tmp_path / f"fit-{c3:g}"
+        fit = CliRunner().invoke(main, ["fit", str(rec), *point, "--space", "default", "--method", "refine",
+                                        "--window", "4", "--out", str(out)])
+        assert fit.exit_code == 0, fit.output
+        result = json.loads((out / "result.json").read_text())
+        est = result["parameters"]
+        assert result["rms"] < 0.2                                      # the noise is 0.1 mm
+        assert est["c2"] == pytest.approx(truth["c2"], rel=1e-2)       # kept at the build's value
+        for name in ("kappa2", "kappa3"):
+            assert abs(est[name] / truth[name] - 1) < 0.1, (c3, name, est[name], truth[name])
+        lo, hi = result["confidence_intervals"]["c3"]
+        assert lo <= c3 <= hi, (c3, lo, hi)
+        found[c3] = est["c3"]
+    # the high c3 is identified; the low one (beside c2 = 5.5e7) is undetermined in 4 s, but below
+    assert abs(found[8e7] / 8e7 - 1) < 0.3 and found[2e7] < 0.5 * found[8e7], found
