@@ -8,9 +8,8 @@ import zipfile
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from cli_helpers import invoke, one_line_error
 
-from mastsway.cli import main
 
 VICTIM_TEXT = "victim: must never be overwritten\n"
 POINT = ["--height", "11000", "--load", "1000"]
@@ -18,19 +17,6 @@ SHAPE = ["shape", *POINT, "--distance", "50", "--v-max", "300", "--a-max", "500"
          "--frequency", "2", "--damping", "0.1", "--window", "0.2"]
 
 
-def invoke(args):
-    return CliRunner().invoke(main, [str(a) for a in args])
-
-
-def one_line_error(result, *words):
-    """Exit 2, one stderr line starting 'mastsway: error:' that holds every one of ``words``."""
-    lines = result.stderr.strip().splitlines()
-    assert result.exit_code == 2, (result.exit_code, result.output, result.exception)
-    assert len(lines) == 1 and lines[0].startswith("mastsway: error:"), result.stderr
-    assert "Traceback" not in result.output
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    return lines[0]
 
 
 @pytest.fixture

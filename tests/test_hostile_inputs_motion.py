@@ -5,9 +5,8 @@ Every case is cheap (no integration unless stated) and asserts the field and val
 """
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from cli_helpers import invoke, one_line_error
 
-from mastsway.cli import main
 from mastsway.errors import MastswayInputError
 from mastsway.model.loader import load_model
 from mastsway.model.system import build_system
@@ -16,19 +15,6 @@ from mastsway.scenarios import load_scenario
 POINT = ["--height", "11000", "--load", "1000"]
 
 
-def invoke(args):
-    return CliRunner().invoke(main, [str(a) for a in args])
-
-
-def one_line_error(result, *words):
-    """Exit 2, one stderr line starting 'mastsway: error:' that holds every one of ``words``."""
-    lines = result.stderr.strip().splitlines()
-    assert result.exit_code == 2, (result.exit_code, result.output, result.exception)
-    assert len(lines) == 1 and lines[0].startswith("mastsway: error:"), result.stderr
-    assert "Traceback" not in result.output
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    return lines[0]
 
 
 @pytest.fixture(scope="module")

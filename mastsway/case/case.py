@@ -131,13 +131,10 @@ class Case:
 
     # -------------------------------------------------------------- checks --
     def _check(self) -> None:
+        from mastsway.model.system import check_operating_point
+
         height, load = self.height, self.load
-        if not math.isfinite(load):
-            raise MastswayInputError.of("load", f"{load:g}", "not a finite number")
-        if load < 0:
-            raise MastswayInputError.of("load", f"{load:g}", "must be >= 0 kg")
-        if not math.isfinite(height):
-            raise MastswayInputError.of("height", f"{height:g}", "not a finite number")
+        check_operating_point(height, load)
         LiftScheme.from_data(self.mast.model.data).check_height(height)
         if self.experiment.kind != "scenario":
             check_script(self.mast.model)

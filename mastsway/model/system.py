@@ -309,14 +309,20 @@ def _motion_profiles(d: dict, strokes: Strokes) -> list[Profile]:
     return [main, free, Profile.constant(0.0), Profile.constant(0.0), Profile.constant(0.0)]
 
 
-def build_system(model: MastModel, height: float, load: float) -> MastSystem:
-    """Compile ``model`` for fork height ``height`` (mm) and load ``load`` (kg)."""
+def check_operating_point(height: float, load: float) -> None:
+    """Refuse a load (kg) that is not a finite number >= 0 and a height (mm) that is not finite
+    (the lift scheme checks the height's range)."""
     if not math.isfinite(load):
         raise MastswayInputError.of("load", f"{load:g}", "not a finite number")
     if load < 0:
         raise MastswayInputError.of("load", f"{load:g}", "must be >= 0 kg")
     if not math.isfinite(height):
         raise MastswayInputError.of("height", f"{height:g}", "not a finite number")
+
+
+def build_system(model: MastModel, height: float, load: float) -> MastSystem:
+    """Compile ``model`` for fork height ``height`` (mm) and load ``load`` (kg)."""
+    check_operating_point(height, load)
     d = model.data
     strokes = strokes_for_height(model, height)
     if "capacity" in d:
