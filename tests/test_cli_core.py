@@ -129,8 +129,10 @@ def test_simulate_full_tensions_and_torques_carry_the_weight(tmp_path):
 def test_bad_input_one_line_exit_2(args, fragment):
     proc = run("static", *args, check=False)
     assert proc.returncode == 2
-    assert fragment in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    # a load above the capacity chart is also a warning line; the error itself is one line
+    errors = [line for line in proc.stderr.strip().splitlines() if not line.startswith("mastsway: warning: ")]
+    assert len(errors) == 1 and errors[0].startswith("mastsway: error: ") and fragment in errors[0], proc.stderr
+    assert "Traceback" not in proc.stderr
 
 
 def test_scenario_file_sets_the_script(tmp_path):
