@@ -443,3 +443,31 @@ def test_save_refuses_to_overwrite_unless_told_and_never_replaces_a_link(app, tm
     assert victim.read_text() == "keep me" and link.is_symlink()
     assert not [p for p in session.out.iterdir() if p.name.startswith(".")]   # no temporary left
 
+
+
+@pytest.mark.parametrize("factor", [1.12, 0.88])
+def test_sensitivity_sign_and_size_match_a_finite_difference_of_J_both_sides(setup, folder, tmp_path, factor):
+    """kappa1 above its best value (the measurement's truth) gives dJ/d ln kappa1 > 0, below it
+    < 0; the gradient agrees with a central difference of J computed independently from
+    :meth:`TuneSession.simulate` (the sway test's own trace), and the strip is |g| / max |g|."""
+    from tests.tuner_helpers import TRUTH
+    session = TuneSession(setup, tmp_path / "out", [].append)
+    try:
+        assert session.load(RecordingRequest(str(folder / "meas.csv"), sway_csv=True)) is None
+        point = {n: TRUTH[n] for n in ("kappa1", "kappa2", "kappa3", "c3")}
+        point["kappa1"] *= factor
+        sens = session.sensitivity(point)
+        g = sens["gradient"]["kappa1"]
+        h = 0.02                                       # in ln kappa1
+        up = session.simulate({**point, "kappa1": point["kappa1"] * math.exp(h)})["J"]
+        down = session.simulate({**point, "kappa1": point["kappa1"] * math.exp(-h)})["J"]
+        at = session.simulate(point)["J"]
+        fd = (up - down) / (2 * h)
+        assert sens["J"] == pytest.approx(at, rel=1e-3)
+        assert math.copysign(1.0, g) == math.copysign(1.0, factor - 1.0) == math.copysign(1.0, fd)
+        assert g == pytest.approx(fd, rel=0.02)                 # measured 0.2 %
+        scale = max(abs(v) for v in sens["gradient"].values())
+        for name, v in sens["gradient"].items():
+            assert sens["relative"][name] == pytest.approx(abs(v) / scale), name
+    finally:
+        session.close()
