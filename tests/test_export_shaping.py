@@ -112,3 +112,37 @@ def test_zv_cuts_the_nonlinear_residual_to_half_a_percent_at_the_design_point():
     period = 1.0 / (res.frequency * np.sqrt(1 - res.damping_ratio ** 2))
     assert zv.duration - plain.duration == pytest.approx(period / 2)
     assert zvd.duration - plain.duration == pytest.approx(period)
+
+
+@pytest.mark.filterwarnings("ignore::mastsway.model.catalogue.CapacityWarning")       # 1300 kg at 11 m
+@pytest.mark.filterwarnings("ignore::mastsway.simulation.modes.LinearValidityWarning")
+def test_robustness_rows_match_independent_runs_at_each_off_design_point():
+    """`shape --vary load`: each off-design row's residuals are the off-design mast's own
+    unshaped and ZV runs (run_command there, the marker of the design point), its ratios are
+    theirs, its frequency is the off-design linear model's first mode (a lighter load sways
+    faster, a heavier one slower) and its linear ratio is V(f_off) of the design's shaper."""
+    from mastsway.export.commands import run_command
+    from mastsway.model.loader import load_model
+    from mastsway.model.system import build_system
+    system, parameters = mast()
+    cmd = Command("reach", distance=300.0, v_max=300.0, a_max=500.0)
+    window = 1.5
+    off = [("load", load, build_system(load_model(None, []), system.height, load), parameters) for load in (700.0, 1300.0)]
+    res = study(system, parameters, cmd, names=("zv",), window=window, off_design=off)
+    m = res.marker
+    zv = design("zv", res.frequency, res.damping_ratio)
+    assert [r["value"] for r in res.robustness] == [700.0, 1300.0]
+    for row, (_, load, sys_v, par_v) in zip(res.robustness, off):
+        plain = run_command(sys_v, par_v, cmd, cmd.profile(), "unshaped", window).residual[m]
+        shaped = run_command(sys_v, par_v, cmd, zv.shape(cmd.profile()), "ZV", window).residual[m]
+        assert row["residual_mm_unshaped"] == pytest.approx(plain, rel=1e-9), load
+        assert row["residual_mm_ZV"] == pytest.approx(shaped, rel=1e-9), load
+        assert row["ratio_unshaped"] == 1.0
+        assert row["ratio_ZV"] == pytest.approx(shaped / plain, rel=1e-9)
+        assert 0.0 < row["ratio_ZV"] < 1.0                 # off design ZV still helps, not perfectly
+        f_v = linear_model(sys_v, par_v, ["base_x"], ["markers"]).frequencies[0]
+        assert row["frequency_hz"] == pytest.approx(f_v, rel=1e-9)
+        assert row["frequency_ratio"] == pytest.approx(f_v / res.frequency, rel=1e-9)
+        assert (row["frequency_ratio"] > 1.0) == (load < system.load)
+        assert row["linear_ratio_ZV"] == pytest.approx(vibration_ratio(zv, f_v, res.damping_ratio)[0], rel=1e-9)
+        assert row["linear_ratio_ZV"] > 1e-3
