@@ -142,3 +142,27 @@ def test_fmu_base_acceleration_agrees_with_mastsway_within_1e_6_of_peak(tmp_path
     t, ref, angles = reference(7000.0, 1000.0, [], [f"SIMULATE/DYNAMIC, DURATION={STOP}, DTOUT={DT}"], base_x=base)
     assert res["base_x"][-1] == pytest.approx(a * (t2 - t1) ** 2)
     compare(res, t, ref, angles)
+
+
+@pytest.mark.slow
+def test_fmpy_simulate_of_the_fmu_exits_cleanly(tmp_path):
+    """The issue's run (`mastsway fmu --height 11000 --load 1000`, `fmpy simulate --stop-time 12`)
+    exits 0: the slave resets pythonfmu's Python state before exit (release_runtime_at_exit), so
+    pythonfmu's exit-time double reset no longer corrupts the heap (before: exit 134, "corrupted
+    double-linked list", in 9 of 20 runs measured; 0 of 20 after).  The handler is checked to be
+    registered in the FMPy process, and eight runs of the command line must all exit 0 (with the
+    handler not registered, all eight pass by chance about once in 20).  About 12 s."""
+    fmu = tmp_path / "mast.fmu"
+    built = subprocess.run([sys.executable, "-m", "mastsway.cli", "fmu", "--height", "11000", "--load", "1000",
+                            "--params", "table-7.2", "--out", str(fmu)], capture_output=True, text=True)
+    assert built.returncode == 0, built.stderr
+    probe = ("import fmpy, mastsway.export.fmu as f; fmpy.simulate_fmu(%r, stop_time=1.0); "
+             "print('released', len(f._RELEASED))" % str(fmu))
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and "released 1" in proc.stdout, proc.stderr[-2000:]
+    for _ in range(8):
+        proc = subprocess.run([sys.executable, "-m", "fmpy", "simulate", str(fmu), "--stop-time", "12",
+                               "--output-file", str(tmp_path / "out.csv")], capture_output=True, text=True,
+                              timeout=300)
+        assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])
+    assert (tmp_path / "out.csv").read_text().count("\n") > 100

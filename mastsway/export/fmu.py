@@ -173,3 +173,46 @@ def start_cosimulation(config: dict, resources: Path, values: dict, load: float,
                            sets=tuple(config["sets"]))
     case = case.with_parameters(case.parameters.with_values(config["parameters"]).with_values(values))
     return MastCoSimulation(case.system(), case.resolved_parameters(), rtol)
+
+
+_RELEASED: set[str] = set()
+
+
+def release_runtime_at_exit(fmu_root: Path) -> bool:
+    """Keep pythonfmu's runtime library (``fmu_root/binaries/...``) loaded and release its
+    interpreter state from an ``atexit`` handler; True when the handler was registered.
+
+    pythonfmu 0.7's Linux library holds a namespace-scope ``shared_ptr`` to its Python state
+    and resets it again from a destructor function that ``_dl_fini`` runs after the C++
+    static destructors at process exit: the second reset touches freed memory and glibc
+    aborts later ("corrupted double-linked list", exit 134, e.g. in libgfortran's exit
+    handler; PythonFMU issue #228).  Resetting it before exit (its exported
+    ``finalizePythonInterpreter``) leaves both later resets on an empty pointer.  Only in
+    a Python host (``sys.orig_argv`` set): in a C host the library started Python itself
+    and runs the ``atexit`` handlers from that very reset.  Elsewhere (not Linux, no such
+    symbol) nothing is done.
+    """
+    import atexit
+    import ctypes
+    import os
+    import sys
+
+    binaries = str(Path(fmu_root).resolve() / "binaries") + os.sep
+    if not sys.platform.startswith("linux") or not getattr(sys, "orig_argv", None):
+        return False
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
+            mapped = {line.split(maxsplit=5)[-1].strip() for line in maps if binaries in line}
+    except OSError:
+        return False
+    libraries = sorted(p for p in mapped if p.startswith(binaries) and p.endswith(".so"))
+    if not libraries or libraries[0] in _RELEASED:
+        return False
+    try:      # a handle of our own: the library stays loaded (and the function valid) until exit
+        release = ctypes.CDLL(libraries[0], mode=os.RTLD_NOLOAD).finalizePythonInterpreter
+    except (OSError, AttributeError):
+        return False
+    release.restype, release.argtypes = None, []
+    _RELEASED.add(libraries[0])
+    atexit.register(release)      # ctypes releases the GIL during the call
+    return True

@@ -19,6 +19,9 @@ class MastswayMast(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        from mastsway.export.fmu import release_runtime_at_exit
+
+        release_runtime_at_exit(Path(self.resources).parent)    # pythonfmu's exit-time heap corruption
         self.config = json.loads((Path(self.resources) / CONFIG).read_text(encoding="utf-8"))
         cfg = self.config
         self.pull = 0.0
