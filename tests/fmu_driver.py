@@ -2,9 +2,10 @@
 
 ``python fmu_driver.py FMU INPUT.npy OUT.npy STOP DT [NAME=VALUE ...]`` (start values).
 
-pythonfmu's runtime embeds the running Python; FMPy unloading it corrupts the heap
-at interpreter exit (PythonFMU issue #228), so the result is saved and the process
-leaves with os._exit(0), skipping the finalisation.
+pythonfmu's runtime embeds the running Python.  The result is saved and the process
+leaves with os._exit(0), skipping the finalisation (a guard kept from before the slave
+avoided pythonfmu's exit-time heap corruption, PythonFMU issue #228; see
+test_fmpy_simulate_of_the_fmu_exits_cleanly for a normal exit).
 """
 import os
 import sys
