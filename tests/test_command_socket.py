@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from mastsway import command_socket, launcher
+from mastsway import __main__ as launcher
+from mastsway.runtime import command_socket
 from mastsway.cli import server
 
 ROOT = os.getuid() == 0
@@ -246,7 +247,7 @@ def test_the_server_log_is_not_written_through_a_link(tmp_path):
     folder = tmp_path / "srv"
     folder.mkdir(mode=0o700)
     env = {**os.environ, "MASTSWAY_SERVER_DIR": str(folder)}
-    where = subprocess.run([sys.executable, "-c", "from mastsway.command_socket import socket_path; "
+    where = subprocess.run([sys.executable, "-c", "from mastsway.runtime.command_socket import socket_path; "
                             "print(socket_path())"], env=env, capture_output=True, text=True, check=True)
     log = Path(where.stdout.strip()).with_suffix(".log")
     target = tmp_path / "precious.txt"

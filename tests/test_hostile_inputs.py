@@ -114,7 +114,7 @@ def test_shape_failing_midway_leaves_no_files(tmp_path, monkeypatch, existing):
 
 
 def test_staged_outputs_group_commits_all_or_nothing(tmp_path, victim):
-    from mastsway.outputs import StagedOutputs, staged_file
+    from mastsway.files.outputs import StagedOutputs, staged_file
 
     link = _link(tmp_path / "a.txt", victim)
     with pytest.raises(ZeroDivisionError):
@@ -244,7 +244,7 @@ def test_an_endless_file_is_refused_after_a_bounded_read(tmp_path, monkeypatch, 
 
 
 def test_a_recording_beyond_the_table_limit_is_refused(tmp_path, monkeypatch):
-    import mastsway.inputs as inputs
+    import mastsway.files.inputs as inputs
 
     path = tmp_path / "big.csv"
     path.write_text("time,mast_frame\n" + "".join(f"{k / 100},{k % 7}\n" for k in range(400)))

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 import mastsway
-from mastsway import kernel_cache
+from mastsway.runtime import kernel_cache
 
 PACKAGE = Path(mastsway.__file__).resolve().parent
 

@@ -79,7 +79,7 @@ def test_synth_refuses_nan_noise_and_an_idle_time_beyond_memory(tmp_path, monkey
     out = tmp_path / "rec.tsv"
     one_line_error(run_cli("synth", *MAST, "--noise", "nan", "--out", str(out)), "--noise")
     one_line_error(run_cli("synth", *MAST, "--idle", "inf", "--out", str(out)), "--idle")
-    monkeypatch.setattr("mastsway.budget.memory_limit", lambda: 10 * 2 ** 20)   # a 10 MiB machine
+    monkeypatch.setattr("mastsway.runtime.budget.memory_limit", lambda: 10 * 2 ** 20)   # a 10 MiB machine
     # 1000 s of idle at 60 Hz: 60,000 frames of 9 coordinates, ~54 MB as built: refused up front
     one_line_error(run_cli("synth", *MAST, "--idle", "1000", "--out", str(out)), "--idle 1000 s", "GiB")
     assert not out.exists()
@@ -171,7 +171,7 @@ def test_sensitivity_shows_failures_and_refuses_what_the_survivors_cannot_suppor
 
 # ------------------------------------------------------------------ outputs --
 def test_staged_outputs_appear_together_or_not_at_all(tmp_path):
-    from mastsway.outputs import StagedOutputs
+    from mastsway.files.outputs import StagedOutputs
 
     a, b = tmp_path / "a.csv", tmp_path / "b.json"
     a.write_text("old a")
@@ -197,7 +197,7 @@ def _umask() -> int:
 
 
 def test_outputs_replace_a_symlink_instead_of_writing_through_it(tmp_path):
-    from mastsway.outputs import write_text
+    from mastsway.files.outputs import write_text
 
     victim = tmp_path / "victim.txt"
     victim.write_text("precious")

@@ -38,7 +38,7 @@ from mastsway.errors import MastswayError, MastswayInputError
 from mastsway.identification.batch import SimConfig, evaluate_one
 from mastsway.identification.criterion import Objective
 from mastsway.identification.search import JAC_STEP
-from mastsway.outputs import write_text
+from mastsway.files.outputs import write_text
 from mastsway.trace import SwayTrace
 
 LOG10_STEP = JAC_STEP / math.log(10.0)   #: finite-difference step in log10 p (1 % in p)
@@ -144,7 +144,7 @@ def task_token(start: ParameterMap, members: Sequence[JointMember]) -> str:
 def _stored_fit(path: Path, token: str) -> JointFit | None:
     """The joint fit stored at ``path`` if it was made from the inputs ``token`` names; None when
     absent, from other inputs, or damaged (then it is simply fitted again)."""
-    from mastsway.inputs import read_text
+    from mastsway.files.inputs import read_text
 
     try:
         d = json.loads(read_text(path, what="joint fit"))

@@ -153,7 +153,7 @@ class ParameterMap:
                    d.get("source", "points"))
 
     def save(self, path: str | Path) -> None:
-        from mastsway.outputs import write_text
+        from mastsway.files.outputs import write_text
 
         write_text(path, json.dumps(self.as_json(), indent=2) + "\n")
 
@@ -161,7 +161,7 @@ class ParameterMap:
 def load_map(path: str | Path) -> ParameterMap:
     """Read a map file written by :meth:`ParameterMap.save`."""
     path = Path(path)
-    from mastsway.inputs import read_text
+    from mastsway.files.inputs import read_text
 
     if not path.exists():
         raise MastswayInputError.of("map", f"{path}", "file does not exist")

@@ -274,8 +274,8 @@ def render_html(data: ReportData) -> str:
 
 
 def write_report(data: ReportData, path: str | Path) -> Path:
-    """Write the report (atomically: :mod:`mastsway.outputs`); returns its path."""
-    from mastsway.outputs import write_text
+    """Write the report (atomically: :mod:`mastsway.files.outputs`); returns its path."""
+    from mastsway.files.outputs import write_text
 
     return write_text(path, render_html(data), "--out")
 
@@ -386,7 +386,7 @@ def _results_json(path: Path, keys: Sequence[str]) -> dict:
     import json
 
     from mastsway.errors import MastswayInputError
-    from mastsway.inputs import read_text
+    from mastsway.files.inputs import read_text
 
     try:
         data = json.loads(read_text(path, what="results file"))

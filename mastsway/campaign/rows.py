@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mastsway.errors import MastswayInputError
-from mastsway.inputs import read_text
+from mastsway.files.inputs import read_text
 
 
 @dataclass(frozen=True)

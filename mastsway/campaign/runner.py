@@ -39,7 +39,7 @@ from mastsway.campaign.tasks import simulate_sway
 from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import PERSISTENT_FAILURES
 from mastsway.campaign.fitting import DERIVED_SPACES, THESIS_SPACES
-from mastsway.outputs import StagedOutputs, check_output_folder, write_text
+from mastsway.files.outputs import StagedOutputs, check_output_folder, write_text
 
 #: bump when a fit's result changes for the same inputs: stored fits are redone (2: a fit whose
 #: integration check fails at its result refines again at a recalibrated tolerance)

@@ -123,7 +123,7 @@ def load_campaign(path: str | Path) -> Campaign:
     path = Path(path)
     if not path.exists():
         raise MastswayInputError(f"campaign {path}: file does not exist")
-    from mastsway.inputs import read_text
+    from mastsway.files.inputs import read_text
 
     try:
         data = tomllib.loads(read_text(path, what="campaign file"))

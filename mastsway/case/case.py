@@ -149,7 +149,7 @@ def check_script(model: MastModel, steps=None) -> None:
     produce more output samples than fit in memory (``DTOUT=1e-9`` over 10 s is 1e10
     samples); ``steps``: parsed :class:`~mastsway.simulation.script.Step` list (default: the
     model's script)."""
-    from mastsway.budget import check_memory
+    from mastsway.runtime.budget import check_memory
     from mastsway.simulation.script import parse_script
 
     if steps is None:

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mastsway.outputs import write_text
+from mastsway.files.outputs import write_text
 
 COLUMNS = ("build", "height_mm", "load_kg", "settling_s", "peak_mm", "f1_hz")
 DEFAULT_FRACTIONS = (0.5, 0.75, 1.0)       #: heights as fractions of h_max (rounded to 100 mm)
@@ -174,7 +174,7 @@ def draw_maps(rows: list[dict], out: str | Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from mastsway.outputs import StagedOutputs
+    from mastsway.files.outputs import StagedOutputs
 
     paths = []
     builds = dict.fromkeys(r["build"] for r in rows)

@@ -14,7 +14,7 @@ import warnings
 
 import click
 
-from mastsway import kernel_cache
+from mastsway.runtime import kernel_cache
 from mastsway.cli.errors import report_error, warnings_as_lines
 from mastsway.errors import MastswayError
 

@@ -46,7 +46,7 @@ def chart(out, masts, kind, klass, heights, loads, band, workers, scheduler, no_
     from mastsway.errors import MastswayInputError
     from mastsway.model.catalogue import catalogue_builds
     from mastsway.model.library import mast_names
-    from mastsway.outputs import check_output_folder, write_text
+    from mastsway.files.outputs import check_output_folder, write_text
 
     check_output_folder(out, "--out")
     if masts:

@@ -106,7 +106,7 @@ def design_cmd(height, load, model_file, mast, sets, params, sensor, noise, rate
     from mastsway.control.plant import Limits
     from mastsway.control.schedule import design_schedule
     from mastsway.errors import MastswayInputError
-    from mastsway.outputs import check_output_file
+    from mastsway.files.outputs import check_output_file
 
     check_output_file(out, "--out")
     limits = Limits(accel_limit, jerk_limit, travel_limit)
@@ -256,7 +256,7 @@ def simulate_controlled(system, parameters, scenario_arg, scenario_sets, control
     runs = compare(scenario, system, parameters, ctrl, seed=seed, band=band)
     if plot:
         from mastsway.control.plots import plot_loops
-        from mastsway.outputs import StagedOutputs
+        from mastsway.files.outputs import StagedOutputs
 
         with StagedOutputs() as staged:
             plot_loops(runs["open_loop"], runs["closed_loop"], staged.path(plot, "--plot"), band,
@@ -265,7 +265,7 @@ def simulate_controlled(system, parameters, scenario_arg, scenario_sets, control
            "seed": seed, "band": band, "motion_end": runs["closed_loop"].result.window[1]}
     out.update({k: r.summary() for k, r in runs.items()})
     if as_json:
-        from mastsway.jsonsafe import json_safe
+        from mastsway.files.jsonsafe import json_safe
 
         click.echo(json.dumps(json_safe(out), indent=2))
         return

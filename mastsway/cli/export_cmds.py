@@ -176,11 +176,11 @@ def shape(height, load, model_file, sets, params, axis, distance, v_max, a_max, 
     from mastsway.export.commands import Command, study
     from mastsway.export.plots import plot_robustness, plot_shaping
     from mastsway.export.statespace import parse_signals
-    from mastsway.jsonsafe import json_safe
+    from mastsway.files.jsonsafe import json_safe
     from mastsway.cli.case_options import case_from_options
     from mastsway.model.parameters import Parameters
     from mastsway.model.system import build_system
-    from mastsway.outputs import StagedOutputs, check_output_file
+    from mastsway.files.outputs import StagedOutputs, check_output_file
 
     names = parse_signals(shapers, ("zv", "zvd"), "--shapers")
     if (frequency is None) != (damping is None):

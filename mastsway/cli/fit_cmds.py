@@ -17,8 +17,8 @@ import click
 from mastsway.cli.case_options import case_from_options
 from mastsway.cli.options import dashboard_option, with_mast_options
 from mastsway.errors import MastswayInputError
-from mastsway.jsonsafe import json_safe
-from mastsway.outputs import StagedOutputs
+from mastsway.files.jsonsafe import json_safe
+from mastsway.files.outputs import StagedOutputs
 
 _common = [
     click.option("--workers", type=int, default=2, show_default=True,
@@ -44,7 +44,7 @@ def common_options(func):
 
 def _out_dir(out: str) -> Path:
     """The output folder, created, after checking that it can be written (one line if not)."""
-    from mastsway.outputs import check_output_folder
+    from mastsway.files.outputs import check_output_folder
 
     return check_output_folder(out, "--out")
 
@@ -53,7 +53,7 @@ def _setup(model_file, sets, height, load, params, duration):
     """(SimConfig, model, base Parameters) after checking the model and the configuration."""
     from mastsway.identification.batch import SimConfig
 
-    from mastsway.budget import check_seconds
+    from mastsway.runtime.budget import check_seconds
 
     check_seconds(duration, f"--duration {duration:g}")
     case = case_from_options(height, load, model_file, sets, params, sway_seconds=duration)
@@ -546,7 +546,7 @@ def space(height, load, model_file, sets, params, space, out):
     around --params).  Edit it and pass it back with `--space FILE`."""
     from mastsway.identification.spaces import load_space, space_text
     from mastsway.model.parameters import parameter_set_label
-    from mastsway.outputs import write_text
+    from mastsway.files.outputs import write_text
 
     _, model, base = _setup(model_file, sets, height, load, params, 1.0)
     label = parameter_set_label(model, params)

@@ -131,12 +131,12 @@ def characterize(file: str, marker_map: str | None, axis: str, release_time: flo
     }
     if plot:
         from mastsway.measurements.plots import plot_characteristics
-        from mastsway.outputs import StagedOutputs
+        from mastsway.files.outputs import StagedOutputs
 
         with StagedOutputs() as staged:
             plot_characteristics(trace, results, staged.path(plot, "--plot"), extraction, title=file)
     if as_json:
-        from mastsway.jsonsafe import json_safe
+        from mastsway.files.jsonsafe import json_safe
 
         _json_dump(json_safe(summary))
         return
@@ -183,12 +183,12 @@ def synth(height: float, load: float, model_file: str | None, sets: tuple[str, .
     """
     import math
 
-    from mastsway.budget import check_memory
+    from mastsway.runtime.budget import check_memory
     from mastsway.cli.case_options import case_from_options
     from mastsway.cli.sim_cmds import check_writable
     from mastsway.errors import MastswayInputError
     from mastsway.measurements.synth import write_synthetic_recording
-    from mastsway.outputs import StagedOutputs
+    from mastsway.files.outputs import StagedOutputs
     from mastsway.simulation import run_sway_test
     from mastsway.simulation.script import parse_script
 

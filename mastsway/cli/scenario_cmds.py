@@ -53,7 +53,7 @@ def simulate_scenario(system, parameters, scenario_arg: str, scenario_sets, out,
     from mastsway.scenarios.results import peak_summary
 
     from mastsway.case import check_script
-    from mastsway.outputs import StagedOutputs
+    from mastsway.files.outputs import StagedOutputs
     from mastsway.simulation.script import pull_release
 
     if animate and Path(animate).suffix.lower() != ".gif":

@@ -2,8 +2,8 @@
 
 The server imports the whole command line, loads the compiled kernels of the
 built-in masts and the plotting and signal-processing libraries once, then
-waits on a Unix socket (:func:`mastsway.command_socket.socket_path`).  Each request
-(from :func:`mastsway.launcher.forward`) carries the arguments, working
+waits on a Unix socket (:func:`mastsway.runtime.command_socket.socket_path`).  Each request
+(from :func:`mastsway.__main__.forward`) carries the arguments, working
 folder, environment and the client's stdin/stdout/stderr; the server forks,
 and the child takes those over and runs the command as
 :func:`mastsway.cli.main` would, then reports its exit code.  A child cannot
@@ -36,7 +36,7 @@ from pathlib import Path
 
 import click
 
-from mastsway.command_socket import (MAX_MESSAGE, connect, make_private_dir, no_socket_reason, peer_problem,
+from mastsway.runtime.command_socket import (MAX_MESSAGE, connect, make_private_dir, no_socket_reason, peer_problem,
                                      private_dir_problem, server_key, socket_path)
 
 KILL_GRACE_S = 2.0      #: seconds between SIGTERM and SIGKILL of an abandoned command
@@ -63,7 +63,7 @@ def _take_limits(request: dict) -> None:
     it is here)."""
     umask = int(request.get("umask", 0o022))
     os.umask(umask)
-    from mastsway import outputs
+    from mastsway.files import outputs
 
     outputs._UMASK = umask                 # read once, at import: in the server
     for name, (soft, hard) in request.get("rlimits", {}).items():

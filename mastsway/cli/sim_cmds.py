@@ -39,7 +39,7 @@ def check_writable(path: str | None, option: str) -> None:
     """Refuse up front an output that cannot be written (missing or read-only folder) and a
     plot whose suffix names no image format."""
     from mastsway.errors import MastswayInputError
-    from mastsway.outputs import check_output_file
+    from mastsway.files.outputs import check_output_file
 
     check_output_file(path, option)
     if path and option == "--plot" and Path(path).suffix.lower() not in PLOT_FORMATS:
@@ -118,7 +118,7 @@ def run_and_write(case, out: str, full: str | None, plot: str | None, title: str
     """Run ``case``'s script and write its sway CSV ``out`` (s, mm), the ``full`` CSV of every output
     and the ``plot`` (all or none of them); the summary: parameters (file units), window_s (s),
     markers (:func:`characteristics_summary`)."""
-    from mastsway.outputs import StagedOutputs
+    from mastsway.files.outputs import StagedOutputs
 
     result = case.simulation().run()
     trace = result.sway()

@@ -128,7 +128,7 @@ class ControllerFile:
         return "\n".join(lines) + "\n"
 
     def save(self, path: str | Path) -> None:
-        from mastsway.outputs import write_text
+        from mastsway.files.outputs import write_text
 
         write_text(path, self.to_toml(), "--out")
 

@@ -100,7 +100,7 @@ def fit_intervals(path, names) -> dict[str, tuple[float, float]]:
     import math
 
     from mastsway.errors import MastswayInputError
-    from mastsway.inputs import read_text
+    from mastsway.files.inputs import read_text
 
     src = str(path)
     try:

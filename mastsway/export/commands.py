@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mastsway.budget import check_seconds
+from mastsway.runtime.budget import check_seconds
 from mastsway.errors import MastswayInputError
 from mastsway.export.driven import DrivenRun, relative_marker_x
 from mastsway.export.shaping import Shaper, design, vibration_ratio

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from mastsway.errors import MastswayInputError
-from mastsway.jsonsafe import json_safe
-from mastsway.outputs import check_output_file, staged_file
+from mastsway.files.jsonsafe import json_safe
+from mastsway.files.outputs import check_output_file, staged_file
 
 SUFFIXES = (".npz", ".mat", ".json")
 
@@ -29,7 +29,7 @@ def check_suffix(path: str | Path, option: str = "--out") -> None:
 
 def write_arrays(path: str | Path, arrays: dict[str, np.ndarray], metadata: dict, option: str = "--out") -> None:
     """Write ``arrays`` (name -> ndarray) and ``metadata`` to ``path``, atomically
-    (:func:`mastsway.outputs.staged_file`: never through a link at ``path``)."""
+    (:func:`mastsway.files.outputs.staged_file`: never through a link at ``path``)."""
     check_suffix(path, option)
     path = Path(path)
     suffix = path.suffix.lower()

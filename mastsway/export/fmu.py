@@ -32,7 +32,7 @@ from pathlib import Path
 from mastsway.case import Case
 from mastsway.errors import MastswayInputError
 from mastsway.model.torsion import Parameters
-from mastsway.outputs import check_output_file, write_bytes
+from mastsway.files.outputs import check_output_file, write_bytes
 
 CONFIG = "mastsway_fmu.json"
 MODEL_FILE = "model.toml"
@@ -47,7 +47,7 @@ def _model_text(model_file: str | None) -> str:
         from mastsway.model.library import builtin_mast_text
 
         return builtin_mast_text(None if model_file is None else str(model_file)[5:])[0]
-    from mastsway.inputs import read_text
+    from mastsway.files.inputs import read_text
 
     return read_text(model_file, what="model file")
 

@@ -204,9 +204,9 @@ def evaluate_chunk(config: SimConfig, items: Sequence[tuple[str, dict]]) -> list
 
 
 def _init_worker(config: SimConfig) -> None:
-    """Pool initializer: the worker ends when its parent dies (:mod:`mastsway.lifeline`), and
+    """Pool initializer: the worker ends when its parent dies (:mod:`mastsway.runtime.lifeline`), and
     has its SwayTest (inherited by fork when the parent warmed it)."""
-    from mastsway.lifeline import exit_with_parent
+    from mastsway.runtime.lifeline import exit_with_parent
 
     exit_with_parent()
     sway_test(config)

@@ -36,7 +36,7 @@ import math
 import numpy as np
 from scipy import interpolate, optimize
 
-from mastsway.budget import check_seconds
+from mastsway.runtime.budget import check_seconds
 from mastsway.errors import MastswayInputError
 from mastsway.trace import MODEL_MARKERS, SwayTrace
 

@@ -30,7 +30,7 @@ from typing import Iterable
 import numpy as np
 from scipy import optimize, stats
 
-from mastsway.jsonsafe import json_safe
+from mastsway.files.jsonsafe import json_safe
 from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import BatchEvaluator, Evaluation, SimConfig
 from mastsway.identification.criterion import CriterionValue, Objective

@@ -424,7 +424,7 @@ def load_space(spec: str | Path, model: MastModel, height: float, load: float,
     else:
         path = Path(spec)
         source = str(path)
-        from mastsway.inputs import read_text
+        from mastsway.files.inputs import read_text
 
         try:
             data = tomllib.loads(read_text(path, what="parameter-space file"))

@@ -35,7 +35,7 @@ def read_c3d(path: str | Path) -> Recording:
     """Read the 3D points of a C3D file (positions mm, time s)."""
     import ezc3d
 
-    from mastsway.inputs import MiB, TABLE_LIMIT
+    from mastsway.files.inputs import MiB, TABLE_LIMIT
 
     path = Path(path)
     try:

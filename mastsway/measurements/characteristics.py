@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy import optimize
 
-from mastsway.jsonsafe import json_safe
+from mastsway.files.jsonsafe import json_safe
 from mastsway.measurements import signal_basics as sb
 from mastsway.trace import SwayTrace
 

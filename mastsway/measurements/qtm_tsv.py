@@ -51,7 +51,7 @@ def read_qtm_tsv(path: str | Path) -> Recording:
 
 def read_text(path: Path) -> str:
     """The text of ``path`` (UTF-8 with or without BOM, else Windows-1252)."""
-    from mastsway.inputs import TABLE_LIMIT, read_bytes
+    from mastsway.files.inputs import TABLE_LIMIT, read_bytes
 
     raw = read_bytes(path, TABLE_LIMIT, "recording")
     if not raw.strip():

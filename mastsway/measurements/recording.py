@@ -83,7 +83,7 @@ class Recording:
     def __post_init__(self):
         """Names from the file are made printable (control characters such as terminal escape
         codes become their escapes, e.g. ``\\x1b``): they reach terminals, plots and reports."""
-        from mastsway.inputs import printable
+        from mastsway.files.inputs import printable
 
         if all(n.isprintable() for n in (*self.markers, *self.bodies, *(e.name for e in self.events))):
             return

@@ -131,7 +131,7 @@ def header(name: str) -> str:
 
 
 def main() -> None:
-    from mastsway.outputs import write_text
+    from mastsway.files.outputs import write_text
 
     folder = Path(str(resources.files("mastsway").joinpath("data/masts")))
     base = tomllib.loads((folder / f"{BASE}.toml").read_text())

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mastsway.errors import MastswayInputError
-from mastsway.inputs import read_text
+from mastsway.files.inputs import read_text
 
 BUILTIN = "built-in thesis mast"
 # the thesis mast's parameter names (Triplex: four revolute joints); a model's own are

@@ -63,7 +63,7 @@ def read_parameter_set(path: str | Path, names: Iterable[str] = PARAMETER_NAMES)
     """Read and check a parameter-set file; ``names``: the model's parameter names."""
     names = tuple(names)
     path = Path(path)
-    from mastsway.inputs import read_text
+    from mastsway.files.inputs import read_text
 
     try:
         data = tomllib.loads(read_text(path, what="parameter-set file"))

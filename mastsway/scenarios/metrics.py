@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from mastsway.jsonsafe import json_safe
+from mastsway.files.jsonsafe import json_safe
 from mastsway.measurements.characteristics import (dominant_frequency, fit_damped_sine, log_decrement,
                                                    noise_level, oscillates)
 

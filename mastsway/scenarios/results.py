@@ -104,7 +104,7 @@ class ScenarioResult:
 
     def summary(self) -> dict:
         """JSON-ready: configuration, scenario constants, motion window, metrics per channel."""
-        from mastsway.jsonsafe import json_safe
+        from mastsway.files.jsonsafe import json_safe
 
         return json_safe({"scenario": self.scenario, "height": self.height, "load": self.load,
                           "constants": self.constants, "motion_start": self.window[0],

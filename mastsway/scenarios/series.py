@@ -31,7 +31,7 @@ def read_series(path: str | Path, column: str, where: str) -> Profile:
     def fail(reason: str):
         raise MastswayInputError(f"{name}: {reason} ({where})")
 
-    from mastsway.inputs import TABLE_LIMIT, printable, read_bytes
+    from mastsway.files.inputs import TABLE_LIMIT, printable, read_bytes
 
     try:
         raw = read_bytes(path, TABLE_LIMIT, "CSV file")

@@ -200,7 +200,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 def read_scenario(path: Path, name: str | None = None, source: str | None = None) -> Scenario:
     """Read and check a scenario file (structure; values are checked when bound)."""
     source = source or str(path)
-    from mastsway.inputs import read_text
+    from mastsway.files.inputs import read_text
 
     try:
         text = read_text(path, what="scenario file")

@@ -36,7 +36,7 @@ from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
 from mastsway.errors import MastswayError, MastswayInputError
-from mastsway.jsonsafe import json_safe
+from mastsway.files.jsonsafe import json_safe
 from mastsway.tuner.guard import MAX_BODY, LocalGuard
 from mastsway.tuner.session import RecordingRequest, SaveConflict, TuneSession
 

@@ -25,7 +25,7 @@ from mastsway.identification.batch import BatchEvaluator
 from mastsway.identification.problem import FitProblem, FitSetup
 from mastsway.identification.search import JAC_STEP
 from mastsway.model.parameter_set import format_parameter_set, unit_of
-from mastsway.outputs import write_text
+from mastsway.files.outputs import write_text
 from mastsway.tuner.refine_job import RefineJob
 
 LOG_SCALE_SPAN = 10.0     #: a slider is logarithmic when its bounds span this factor or more
@@ -269,7 +269,7 @@ class TuneSession:
     # -------------------------------------------------------------- save --
     def save(self, given: Mapping[str, object], name: str, overwrite: bool = False) -> dict:
         """Write the values as a parameter-set TOML ``OUT/<name>.toml`` (J and RMS at
-        them in the metadata) atomically (:mod:`mastsway.outputs`); returns {"path"}.
+        them in the metadata) atomically (:mod:`mastsway.files.outputs`); returns {"path"}.
 
         An existing file is replaced only with ``overwrite`` (else :class:`SaveConflict`),
         a symbolic link or a folder never."""

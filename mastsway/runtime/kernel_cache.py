@@ -26,7 +26,7 @@ import os
 import sys
 from pathlib import Path
 
-PACKAGE = Path(__file__).resolve().parent
+PACKAGE = Path(__file__).resolve().parents[1]   #: the mastsway package folder
 _state = {"dir": None, "fresh": False, "announce": False}
 
 

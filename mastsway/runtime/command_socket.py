@@ -1,6 +1,6 @@
 """Where the command server listens, and who may talk to it.
 
-Shared by the launcher (:mod:`mastsway.launcher`, the client) and the server
+Shared by the launcher (:mod:`mastsway.__main__`, the client) and the server
 (:mod:`mastsway.cli.server`); standard library only.  The socket lives in a
 folder only its owner can enter (mode 0700, owned by the user: checked by both
 sides, :func:`private_dir_problem`), and each side checks that the process at
@@ -19,9 +19,8 @@ import struct
 import sys
 from pathlib import Path
 
-from mastsway.kernel_cache import cache_root, files_hash
+from mastsway.runtime.kernel_cache import PACKAGE, cache_root, files_hash
 
-PACKAGE = Path(__file__).resolve().parent
 MAX_MESSAGE = 1 << 20       #: bytes of one request (arguments and environment)
 MAX_SOCKET_PATH = 100       #: characters of a socket path (Linux allows 107)
 

@@ -1,0 +1,1 @@
+"""Files in and out: bounded reading of inputs, atomic writing of outputs, JSON-safe values."""
