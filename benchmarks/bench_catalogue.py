@@ -4,7 +4,7 @@
 
 Per build of the catalogue, at its h_max with its capacity chart's load there and its
 default (physical) parameters: the median time of the sway test's free sway after the
-shared raise (SwayTest.run, fit tolerance, 10 s) and the first frequency.  Then the wall
+shared raise (SwayCheckpoint.run, fit tolerance, 10 s) and the first frequency.  Then the wall
 time of ``mastsway chart`` over the builds of one type and class (default heights and loads) on a
 local pool of ``--workers`` processes, from an empty folder.
 """
@@ -25,7 +25,7 @@ from mastsway.model.loader import load_model
 from mastsway.model.parameters import resolve_parameters
 from mastsway.model.system import build_system
 from mastsway.simulation.modes import natural_modes
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 
 
 def main() -> None:
@@ -44,7 +44,7 @@ def main() -> None:
         model = load_model(None, [], mast=name)
         system = build_system(model, h, m)
         params = resolve_parameters(model, None, h, m)
-        test = SwayTest(system)
+        test = SwayCheckpoint(system)
         test.run(params)                       # the shared raise, once
         t = median_time(lambda test=test, params=params: test.run(params), args.repeat)
         times.append(t)

@@ -4,7 +4,7 @@
                                         [--set solver.fit_max_step=0.02]
 
 For each load, as a fit does it: the integrator and fit tolerance are
-calibrated at the parameters (``SwayTest.calibrate``: the integrator and
+calibrated at the parameters (``SwayCheckpoint.calibrate``: the integrator and
 loosest rtol whose sway is within ``[solver].fit_accuracy`` = 0.02 mm of an
 rtol 1e-8 integration at the fewest right-hand sides), then one
 evaluation is timed (median of ``--repeat``, one core) and its sway compared
@@ -26,7 +26,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 from mastsway.model.loader import load_model  # noqa: E402
 from mastsway.model.parameters import resolve_parameters  # noqa: E402
 from mastsway.model.system import build_system  # noqa: E402
-from mastsway.simulation.sway_test import SwayTest  # noqa: E402
+from mastsway.simulation.checkpoint import SwayCheckpoint  # noqa: E402
 
 H = 11000.0
 TABLE_LOADS = (500.0, 1000.0)   # the loads Table 7.2 has at 11 m
@@ -41,7 +41,7 @@ def evaluation(load: float, repeat: int, method: str, sets=()) -> dict:
     model = load_model(None, sets)
     system = build_system(model, H, load)
     params = resolve_parameters(model, "table-7.2", H, table_load(load))
-    test = SwayTest(system, method=method)
+    test = SwayCheckpoint(system, method=method)
     rtol = test.calibrate(params, model.data["solver"]["fit_accuracy"], 6.0)
     trace = test.run(params, 6.0)
     times = []
@@ -49,7 +49,7 @@ def evaluation(load: float, repeat: int, method: str, sets=()) -> dict:
         t0 = time.perf_counter()
         test.run(params, 6.0)
         times.append(time.perf_counter() - t0)
-    tight = SwayTest(system, rtol=1e-8, method="rosenbrock").run(params, 6.0)
+    tight = SwayCheckpoint(system, rtol=1e-8, method="rosenbrock").run(params, 6.0)
     dev = trace.distance(tight)
     return {"load": load, "table_load": table_load(load), "rtol": rtol, "ms": statistics.median(times) * 1e3,
             "steps": trace.meta["steps"], "fev": trace.meta["fev"], "method": test.method, "deviation": dev}

@@ -49,7 +49,7 @@ from mastsway.identification.spaces import load_space  # noqa: E402
 from mastsway.identification.store import EvaluationStore  # noqa: E402
 from mastsway.model.parameters import resolve_parameters  # noqa: E402
 from mastsway.model.system import build_system  # noqa: E402
-from mastsway.simulation.sway_test import SwayTest  # noqa: E402
+from mastsway.simulation.checkpoint import SwayCheckpoint  # noqa: E402
 from mastsway.trace import SwayTrace  # noqa: E402
 
 H, M = 11000.0, 1000.0
@@ -63,11 +63,11 @@ def store_size(path: Path) -> int:
 
 
 @lru_cache(maxsize=2)
-def fit_and_tight(config: SimConfig) -> tuple[SwayTest, SwayTest]:
+def fit_and_tight(config: SimConfig) -> tuple[SwayCheckpoint, SwayCheckpoint]:
     """The sway test at ``config``'s fit integrator and tolerance and an rtol 1e-8 one, built (and
     raised) once for all the accuracy measurements of a run."""
     system = build_system(config.model(), config.height, config.load)
-    return SwayTest(system), SwayTest(system, rtol=1e-8, method="rosenbrock")
+    return SwayCheckpoint(system), SwayCheckpoint(system, rtol=1e-8, method="rosenbrock")
 
 
 def accuracy_and_work(config: SimConfig, points: list[dict]) -> list[tuple[float, int]]:

@@ -19,7 +19,7 @@ from mastsway.model.loader import load_model  # noqa: E402
 from mastsway.model.parameters import resolve_parameters  # noqa: E402
 from mastsway.model.system import build_system  # noqa: E402
 from mastsway.simulation.simulate import Simulation  # noqa: E402
-from mastsway.simulation.sway_test import SwayTest  # noqa: E402
+from mastsway.simulation.checkpoint import SwayCheckpoint  # noqa: E402
 from timing import median_time  # noqa: E402  (benchmarks/timing.py)
 
 
@@ -34,7 +34,7 @@ def main() -> None:
         system = build_system(model, h, m)
         params = resolve_parameters(model, None, h, m)
         full = median_time(lambda: Simulation(system, params).run(), args.repeat)
-        test = SwayTest(system)
+        test = SwayCheckpoint(system)
         rtol = test.calibrate(params, model.data["solver"]["fit_accuracy"], 6.0)
         fit = median_time(lambda: test.run(params, 6.0), args.repeat)
         print(f"{name:<22}{h:>8g}{m:>8g}{system.ndof:>6}{full * 1e3:>13.1f}{fit * 1e3:>15.2f}{rtol:>10.2g}")

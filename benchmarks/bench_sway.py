@@ -23,7 +23,7 @@ from mastsway.model.loader import load_model  # noqa: E402
 from mastsway.model.parameters import resolve_parameters  # noqa: E402
 from mastsway.model.system import build_system  # noqa: E402
 from mastsway.simulation.simulate import Simulation  # noqa: E402
-from mastsway.simulation.sway_test import SwayTest  # noqa: E402
+from mastsway.simulation.checkpoint import SwayCheckpoint  # noqa: E402
 from timing import median_time  # noqa: E402  (benchmarks/timing.py)
 
 
@@ -35,7 +35,7 @@ def main() -> None:
     model = load_model()
     system = build_system(model, 11000.0, 1000.0)
     params = resolve_parameters(model, "table-7.2", 11000.0, 1000.0)
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     test.run(params, 6.0)
     full = median_time(lambda: Simulation(system, params).run(), args.repeat)
     a = Simulation(system, params).run().sway()

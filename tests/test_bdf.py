@@ -7,7 +7,7 @@ import scipy.linalg
 from conftest import scipy_rhs
 
 from mastsway.physics import kernel as K
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 from mastsway.solvers import bdf, rosenbrock
 
 
@@ -104,7 +104,7 @@ def test_follows_scipy_bdf(linear):
 
 
 def _free_sway(system, parameters, duration):
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     _, pulled = test.equilibria(parameters)
     sw = test.switches
     sw[system.km.sw_pull] = 0.0
@@ -155,15 +155,15 @@ def test_calibration_picks_the_cheaper_integrator_and_meets_the_accuracy(load, e
 
     system, parameters = mast(load=load, params="table-6.1")
     accuracy = system.solver["fit_accuracy"]
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     assert test.methods == ("rosenbrock", "bdf")
     test.calibrate(parameters, accuracy, 6.0)
     assert test.method == expected
     chosen = test.run(parameters, 6.0)
-    reference = SwayTest(system, rtol=1e-8, method="rosenbrock").run(parameters, 6.0)
+    reference = SwayCheckpoint(system, rtol=1e-8, method="rosenbrock").run(parameters, 6.0)
     assert chosen.distance(reference) <= accuracy
     for method in set(test.methods) - {expected}:
-        other = SwayTest(system, method=method)
+        other = SwayCheckpoint(system, method=method)
         other.calibrate(parameters, accuracy, 6.0)
         assert other.run(parameters, 6.0).meta["fev"] > chosen.meta["fev"], method
 
@@ -175,12 +175,12 @@ def test_rodas_on_request_with_longer_steps_is_cheaper_on_a_loaded_mast():
 
     system, parameters = mast(load=1000.0, params="table-6.1", sets=("solver.fit_max_step=0.02",))
     accuracy = system.solver["fit_accuracy"]
-    rodas = SwayTest(system, method="rodas")
+    rodas = SwayCheckpoint(system, method="rodas")
     assert rodas.methods == ("rodas",) and rodas.max_step == 0.02
     rodas.calibrate(parameters, accuracy, 6.0)
     chosen = rodas.run(parameters, 6.0)
-    reference = SwayTest(system, rtol=1e-8, method="rosenbrock").run(parameters, 6.0)
+    reference = SwayCheckpoint(system, rtol=1e-8, method="rosenbrock").run(parameters, 6.0)
     assert chosen.distance(reference) <= accuracy
-    ros = SwayTest(mast(load=1000.0, params="table-6.1")[0], method="rosenbrock")   # its 10 ms steps
+    ros = SwayCheckpoint(mast(load=1000.0, params="table-6.1")[0], method="rosenbrock")   # its 10 ms steps
     ros.calibrate(parameters, accuracy, 6.0)
     assert ros.run(parameters, 6.0).meta["fev"] > 1.2 * chosen.meta["fev"]

@@ -108,10 +108,10 @@ def test_a_batch_stores_solver_failures_but_raises_input_errors(monkeypatch):
         def run(self, parameters, duration):
             raise self.exc
 
-    monkeypatch.setitem(batch._TESTS, config.simulator_key, Failing(NoEquilibriumError("no static equilibrium")))
+    monkeypatch.setitem(batch._CHECKPOINTS, config.simulator_key, Failing(NoEquilibriumError("no static equilibrium")))
     ev = batch.evaluate_one(config, values)
     assert not ev.ok and not ev.transient and ev.message == "no static equilibrium"
-    monkeypatch.setitem(batch._TESTS, config.simulator_key, Failing(MastswayInputError("bad script")))
+    monkeypatch.setitem(batch._CHECKPOINTS, config.simulator_key, Failing(MastswayInputError("bad script")))
     with pytest.raises(MastswayInputError, match="bad script"):
         batch.evaluate_one(config, values)
 

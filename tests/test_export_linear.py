@@ -21,7 +21,7 @@ from mastsway.model.system import MM
 from mastsway.physics import kernel as K
 from mastsway.physics.adams import STEP
 from mastsway.physics.profiles import Profile
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 from mastsway.simulation.modes import pre_pull_equilibrium
 from mastsway.simulation.modes import natural_modes
 
@@ -148,7 +148,7 @@ def test_linearize_cli_and_files_carry_matrices_names_and_units(tmp_path):
     gain = np.ravel(control.dcgain(ss))
     zero = ["clearance.alpha=0", "clearance.theta_c_j1=0", "clearance.theta_c_j4=0", "pull.magnitude=10"]
     small, _ = mast(zero)
-    test = SwayTest(small)
+    test = SwayCheckpoint(small)
     pre, pulled = test.equilibria(parameters)
     slides = K.motion_values(test.t_release, small.km, test.switches)
     rows = list(small.markers.values())

@@ -176,7 +176,7 @@ def test_stable_ranges_raise_table_6_3_lower_bounds_to_the_softest_standing_corn
     from mastsway.model.loader import load_model
     from mastsway.model.parameters import Parameters
     from mastsway.model.system import build_system
-    from mastsway.simulation.sway_test import SwayTest
+    from mastsway.simulation.checkpoint import SwayCheckpoint
 
     model = load_model()
     system = build_system(model, 11000.0, 1000.0)
@@ -187,7 +187,7 @@ def test_stable_ranges_raise_table_6_3_lower_bounds_to_the_softest_standing_corn
     assert all(bounds[n][0] > table[n][0] and bounds[n][1] == table[n][1] for n in kappas)
     assert all(bounds[n] == table[n] for n in ("c1", "c2", "c3"))
     assert "unstable" in note and "kappa1 1e+08" in note
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
 
     def stands(values):
         try:

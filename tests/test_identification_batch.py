@@ -13,7 +13,7 @@ from mastsway.identification import store as store_module
 from mastsway.identification.store import EvaluationStore, stored_form
 from mastsway.model.parameters import Parameters, resolve_parameters
 from mastsway.model.system import build_system
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 from mastsway.trace import SwayTrace
 
 SETS = ("solver.rtol=1e-4",)
@@ -36,7 +36,7 @@ def test_batch_reports_failures_and_matches_direct_runs(config, base, tmp_path):
         assert [e.ok for e in evs] == [True, False, True, True]
         assert "tips over" in evs[1].message and evs[1].trace is None
         assert store.count() == 4            # the failure is stored with its reason
-    direct = SwayTest(build_system(config.model(), 11000.0, 1000.0))
+    direct = SwayCheckpoint(build_system(config.model(), 11000.0, 1000.0))
     for cand, ev in zip(cands, evs):
         if ev.ok:
             tr = direct.run(Parameters.from_dict(cand, Parameters((1,) * 4, (1,) * 4)), duration=2.0)
@@ -72,7 +72,7 @@ def test_keys_depend_on_configuration_and_exact_values(config, base):
 
 
 class _DyingTest:
-    """Stands in for a SwayTest: kills its process for kappa3 == 123."""
+    """Stands in for a SwayCheckpoint: kills its process for kappa3 == 123."""
 
     def run(self, parameters, duration):
         if parameters.kappa[2] == 123.0:
@@ -83,7 +83,7 @@ class _DyingTest:
 
 def test_a_dying_worker_fails_only_its_candidate_and_is_retried_later(config, base, tmp_path,
                                                                       monkeypatch):
-    monkeypatch.setattr(batch, "sway_test", lambda cfg: _DyingTest())
+    monkeypatch.setattr(batch, "checkpoint_for", lambda cfg: _DyingTest())
     cands = [{**base, "kappa1": float(i + 1), "kappa3": 123.0 if i == 3 else 1.0} for i in range(8)]
     with EvaluationStore(tmp_path / "e.sqlite") as store:
         evs = evaluate_batch(config, cands, store, workers=2)
@@ -92,7 +92,7 @@ def test_a_dying_worker_fails_only_its_candidate_and_is_retried_later(config, ba
         assert [e.trace.deflection["mast_frame"][0] for e in evs if e.ok] == [1, 2, 3, 5, 6, 7, 8]
         assert store.count() == 7            # the crash is not stored: a rerun tries again
         with BatchEvaluator(config, store, workers=1) as ev:
-            monkeypatch.setattr(batch, "sway_test", lambda cfg: _SafeTest())
+            monkeypatch.setattr(batch, "checkpoint_for", lambda cfg: _SafeTest())
             again = ev.evaluate(cands)
             assert ev.computed == 1 and again[3].ok
 
@@ -203,30 +203,30 @@ def test_stream_hands_out_in_order_across_blocks(config, base, tmp_path):
 def test_the_reference_sway_is_an_independent_tight_integration(config, base):
     """reference_sway, the integration check's yardstick, is the rtol 1e-8 Rosenbrock on the
     process's shared raise: an evaluation is as far from it as from a separately built tight
-    SwayTest, and the shared SwayTest keeps its own integrator and tolerance afterwards."""
+    SwayCheckpoint, and the shared SwayCheckpoint keeps its own integrator and tolerance afterwards."""
     loose = SimConfig(11000.0, 1000.0, 2.0, None, (*SETS, "solver.fit_method=rosenbrock", "solver.fit_rtol=0.1"))
     point = {**base, "kappa3": 3.5e9, "c3": 3e6}
     ev = batch.evaluate_one(loose, point)
     error = ev.trace.distance(batch.reference_sway(loose, point))
     system = build_system(loose.model(), 11000.0, 1000.0)
-    tight = SwayTest(system, rtol=1e-8, method="rosenbrock").run(
+    tight = SwayCheckpoint(system, rtol=1e-8, method="rosenbrock").run(
         Parameters.from_dict(point, Parameters((1,) * 4, (1,) * 4)), duration=2.0)
     assert error == pytest.approx(ev.trace.distance(tight), rel=1e-6, abs=store_module.QUANTUM)
     assert error > 0.02                          # rtol 0.1 is far from the fits' 0.02 mm
-    test = batch.sway_test(loose)
+    test = batch.checkpoint_for(loose)
     assert (test.method, test.rtol) == ("rosenbrock", 0.1)
     again = batch.evaluate_one(loose, point)
     assert np.array_equal(again.trace.deflection["mast_frame"], ev.trace.deflection["mast_frame"])
 
 
 def test_a_sway_test_gives_the_same_numbers_whichever_run_comes_first(config, base):
-    """The shared raise is integrated at the tolerance the SwayTest was built with, so a
+    """The shared raise is integrated at the tolerance the SwayCheckpoint was built with, so a
     reference (rtol 1e-8) or a calibration run first does not change what later runs give:
     a campaign fitted on Dask workers, which meet their configurations in any order, equals
     the serial run bit for bit."""
     system = build_system(config.model(), 11000.0, 1000.0)
     params = Parameters.from_dict({**base, "c3": 3e8}, Parameters((1,) * 4, (1,) * 4))
-    first, second = SwayTest(system), SwayTest(system)
+    first, second = SwayCheckpoint(system), SwayCheckpoint(system)
     run_a, ref_a = first.run(params, 2.0), first.reference(params, 2.0)
     ref_b, run_b = second.reference(params, 2.0), second.run(params, 2.0)
     for m in run_a.deflection:

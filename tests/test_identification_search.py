@@ -11,7 +11,7 @@ from mastsway.identification.spaces import parse_space
 from mastsway.identification.synthetic import synthesize_recording
 from mastsway.model.parameters import Parameters, resolve_parameters
 from mastsway.model.system import build_system
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 from mastsway.trace import SwayTrace
 
 SETS = ("solver.rtol=1e-4",)
@@ -54,7 +54,7 @@ def test_the_exhaustive_grid_returns_the_lowest_J_of_all_candidates_by_brute_for
                                     "c3": [2e9]}}, "small").resolve(base)
     with BatchEvaluator(config, None, workers=2) as ev:
         grid = grid_search(ev, space, criterion.bind(meas), screen=0.0)   # exhaustive
-    direct = SwayTest(build_system(config.model(), H, M))
+    direct = SwayCheckpoint(build_system(config.model(), H, M))
     brute = []
     for cand in space.candidates():
         # at the store's resolution, as every evaluation is (store.stored_form)

@@ -40,12 +40,12 @@ def test_tele_carriage_follows_its_chain(name):
     so the forks rise h - h_min less the chain's stretch (~0.9 mm; doubled by its pulley)."""
     model = load_model(None, ["clearance.alpha=0"], mast=name)
     lift = LiftScheme.from_data(model.data)
-    from mastsway.simulation.sway_test import SwayTest
+    from mastsway.simulation.checkpoint import SwayCheckpoint
 
     rises = []
     for h in np.linspace(lift.h_min + 500, lift.h_max, 3):
         system = build_system(model, h, 0.0)
-        test = SwayTest(system)
+        test = SwayCheckpoint(system)
         pre, _ = test.equilibria(resolve_parameters(model, None, h, 0.0))
         slides = K.motion_values(test.t_unlock, system.km, test.switches)
         km = system.km

@@ -24,7 +24,7 @@ from mastsway.model.system import MM, build_system
 from mastsway.physics import kernel as K
 from mastsway.simulation.modes import natural_modes
 from mastsway.simulation.simulate import Simulation
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 
 G = 9800.0          # mm/s^2
 TINY = 1e-6         # kg: the weightless bodies
@@ -182,7 +182,7 @@ def test_two_stage_mast_modes_match_the_hand_written_matrices(tmp_path):
 
 
 def _free_start(system, params, kick):
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     pre, _ = test.equilibria(params)
     sw = test.switches
     sw[system.km.sw_pull] = 0.0

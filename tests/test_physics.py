@@ -8,7 +8,7 @@ from conftest import mast, scipy_rhs
 from mastsway.model.system import MM, clearance_angle, roller_overlap
 from mastsway.physics import kernel as K
 from mastsway.simulation.simulate import Simulation, initial_switches
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 from mastsway.simulation.modes import natural_modes
 from mastsway.solvers.linear import linearize, marker_jacobian
 
@@ -18,7 +18,7 @@ TIGHT = ["solver.atol_angle=1e-13", "solver.atol_slide=1e-10", "solver.atol_rate
 
 def _free_sway_start(system, parameters, kick):
     """Pre-pull equilibrium at the raised height, pull off, with velocity kick (SI)."""
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     pre, _ = test.equilibria(parameters)
     sw = test.switches
     sw[system.km.sw_pull] = 0.0
@@ -30,7 +30,7 @@ def _free_sway_start(system, parameters, kick):
 def _released(system, parameters):
     """The start of the free sway: release time (s), full-pull equilibrium (SI), the switches
     with the pull off, and the integrator's arguments."""
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     _, pulled = test.equilibria(parameters)
     sw = test.switches
     sw[system.km.sw_pull] = 0.0
@@ -115,7 +115,7 @@ def test_energy_drifts_when_damping_is_on():
 def test_small_pull_deflection_equals_linear_compliance():
     """Clearance off: static deflection under 1 N equals J K^-1 Q of the stiffness matrix."""
     system, parameters = mast(["clearance.alpha=0", "pull.magnitude=1.0"])
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     pre, pulled = test.equilibria(parameters)
     sw = test.switches
     sw_off = sw.copy()
@@ -158,7 +158,7 @@ def test_modes_include_geometric_stiffness():
     system, parameters = mast(UNDAMPED)
     modes = natural_modes(system, parameters)
     weightless, _ = mast(UNDAMPED + ["gravity.vector=[0.0, 0.0, 0.0]"])
-    test = SwayTest(weightless)
+    test = SwayCheckpoint(weightless)
     sw = initial_switches(weightless)
     sw[:4] = 0.0
     sw[system.km.sw_pull] = 0.0
@@ -174,8 +174,8 @@ def test_halving_tolerance_moves_trace_less_than_0_1_percent(which, height, load
     """At the default tolerances (simulate's and the fit's), also with the stiff c3 = 2.06e11."""
     system, parameters = mast(height=height, load=load)
     rtol = system.solver[which]
-    a = SwayTest(system, rtol=rtol).run(parameters, 6.0)
-    b = SwayTest(system, rtol=rtol / 2).run(parameters, 6.0)
+    a = SwayCheckpoint(system, rtol=rtol).run(parameters, 6.0)
+    b = SwayCheckpoint(system, rtol=rtol / 2).run(parameters, 6.0)
     for m in a.markers:
         peak = np.abs(a.deflection[m]).max()
         assert np.max(np.abs(a.deflection[m] - b.deflection[m])) < 1e-3 * peak
@@ -319,22 +319,22 @@ def test_landing_steps_share_each_output_interval_evenly(mast_11m):
 def test_fast_sway_test_equals_full_script(mast_11m):
     system, parameters = mast_11m
     full = Simulation(system, parameters, None).run().sway()
-    fast = SwayTest(system, rtol=system.solver["rtol"]).run(parameters)
+    fast = SwayCheckpoint(system, rtol=system.solver["rtol"]).run(parameters)
     for m in full.markers:
         assert np.max(np.abs(full.deflection[m] - fast.deflection[m])) < 1e-4 * np.abs(full.deflection[m]).max()
 
 
 def test_shared_equilibria_are_those_of_a_fresh_solve(mast_11m):
-    """SwayTest keeps the equilibria per kappa: damping cannot move a static equilibrium,
-    so a parameter set with other c gets exactly what a fresh SwayTest solves, and
+    """SwayCheckpoint keeps the equilibria per kappa: damping cannot move a static equilibrium,
+    so a parameter set with other c gets exactly what a fresh SwayCheckpoint solves, and
     another kappa gets its own."""
     from mastsway.model.parameters import Parameters
 
     system, parameters = mast_11m
-    shared = SwayTest(system)
+    shared = SwayCheckpoint(system)
     shared.equilibria(parameters)
     other_c = Parameters(parameters.kappa, tuple(10.0 * c for c in parameters.c))
-    for got, fresh in zip(shared.equilibria(other_c), SwayTest(system).equilibria(other_c)):
+    for got, fresh in zip(shared.equilibria(other_c), SwayCheckpoint(system).equilibria(other_c)):
         assert np.array_equal(got, fresh)
     softer = Parameters((parameters.kappa[0], 0.8 * parameters.kappa[1], *parameters.kappa[2:]),
                         parameters.c)
@@ -351,9 +351,9 @@ def test_fit_tolerance_calibration_meets_its_accuracy_per_configuration():
     for load, values in ((0.0, light), (1000.0, {})):
         system, base = mast(load=load, params="table-6.1" if load == 0 else "table-7.2")
         parameters = Parameters.from_dict(values, base)
-        test = SwayTest(system)
+        test = SwayCheckpoint(system)
         rtol = test.calibrate(parameters, 0.02, 6.0)
-        reference = SwayTest(system, rtol=1e-8).run(parameters, 6.0)
+        reference = SwayCheckpoint(system, rtol=1e-8).run(parameters, 6.0)
         trace = test.run(parameters, 6.0)
         error = max(np.abs(trace.deflection[m] - reference.deflection[m]).max() for m in trace.markers)
         assert error < 0.03, (load, rtol, error)
@@ -370,7 +370,7 @@ def test_static_equilibrium_with_a_stiff_joint_inside_its_clearance(kappa3):
     from mastsway.model.parameters import Parameters
 
     system, base = mast(height=7000.0, load=0.0, params="table-6.1")
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     pre, _ = test.equilibria(Parameters.from_dict({"kappa3": kappa3}, base))
     sw = test.switches
     q = pre[:system.ndof]
@@ -390,7 +390,7 @@ def test_static_from_a_slack_chain_start_is_no_equilibrium_not_a_crash():
     from mastsway.errors import NoEquilibriumError
 
     system, parameters = mast(load=0.0, params="table-6.1")
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     test.equilibria(parameters)
     y, sw = test._raised
     sim = Simulation(system, parameters, [])

@@ -1,4 +1,4 @@
-"""`mastsway tune` without a browser: the app's simulate endpoint against SwayTest,
+"""`mastsway tune` without a browser: the app's simulate endpoint against SwayCheckpoint,
 bad input as one-line messages (page and terminal), a refine cancelled half-way,
 parameter-set files, and the fit set-up object that `fit` and `tune` share."""
 import json
@@ -21,7 +21,7 @@ from mastsway.model.parameter_set import (format_parameter_set, read_parameter_s
                                           write_parameter_set)
 from mastsway.model.parameters import Parameters
 from mastsway.model.system import build_system
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 from mastsway.tuner.app import create_app
 from mastsway.tuner.session import RecordingRequest, TuneSession
 from tests.tuner_helpers import H, M, MARKERS, WINDOW, write_measurement
@@ -63,7 +63,7 @@ def test_simulate_endpoint_returns_the_sway_test_traces_to_the_last_digit(app, s
     assert reply.status_code == 200
     data = reply.json()
     values = {**session.start_values(), **given}
-    test = SwayTest(build_system(setup.config.model(), H, M))   # the calibrated fit tolerance
+    test = SwayCheckpoint(build_system(setup.config.model(), H, M))   # the calibrated fit tolerance
     trace = test.run(Parameters.from_dict(values, setup.base), duration=setup.config.duration)
     assert np.array_equal(np.array(data["time"]), trace.time)
     for marker, x in trace.deflection.items():

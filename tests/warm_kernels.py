@@ -23,7 +23,7 @@ import numpy as np
 from conftest import mast
 from mastsway.physics import kernel as K
 from mastsway.simulation.simulate import Simulation
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 
 
 def fits() -> None:
@@ -31,7 +31,7 @@ def fits() -> None:
     marker series), as the campaign, fit and tuner tests run them."""
     system, parameters = mast()
     for method in ("bdf", "rodas", "rosenbrock"):
-        SwayTest(system, method=method).run(parameters, 0.2)
+        SwayCheckpoint(system, method=method).run(parameters, 0.2)
 
 
 def checks() -> None:
@@ -43,7 +43,7 @@ def checks() -> None:
     system, parameters = mast()
     Simulation(system, parameters).run()
     km, par = system.km, parameters.si()
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     pre, _ = test.equilibria(parameters)
     sw = test.switches
     t, q, y = test.t_unlock, pre[:system.ndof], pre

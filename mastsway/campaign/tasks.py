@@ -17,12 +17,12 @@ def _system(model_file: str | None, sets: tuple[str, ...], height: float, load: 
 
 
 @lru_cache(maxsize=16)
-def _sway_test(model_file: str | None, sets: tuple[str, ...], height: float, load: float):
-    """The configuration's :class:`SwayTest`, its fork raise run once per worker process (the
+def _checkpoint(model_file: str | None, sets: tuple[str, ...], height: float, load: float):
+    """The configuration's :class:`SwayCheckpoint`, its fork raise run once per worker process (the
     raise does not depend on the 8 parameters, bit for bit)."""
-    from mastsway.simulation.sway_test import SwayTest
+    from mastsway.simulation.checkpoint import SwayCheckpoint
 
-    return SwayTest(_system(model_file, sets, height, load)[1])
+    return SwayCheckpoint(_system(model_file, sets, height, load)[1])
 
 
 def simulate_sway(height: float, load: float, values: dict[str, float], duration: float,
@@ -39,5 +39,5 @@ def simulate_sway(height: float, load: float, values: dict[str, float], duration
     case = _system(*key)[0]
     parameters = ParameterValues(base, case.parameters.values).with_values(values).resolve(
         case.mast.model, height, load)
-    trace = _sway_test(*key).run(parameters, duration=duration)
+    trace = _checkpoint(*key).run(parameters, duration=duration)
     return {"time": np.asarray(trace.time), **{m: np.asarray(trace.deflection[m]) for m in trace.markers}}

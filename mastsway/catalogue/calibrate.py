@@ -36,7 +36,7 @@ from mastsway.model.joint_model import (
 from mastsway.model.loader import load_model
 from mastsway.model.parameters import resolve_parameters
 from mastsway.model.system import build_system
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 
 THESIS_BUILD_NAME = "triplex-hilo-1.6t-11000"
 CONFIGURATIONS = [(h, m) for h in (7000.0, 9500.0, 11000.0) for m in (500.0, 1000.0)]
@@ -76,7 +76,7 @@ class Calibration:
         self.model = load_model(None, [], mast=THESIS_BUILD_NAME)
         self.tests = {}
         for h, m in CONFIGURATIONS:
-            self.tests[(h, m)] = SwayTest(build_system(self.model, h, m), rtol=rtol, method="rosenbrock")
+            self.tests[(h, m)] = SwayCheckpoint(build_system(self.model, h, m), rtol=rtol, method="rosenbrock")
 
     def figures(self, h: float, m: float, parameters) -> Figures:
         trace = self.tests[(h, m)].run(parameters, WINDOW)

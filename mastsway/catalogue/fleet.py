@@ -87,12 +87,12 @@ def run_cell(cell: Cell, band: float = 10.0) -> dict:
     from mastsway.model.parameters import resolve_parameters
     from mastsway.model.system import build_system
     from mastsway.simulation.modes import natural_modes
-    from mastsway.simulation.sway_test import SwayTest
+    from mastsway.simulation.checkpoint import SwayCheckpoint
 
     model = load_model(None, [], mast=cell.build)
     system = build_system(model, cell.height, cell.load)
     params = resolve_parameters(model, None, cell.height, cell.load)
-    trace = SwayTest(system).run(params)
+    trace = SwayCheckpoint(system).run(params)
     top = list(system.markers)[-1]
     x = trace.deflection[top]
     f1 = float(natural_modes(system, params).frequencies[0])

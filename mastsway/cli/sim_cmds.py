@@ -169,10 +169,10 @@ def static(height, load, model_file, sets, params, as_json):
     """Equilibria before the pull and under the full pull (SIMULATE/STATIC)."""
     from mastsway.model.system import MM
     from mastsway.physics import kernel as K
-    from mastsway.simulation.sway_test import SwayTest
+    from mastsway.simulation.checkpoint import SwayCheckpoint
 
     system, parameters, label = setup_with_label(height, load, model_file, sets, params)
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     pre, pulled = test.equilibria(parameters)
     sw = test.switches
     slides = K.motion_values(test.t_unlock, system.km, sw)

@@ -25,7 +25,7 @@ from mastsway.model.parameters import Parameters
 from mastsway.model.system import MastSystem
 from mastsway.physics.profiles import Profile
 from mastsway.simulation.simulate import Simulation
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 
 AXES = {"reach": "base_x", "lift": "lift"}
 LEAD = 0.5          #: s between the equilibrium and the start of the command
@@ -75,7 +75,7 @@ def sway_mode(system: MastSystem, parameters: Parameters) -> tuple[float, float]
 def run_command(system: MastSystem, parameters: Parameters, command: Command, profile: Profile, name: str,
                 window: float, rtol: float | None = None) -> CommandRun:
     """Simulate ``profile`` (command time, starting at 0) on ``command.axis`` and measure the residual."""
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     pre, _ = test.equilibria(parameters)
     sw = test.switches
     sw[system.km.sw_pull] = 0.0

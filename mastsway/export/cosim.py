@@ -23,7 +23,7 @@ from mastsway.model.parameters import Parameters
 from mastsway.model.system import MastSystem
 from mastsway.physics.profiles import NCOEF, Profile
 from mastsway.simulation.simulate import Simulation
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 
 
 class CarriageMotion:
@@ -59,7 +59,7 @@ class MastCoSimulation:
     def __init__(self, system: MastSystem, parameters: Parameters, rtol: float | None = None):
         self.system, self.parameters = system, parameters
         self.rtol = rtol if rtol is not None else system.solver["rtol"]
-        test = SwayTest(system, rtol=self.rtol)
+        test = SwayCheckpoint(system, rtol=self.rtol)
         pre, _ = test.equilibria(parameters)
         self.t0 = test.t_unlock
         self.sw = test.switches

@@ -263,12 +263,12 @@ def stable_ranges(system, base, bounds: dict[str, tuple[float, float]], adjustab
     ``adjustable`` leave it unstable (then the samples fail and are reported)."""
     from mastsway.errors import NoEquilibriumError
     from mastsway.model.parameters import Parameters
-    from mastsway.simulation.sway_test import SwayTest
+    from mastsway.simulation.checkpoint import SwayCheckpoint
 
     soft = [n for n in adjustable if n.startswith("kappa") and n in bounds]
     if not soft or not all(0 < lo < hi for lo, hi in bounds.values()):   # (sensitivity refuses those)
         return dict(bounds), ""
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     fixed = {n: lo for n, (lo, _) in bounds.items() if n.startswith("kappa") and n not in soft}
 
     def corner(f: float) -> dict[str, float]:

@@ -1,7 +1,7 @@
 """Batch evaluation: many parameter sets, one configuration (height, load).
 
 :class:`SimConfig` is the small picklable description a worker turns into a
-:class:`~mastsway.simulation.sway_test.SwayTest` (built once per process and
+:class:`~mastsway.simulation.checkpoint.SwayCheckpoint` (built once per process and
 kept: the shared fork raise and the numba data live in it).
 :func:`evaluate_one` simulates one candidate there -- a pure function of
 (config, parameters), so other executors (Dask, issue 5) can call it too.
@@ -46,7 +46,7 @@ from mastsway.trace import SwayTrace
 STORE_FORMAT = 2          #: bump when what a stored row means changes (2: traces at store.QUANTUM)
 SIMULATOR_PACKAGES = ("model", "physics", "solvers", "simulation")  #: their source is in the key
 PERSISTENT_FAILURES = (MastswaySolverError, ArithmeticError, np.linalg.LinAlgError)
-_TESTS: dict = {}         #: process-local SwayTest per configuration (SimConfig.simulator_key)
+_CHECKPOINTS: dict = {}         #: process-local SwayCheckpoint per configuration (SimConfig.simulator_key)
 PROGRESS_MIN = 16         #: smaller batches (a Jacobian, a CMA-ES generation) get no bar
 TASK_SIZE = 16            #: candidates per pool task (~80 ms of work: the round trip is amortised)
 TASKS_IN_FLIGHT = 3       #: tasks per worker submitted ahead (work for the pool while the caller scores)
@@ -100,7 +100,7 @@ class SimConfig:
     @cached_property
     def simulator_key(self) -> str:
         """:attr:`fingerprint` without the duration: configurations that differ only in how
-        long they simulate share one :class:`SwayTest` (its raise) in a process."""
+        long they simulate share one :class:`SwayCheckpoint` (its raise) in a process."""
         return replace(self, duration=0.0).fingerprint
 
     def describe(self) -> dict:
@@ -135,21 +135,21 @@ def calibrated(config: SimConfig, parameters: Mapping[str, float] | Parameters) 
     """``config`` with ``[solver].fit_method`` and ``fit_rtol`` set to the integrator and the
     loosest tolerance (from the model's ``fit_rtol`` down) whose sway at ``parameters`` is within
     ``[solver].fit_accuracy`` mm of an rtol 1e-8 integration, at the fewest right-hand sides
-    (:meth:`SwayTest.calibrate`).  Run once, in the process that starts a search: the workers
+    (:meth:`SwayCheckpoint.calibrate`).  Run once, in the process that starts a search: the workers
     then all integrate with the same, written-down integrator and tolerance."""
-    from mastsway.simulation.sway_test import SwayTest
+    from mastsway.simulation.checkpoint import SwayCheckpoint
 
     case = config.case()
-    test = SwayTest(case.system())
+    test = SwayCheckpoint(case.system())
     rtol = test.calibrate(to_parameters(parameters), case.solver.fit_accuracy, config.duration)
     return replace(config, solver=case.solver.calibrated(test.method, float(rtol)))
 
 
 def reference_sway(config: SimConfig, parameters: Mapping[str, float] | Parameters) -> SwayTrace:
     """The sway at ``parameters`` (file units) for ``config.duration`` s, integrated by the
-    reference integration (:meth:`SwayTest.reference`, rtol 1e-8) on this process's shared
+    reference integration (:meth:`SwayCheckpoint.reference`, rtol 1e-8) on this process's shared
     raise: one tight simulation (0.06-0.16 s at 11 m)."""
-    return sway_test(config).reference(to_parameters(parameters), duration=config.duration)
+    return checkpoint_for(config).reference(to_parameters(parameters), duration=config.duration)
 
 
 def candidate_key(fingerprint: str, parameters: Mapping[str, float]) -> str:
@@ -158,15 +158,15 @@ def candidate_key(fingerprint: str, parameters: Mapping[str, float]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
-def sway_test(config: SimConfig):
-    """The process's :class:`SwayTest` for ``config`` (built on first use)."""
-    test = _TESTS.get(config.simulator_key)
-    if test is None:
-        from mastsway.simulation.sway_test import SwayTest
+def checkpoint_for(config: SimConfig):
+    """The process's :class:`SwayCheckpoint` for ``config`` (built on first use)."""
+    checkpoint = _CHECKPOINTS.get(config.simulator_key)
+    if checkpoint is None:
+        from mastsway.simulation.checkpoint import SwayCheckpoint
 
-        test = SwayTest(config.case().system())
-        _TESTS[config.simulator_key] = test
-    return test
+        checkpoint = SwayCheckpoint(config.case().system())
+        _CHECKPOINTS[config.simulator_key] = checkpoint
+    return checkpoint
 
 
 def evaluate_one(config: SimConfig, parameters: Mapping[str, float], key: str | None = None) -> Evaluation:
@@ -176,7 +176,7 @@ def evaluate_one(config: SimConfig, parameters: Mapping[str, float], key: str | 
     key = key or candidate_key(config.fingerprint, params)
     start = time.perf_counter()
     try:
-        trace = sway_test(config).run(to_parameters(params), duration=config.duration)
+        trace = checkpoint_for(config).run(to_parameters(params), duration=config.duration)
         bad = [m for m, v in trace.deflection.items() if not np.all(np.isfinite(v))]
         if bad:
             raise FloatingPointError(f"non-finite deflection of {bad[0]}")
@@ -205,18 +205,18 @@ def evaluate_chunk(config: SimConfig, items: Sequence[tuple[str, dict]]) -> list
 
 def _init_worker(config: SimConfig) -> None:
     """Pool initializer: the worker ends when its parent dies (:mod:`mastsway.runtime.lifeline`), and
-    has its SwayTest (inherited by fork when the parent warmed it)."""
+    has its SwayCheckpoint (inherited by fork when the parent warmed it)."""
     from mastsway.runtime.lifeline import exit_with_parent
 
     exit_with_parent()
-    sway_test(config)
+    checkpoint_for(config)
 
 
 def warm_up(config: SimConfig, parameters: Mapping[str, float]) -> None:
-    """Build this process's SwayTest and run the raise and a few steps once, so
+    """Build this process's SwayCheckpoint and run the raise and a few steps once, so
     that forked workers start with compiled kernels and the shared raise."""
     try:
-        sway_test(config).run(to_parameters(parameters), duration=2.0 / 60.0)
+        checkpoint_for(config).run(to_parameters(parameters), duration=2.0 / 60.0)
     except Exception:  # noqa: BLE001 - the candidate itself will report it
         pass
 

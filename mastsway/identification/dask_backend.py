@@ -1,8 +1,8 @@
 """Candidate evaluations on Dask distributed (issue 5: large grids scale out).
 
 The candidates are sent in chunks; every worker process builds the
-configuration's :class:`~mastsway.simulation.sway_test.SwayTest` (and its
-shared fork raise) once, on its first chunk (:func:`~mastsway.identification.batch.sway_test` caches it
+configuration's :class:`~mastsway.simulation.checkpoint.SwayCheckpoint` (and its
+shared fork raise) once, on its first chunk (:func:`~mastsway.identification.batch.checkpoint_for` caches it
 per process).  Results stream back as chunks finish, so the caller stores
 each evaluation the moment it arrives.  When a worker dies, the scheduler runs
 its chunks again elsewhere; an evaluation is a pure function of its inputs, so

@@ -24,7 +24,7 @@ from mastsway.errors import MastswayWarning, NoEquilibriumError
 from mastsway.model.parameters import Parameters
 from mastsway.model.system import MM, MastSystem
 from mastsway.physics import kernel as K
-from mastsway.simulation.sway_test import SwayTest
+from mastsway.simulation.checkpoint import SwayCheckpoint
 from mastsway.solvers.linear import generalized_eigen, linearize, marker_jacobian
 
 #: rad/s or m/s: central-difference step of the velocity derivative
@@ -55,7 +55,7 @@ def pre_pull_equilibrium(system: MastSystem, parameters: Parameters) -> Equilibr
     """Clearance set to zero, the sway test's equilibrium before the pull re-solved, pull off
     (and the one under the full pull, whose difference is the sway test's swing)."""
     lin = system.without_clearance()
-    test = SwayTest(lin)
+    test = SwayCheckpoint(lin)
     pre, full = test.equilibria(parameters)
     sw = test.switches
     sw[lin.km.sw_pull] = 0.0

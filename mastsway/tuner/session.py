@@ -203,18 +203,18 @@ class TuneSession:
 
     def _exact(self, values: dict):
         """The sway test's trace itself (not the store's rounded form), under the lock."""
-        from mastsway.identification.batch import sway_test, to_parameters
+        from mastsway.identification.batch import checkpoint_for, to_parameters
 
         config = self.setup.config
         with self._lock:
             try:
-                return sway_test(config).run(to_parameters(values), duration=config.duration)
+                return checkpoint_for(config).run(to_parameters(values), duration=config.duration)
             except MastswaySolverError as exc:
                 raise MastswaySolverError(f"the simulation at these values fails: {exc}") from None
 
     def simulate(self, given: Mapping[str, object]) -> dict:
         """The simulated sway at ``given`` (the sway test's fast path, exactly
-        :class:`~mastsway.simulation.sway_test.SwayTest`: time s, mm per marker), J
+        :class:`~mastsway.simulation.checkpoint.SwayCheckpoint`: time s, mm per marker), J
         (mm^2), RMS (mm), shift (s) and reference offsets (mm); ``seconds``: time spent
         here.  What the page needs to draw the curves, nothing slower."""
         start = time.perf_counter()

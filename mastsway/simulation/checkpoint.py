@@ -1,13 +1,13 @@
-"""The sway test as a fit evaluates it: equilibria + free sway after release.
+"""The sway test's checkpoint: its state at the release of the locks, from which a fit's runs start.
 
 A fit runs thousands of parameter sets on one configuration.  Everything
 before the rotation locks are released (the fork raise) does not depend on
 the 8 parameters (the locks hold theta = 0, where every torsion element is
-torque-free), so :class:`SwayTest` runs it once.  Per parameter set it then
+torque-free), so :class:`SwayCheckpoint` runs it once.  Per parameter set it then
 solves the pre-pull equilibrium (the reference), the full-pull equilibrium
 (the STATIC before release, which overwrites whatever the pull ramp left) and
-integrates the free sway.  ``tests/test_sway_test.py`` checks that this equals
-the full script.
+integrates the free sway.  ``tests/test_physics.py``
+(``test_fast_sway_test_equals_full_script``) checks that this equals the full script.
 """
 from __future__ import annotations
 
@@ -23,12 +23,13 @@ from mastsway.simulation.simulate import Simulation, _switch, initial_switches
 from mastsway.trace import SwayTrace
 
 
-STATICS_KEPT = 16   #: equilibria kept per SwayTest (keyed by kappa)
-REFERENCE_RTOL = 1e-8   #: tolerance of the reference sway :meth:`SwayTest.calibrate` measures against
+STATICS_KEPT = 16   #: equilibria kept per SwayCheckpoint (keyed by kappa)
+REFERENCE_RTOL = 1e-8   #: tolerance of the reference sway :meth:`SwayCheckpoint.calibrate` measures against
 
 
-class SwayTest:
-    """Shared raise of one configuration; :meth:`run` per parameter set.
+class SwayCheckpoint:
+    """The sway test of one configuration run once to the release of the locks (the raise);
+    :meth:`run` the rest per parameter set.
 
     Integrates with ``[solver].fit_rtol`` and ``[solver].fit_method`` (``"rosenbrock"``,
     ``"rodas"``, ``"bdf"``, or ``"auto"``, the default: the Rosenbrock until :meth:`calibrate`
@@ -99,7 +100,7 @@ class SwayTest:
         """A copy of the switch vector after the locks are released (pull still on);
         available once the raise has run (after :meth:`equilibria` or :meth:`run`)."""
         if self._raised is None:
-            raise RuntimeError("SwayTest.switches: call equilibria() or run() first")
+            raise RuntimeError("SwayCheckpoint.switches: call equilibria() or run() first")
         return self._raised[1].copy()
 
     def equilibria(self, parameters: Parameters) -> tuple[np.ndarray, np.ndarray]:
