@@ -138,3 +138,14 @@ def test_the_architecture_docs_example_runs():
     assert blocks
     for block in blocks:
         exec(compile(block, "docs/architecture.md", "exec"), {})
+
+
+def test_a_case_at_another_point_is_that_point_checked_there():
+    """Case.at moves the operating point only, equals the case built there, and checks it."""
+    case = Case.from_files(height=9500.0, load=500.0, params="table-7.2", sets=["kappa3=2e9"])
+    moved = case.at(11000.0, 1000.0)
+    assert moved == Case.from_files(height=11000.0, load=1000.0, params="table-7.2", sets=["kappa3=2e9"])
+    assert moved != case and moved.resolved_parameters().kappa[2] == 2e9
+    assert moved.resolved_parameters().kappa[0] != case.resolved_parameters().kappa[0]   # table 7.2 there
+    with pytest.raises(MastswayInputError, match="load = -1"):
+        case.at(11000.0, -1.0)

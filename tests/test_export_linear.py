@@ -9,6 +9,7 @@ import pytest
 
 from conftest import mast
 from mastsway.campaign.maps import FittedPoint, build_map, fixed_values
+from mastsway.case import Case
 from mastsway.export.driven import DrivenRun, Pull
 from mastsway.export.files import read_arrays
 from mastsway.export.lpv import linear_family
@@ -195,7 +196,8 @@ def test_lpv_family_modal_form_interpolates_and_tracks_modes(table_map):
     from mastsway.model.system import build_system
     pmap, _ = table_map
     model = load_model()
-    fam = linear_family(model, pmap, [9000.0, 10000.0, 11000.0], [500.0, 750.0, 1000.0])
+    case = Case.from_files(height=9000.0, load=500.0)
+    fam = linear_family(case, pmap, [9000.0, 10000.0, 11000.0], [500.0, 750.0, 1000.0])
     A = fam.stacked("A")
     assert A.shape == (3, 3, 10, 10) and not fam.extrapolated.any()
     base = Parameters((1.0,) * 4, (1.0,) * 4)
@@ -223,7 +225,7 @@ def test_lpv_family_modal_form_interpolates_and_tracks_modes(table_map):
     freq, zeta = fam.modal_quantities()
     assert np.all(np.diff(freq[:, 0, 0]) < 0) and np.all(zeta[:, :, 0] > 0)
     # a coarse grid (2 m apart): the modes still match one to one, the sway mode stays first
-    coarse = linear_family(model, pmap, [9000.0, 11000.0], [750.0])
+    coarse = linear_family(case, pmap, [9000.0, 11000.0], [750.0])
     true = linear_model(build_system(model, 10000.0, 750.0), Parameters.from_dict(pmap.predict(10000.0, 750.0), base))
     lowest = [row[0].frequencies[0] for row in coarse.models]
     assert coarse.modal_quantities()[0][:, 0, 0] == pytest.approx(lowest, rel=1e-9)

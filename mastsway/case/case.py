@@ -97,6 +97,10 @@ class Case:
         """This case with other solver settings (e.g. a calibration's)."""
         return dataclasses.replace(self, solver=solver)
 
+    def at(self, height: float, load: float) -> "Case":
+        """This case at another operating point (``height`` mm, ``load`` kg), checked there."""
+        return dataclasses.replace(self, height=float(height), load=float(load))
+
     def with_parameters(self, parameters: ParameterValues) -> "Case":
         """This case with other parameter values."""
         return dataclasses.replace(self, parameters=parameters)

@@ -62,7 +62,6 @@ def linearize(height, load, model_file, mast, sets, params, map_file, heights, l
     from mastsway.errors import MastswayInputError
     from mastsway.export.files import check_suffix
     from mastsway.export.statespace import INPUTS, OUTPUT_GROUPS, parse_signals
-    from mastsway.model.loader import load_model
 
     check_suffix(out)
     if mast is not None:
@@ -95,10 +94,12 @@ def linearize(height, load, model_file, mast, sets, params, map_file, heights, l
     from mastsway.campaign.maps import load_map
     from mastsway.export.lpv import linear_family
 
+    from mastsway.cli.case_options import case_from_options
+
     pmap = load_map(map_file)
-    model = load_model(model_file, list(sets))
-    family = linear_family(model, pmap, _floats(heights, "--heights"), _floats(loads, "--loads"), params,
-                           ins, outs, map_file)
+    grid_heights, grid_loads = _floats(heights, "--heights"), _floats(loads, "--loads")
+    case = case_from_options(grid_heights[0], grid_loads[0], model_file, sets, params)
+    family = linear_family(case, pmap, grid_heights, grid_loads, ins, outs, map_file)
     family.save(out)
     reasons = [r for row in family.outside for r in row if r]
     if reasons:

@@ -23,9 +23,8 @@ from scipy.interpolate import RegularGridInterpolator
 from mastsway.errors import MastswayInputError
 from mastsway.export.modal import ModalForm, modal_form
 from mastsway.export.statespace import LinearModel, linear_model, modal_properties
-from mastsway.model.loader import MastModel
-from mastsway.model.parameters import Parameters, resolve_parameters
-from mastsway.model.system import build_system
+from mastsway.case import Case
+from mastsway.model.parameters import Parameters
 
 MATRICES = ("A", "B", "C", "D")
 
@@ -119,9 +118,11 @@ def _row_name(model: LinearModel, row: int) -> str:
     return model.outputs[row] if row < len(model.outputs) else model.states[row - len(model.outputs)]
 
 
-def linear_family(model: MastModel, parameter_map, heights, loads, params: str | None = None,
-                  inputs=None, outputs=None, map_file: str = "") -> LinearFamily:
-    """Linear models on the grid heights x loads (mm, kg) with parameters from ``parameter_map``."""
+def linear_family(case: Case, parameter_map, heights, loads, inputs=None, outputs=None,
+                  map_file: str = "") -> LinearFamily:
+    """Linear models of ``case`` (its mast, parameter values and solver) on the grid heights x
+    loads (mm, kg), each at :meth:`Case.at` that point, with the parameters ``parameter_map``
+    predicts there over the case's own."""
     heights = np.array(sorted(set(float(h) for h in heights)))
     loads = np.array(sorted(set(float(m) for m in loads)))
     models, modal, outside = [], [], []
@@ -129,8 +130,9 @@ def linear_family(model: MastModel, parameter_map, heights, loads, params: str |
     for h in heights:
         row, mrow, why = [], [], []
         for m in loads:
-            parameters = Parameters.from_dict(parameter_map.predict(h, m), resolve_parameters(model, params, h, m))
-            lm = linear_model(build_system(model, h, m), parameters, inputs, outputs)
+            point = case.at(h, m)
+            parameters = Parameters.from_dict(parameter_map.predict(h, m), point.resolved_parameters())
+            lm = linear_model(point.system(), parameters, inputs, outputs)
             try:
                 form = modal_form(lm.A, lm.B, lm.C, lm.D, previous)
             except ValueError as exc:
