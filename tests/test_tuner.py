@@ -71,6 +71,8 @@ def test_simulate_endpoint_returns_the_sway_test_traces_to_the_last_digit(app, s
     objective = session.problem.objective
     assert data["J"] == objective.value(trace).J
     assert data["parameters"] == values
+    # the page shows the calibrated fit tolerance, the one these traces ran at
+    assert session.describe()["rtol"] == setup.config.solver.fit_rtol == test.rtol
 
 
 def test_analysis_gives_f_zeta_A_and_a_gradient_that_vanishes_at_the_fit(app, setup):

@@ -78,10 +78,10 @@ def fit_fingerprint(campaign: Campaign, conf: Configuration, model_data: dict) -
 
 def fingerprints(campaign: Campaign) -> dict[str, str]:
     """:func:`fit_fingerprint` of every configuration, by key."""
-    from mastsway.model.loader import load_model
+    from mastsway.case import Mast
 
-    model = load_model(campaign.model, list(campaign.sets))
-    return {c.key: fit_fingerprint(campaign, c, model.data) for c in campaign.configurations}
+    mast = Mast.load(campaign.model, campaign.sets)
+    return {c.key: fit_fingerprint(campaign, c, mast.model.data) for c in campaign.configurations}
 
 
 def finished_fits(campaign: Campaign, out: Path, prints: dict[str, str] | None = None,

@@ -74,7 +74,7 @@ class TuneSession:
         self.job: RefineJob | None = None
         self._measured_characteristics: dict = {}
         self._serial = 0        # simulations asked for so far: an analysis of an older point stops
-        self.rtol = float(self.setup.config.model().data["solver"]["fit_rtol"])
+        self.rtol = float(self.setup.config.case().solver.fit_rtol)
 
     # --------------------------------------------------------- recording --
     def load(self, request: RecordingRequest) -> str | None:
