@@ -2,7 +2,7 @@
 functions included (``cli`` > ``campaign``/``tuner``/``control``/``catalogue`` >
 ``identification``/``scenarios``/``export`` > ``case`` > ``simulation`` > ``solvers`` >
 ``physics``, with ``model`` and ``measurements`` beside them and the root's single modules at the
-ground)."""
+ground, the executable `mastsway/__main__.py` on top)."""
 import ast
 from pathlib import Path
 
@@ -12,7 +12,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "mastsway"
 #: a package's layer; a module may import its own layer and those below it
 LAYER = {"physics": 1, "model": 1, "measurements": 1, "solvers": 2, "simulation": 3, "case": 4,
          "identification": 5, "scenarios": 5, "export": 5,
-         "campaign": 6, "tuner": 6, "control": 6, "catalogue": 6, "cli": 7, "launcher": 8, "__main__": 8}
+         "campaign": 6, "tuner": 6, "control": 6, "catalogue": 6, "cli": 7, "__main__": 8}
 GROUND = 0      #: the single modules at the package root (errors, outputs, trace, ...)
 
 

@@ -39,7 +39,7 @@ from mastsway.campaign.tasks import simulate_sway
 from mastsway.errors import MastswayInputError
 from mastsway.identification.batch import PERSISTENT_FAILURES
 from mastsway.campaign.fitting import DERIVED_SPACES, THESIS_SPACES
-from mastsway.outputs import StagedOutputs, check_output_folder, write_text
+from mastsway.files.outputs import StagedOutputs, check_output_folder, write_text
 
 #: bump when a fit's result changes for the same inputs: stored fits are redone (2: a fit whose
 #: integration check fails at its result refines again at a recalibrated tolerance)
@@ -78,10 +78,10 @@ def fit_fingerprint(campaign: Campaign, conf: Configuration, model_data: dict) -
 
 def fingerprints(campaign: Campaign) -> dict[str, str]:
     """:func:`fit_fingerprint` of every configuration, by key."""
-    from mastsway.model.loader import load_model
+    from mastsway.case import Mast
 
-    model = load_model(campaign.model, list(campaign.sets))
-    return {c.key: fit_fingerprint(campaign, c, model.data) for c in campaign.configurations}
+    mast = Mast.load(campaign.model, campaign.sets)
+    return {c.key: fit_fingerprint(campaign, c, mast.model.data) for c in campaign.configurations}
 
 
 def finished_fits(campaign: Campaign, out: Path, prints: dict[str, str] | None = None,

@@ -97,6 +97,10 @@ class Case:
         """This case with other solver settings (e.g. a calibration's)."""
         return dataclasses.replace(self, solver=solver)
 
+    def at(self, height: float, load: float) -> "Case":
+        """This case at another operating point (``height`` mm, ``load`` kg), checked there."""
+        return dataclasses.replace(self, height=float(height), load=float(load))
+
     def with_parameters(self, parameters: ParameterValues) -> "Case":
         """This case with other parameter values."""
         return dataclasses.replace(self, parameters=parameters)
@@ -146,7 +150,7 @@ def check_script(model: MastModel, steps=None) -> None:
     produce more output samples than fit in memory (``DTOUT=1e-9`` over 10 s is 1e10
     samples); ``steps``: parsed :class:`~mastsway.simulation.script.Step` list (default: the
     model's script)."""
-    from mastsway.budget import check_memory
+    from mastsway.runtime.budget import check_memory
     from mastsway.simulation.script import parse_script
 
     if steps is None:

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mastsway.outputs import write_text
+from mastsway.files.outputs import write_text
 
 COLUMNS = ("build", "height_mm", "load_kg", "settling_s", "peak_mm", "f1_hz", "sway_s")
 SETTLING_CAP = 120.0   #: s, the longest free sway simulated to find the settling time
@@ -91,7 +91,7 @@ def settling_time(t: np.ndarray, x: np.ndarray, band: float) -> float:
 
 def settle(test, params, marker: str, band: float, f1: float, cap: float = SETTLING_CAP):
     """(settling time s or inf, the top marker's trace (t, x mm)) of the free sway of ``test``
-    (a :class:`~mastsway.simulation.sway_test.SwayTest`): the script's sway time, doubled while
+    (a :class:`~mastsway.simulation.checkpoint.SwayCheckpoint`): the script's sway time, doubled while
     not settled (:data:`HOLD_PERIODS` periods of ``f1`` Hz inside the band before the end), up
     to ``cap`` s."""
     duration = min(test.sway_duration, cap)
@@ -114,8 +114,8 @@ def run_cell(cell: Cell, band: float = 10.0, cap: float = SETTLING_CAP) -> dict:
     from mastsway.model.loader import load_model
     from mastsway.model.parameters import resolve_parameters
     from mastsway.model.system import build_system
+    from mastsway.simulation.checkpoint import SwayCheckpoint
     from mastsway.simulation.modes import LinearValidityWarning, natural_modes
-    from mastsway.simulation.sway_test import SwayTest
 
     model = load_model(None, [], mast=cell.build)
     system = build_system(model, cell.height, cell.load)
@@ -124,7 +124,7 @@ def run_cell(cell: Cell, band: float = 10.0, cap: float = SETTLING_CAP) -> dict:
         warnings.simplefilter("ignore", LinearValidityWarning)
         f1 = float(natural_modes(system, params).frequencies[0])
     top = list(system.markers)[-1]
-    ts, t, x = settle(SwayTest(system), params, top, band, f1, cap)
+    ts, t, x = settle(SwayCheckpoint(system), params, top, band, f1, cap)
     return {"build": cell.build, "height_mm": cell.height, "load_kg": cell.load,
             "settling_s": ts, "peak_mm": float(np.abs(x).max()), "f1_hz": f1, "sway_s": float(t[-1])}
 
@@ -222,8 +222,8 @@ def draw_maps(rows: list[dict], out: str | Path, band: float = 10.0) -> list[Pat
     import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
 
+    from mastsway.files.outputs import StagedOutputs
     from mastsway.model.catalogue import allowed_load
-    from mastsway.outputs import StagedOutputs
 
     paths = []
     builds = dict.fromkeys(r["build"] for r in rows)

@@ -39,7 +39,7 @@ def check_writable(path: str | None, option: str) -> None:
     """Refuse up front an output that cannot be written (missing or read-only folder) and a
     plot whose suffix names no image format."""
     from mastsway.errors import MastswayInputError
-    from mastsway.outputs import check_output_file
+    from mastsway.files.outputs import check_output_file
 
     check_output_file(path, option)
     if path and option == "--plot" and Path(path).suffix.lower() not in PLOT_FORMATS:
@@ -118,7 +118,7 @@ def run_and_write(case, out: str, full: str | None, plot: str | None, title: str
     """Run ``case``'s script and write its sway CSV ``out`` (s, mm), the ``full`` CSV of every output
     and the ``plot`` (all or none of them); the summary: parameters (file units), window_s (s),
     markers (:func:`characteristics_summary`)."""
-    from mastsway.outputs import StagedOutputs
+    from mastsway.files.outputs import StagedOutputs
 
     result = case.simulation().run()
     trace = result.sway()
@@ -169,10 +169,10 @@ def static(height, load, model_file, sets, params, as_json):
     """Equilibria before the pull and under the full pull (SIMULATE/STATIC)."""
     from mastsway.model.system import MM
     from mastsway.physics import kernel as K
-    from mastsway.simulation.sway_test import SwayTest
+    from mastsway.simulation.checkpoint import SwayCheckpoint
 
     system, parameters, label = setup_with_label(height, load, model_file, sets, params)
-    test = SwayTest(system)
+    test = SwayCheckpoint(system)
     pre, pulled = test.equilibria(parameters)
     sw = test.switches
     slides = K.motion_values(test.t_unlock, system.km, sw)

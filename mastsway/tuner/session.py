@@ -25,7 +25,7 @@ from mastsway.identification.batch import BatchEvaluator
 from mastsway.identification.problem import FitProblem, FitSetup
 from mastsway.identification.search import JAC_STEP
 from mastsway.model.parameter_set import format_parameter_set, unit_of
-from mastsway.outputs import write_text
+from mastsway.files.outputs import write_text
 from mastsway.tuner.refine_job import RefineJob
 
 LOG_SCALE_SPAN = 10.0     #: a slider is logarithmic when its bounds span this factor or more
@@ -74,7 +74,7 @@ class TuneSession:
         self.job: RefineJob | None = None
         self._measured_characteristics: dict = {}
         self._serial = 0        # simulations asked for so far: an analysis of an older point stops
-        self.rtol = float(self.setup.config.model().data["solver"]["fit_rtol"])
+        self.rtol = float(self.setup.config.case().solver.fit_rtol)
 
     # --------------------------------------------------------- recording --
     def load(self, request: RecordingRequest) -> str | None:
@@ -203,18 +203,18 @@ class TuneSession:
 
     def _exact(self, values: dict):
         """The sway test's trace itself (not the store's rounded form), under the lock."""
-        from mastsway.identification.batch import sway_test, to_parameters
+        from mastsway.identification.batch import checkpoint_for, to_parameters
 
         config = self.setup.config
         with self._lock:
             try:
-                return sway_test(config).run(to_parameters(values), duration=config.duration)
+                return checkpoint_for(config).run(to_parameters(values), duration=config.duration)
             except MastswaySolverError as exc:
                 raise MastswaySolverError(f"the simulation at these values fails: {exc}") from None
 
     def simulate(self, given: Mapping[str, object]) -> dict:
         """The simulated sway at ``given`` (the sway test's fast path, exactly
-        :class:`~mastsway.simulation.sway_test.SwayTest`: time s, mm per marker), J
+        :class:`~mastsway.simulation.checkpoint.SwayCheckpoint`: time s, mm per marker), J
         (mm^2), RMS (mm), shift (s) and reference offsets (mm); ``seconds``: time spent
         here.  What the page needs to draw the curves, nothing slower."""
         start = time.perf_counter()
@@ -269,7 +269,7 @@ class TuneSession:
     # -------------------------------------------------------------- save --
     def save(self, given: Mapping[str, object], name: str, overwrite: bool = False) -> dict:
         """Write the values as a parameter-set TOML ``OUT/<name>.toml`` (J and RMS at
-        them in the metadata) atomically (:mod:`mastsway.outputs`); returns {"path"}.
+        them in the metadata) atomically (:mod:`mastsway.files.outputs`); returns {"path"}.
 
         An existing file is replaced only with ``overwrite`` (else :class:`SaveConflict`),
         a symbolic link or a folder never."""
