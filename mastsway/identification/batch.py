@@ -123,12 +123,7 @@ def simulator_version() -> str:
 
 def to_parameters(values: Mapping[str, float] | Parameters) -> Parameters:
     """A :class:`Parameters` from a complete dict kappa1..N, c1..N (or itself)."""
-    if isinstance(values, Parameters):
-        return values
-    names = names_of(values)
-    n = len(names) // 2
-    return Parameters(tuple(float(values[f"kappa{i}"]) for i in range(1, n + 1)),
-                      tuple(float(values[f"c{i}"]) for i in range(1, n + 1)))
+    return values if isinstance(values, Parameters) else Parameters.of(values)
 
 
 def calibrated(config: SimConfig, parameters: Mapping[str, float] | Parameters) -> SimConfig:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from mastsway.errors import MastswayInputError
 from mastsway.files.inputs import read_text
+from mastsway.model.torsion import is_parameter_name, parameter_names
 
 BUILTIN = "built-in thesis mast"
 # the thesis mast's parameter names (Triplex: four revolute joints); a model's own are
@@ -36,7 +37,6 @@ REQUIRED = SECTIONS - {"mast", "rollers", "parameter_analysis", "parameter_space
 MIN_STEP_WIDTH = 1e-3
 #: the largest time or height of a STEP5 there (file units)
 MAX_STEP_VALUE = 1e12
-_PARAM_RE = re.compile(r"^(kappa|c)[1-9][0-9]*$")
 _STEP_RE = re.compile(r"^\s*(STEP5?)\s*\(\s*time\s*,([^,]+),([^,]+),([^,]+),(.+)\)\s*$")
 
 
@@ -56,8 +56,7 @@ class MastModel:
     @property
     def parameter_names(self) -> tuple[str, ...]:
         """kappa1..kappaN (N mm/rad) and c1..cN (N mm s/rad), one pair per revolute joint."""
-        n = len(self.joint_names)
-        return tuple(f"kappa{i}" for i in range(1, n + 1)) + tuple(f"c{i}" for i in range(1, n + 1))
+        return parameter_names(len(self.joint_names))
 
     @property
     def name(self) -> str:
@@ -147,7 +146,7 @@ def apply_set(model: MastModel, item: str) -> None:
     if not sep or not name:
         raise MastswayInputError.of("sets", repr(item), "expected NAME=VALUE")
     value = _parse_value(raw.strip())
-    if _PARAM_RE.match(name):
+    if is_parameter_name(name):
         if not _is_number(value) or not math.isfinite(value):
             raise MastswayInputError.of("sets", f"{name}={raw}", "not a finite number")
         model.parameter_overrides[name] = float(value)

@@ -23,8 +23,15 @@ class Parameters:
 
     @property
     def names(self) -> tuple[str, ...]:
-        n = len(self.kappa)
-        return tuple(f"kappa{i}" for i in range(1, n + 1)) + tuple(f"c{i}" for i in range(1, n + 1))
+        return parameter_names(len(self.kappa))
+
+    @classmethod
+    def of(cls, values) -> "Parameters":
+        """From a complete mapping kappa1..N, c1..N (file units); one line naming the first
+        missing or unknown name otherwise."""
+        names = names_of(values)
+        n = len(names) // 2
+        return cls(tuple(float(values[k]) for k in names[:n]), tuple(float(values[k]) for k in names[n:]))
 
     def as_dict(self) -> dict[str, float]:
         """{"kappa1": ..., "cN": ...} in file units."""
@@ -37,14 +44,15 @@ class Parameters:
         if unknown:
             raise MastswayInputError(f"unknown parameter {sorted(unknown)[0]!r} "
                                      f"(known: {', '.join(base.names)})")
-        merged = {**base.as_dict(), **{k: float(v) for k, v in values.items()}}
-        n = len(base.kappa)
-        return cls(tuple(merged[f"kappa{i}"] for i in range(1, n + 1)),
-                   tuple(merged[f"c{i}"] for i in range(1, n + 1)))
+        return cls.of({**base.as_dict(), **{k: float(v) for k, v in values.items()}})
 
     def si(self) -> np.ndarray:
         """[kappa1..N (N m/rad), c1..N (N m s/rad)] for the kernels."""
         return np.array([*self.kappa, *self.c], dtype=float) * 1e-3
+
+
+#: a torsion parameter's name: kappaN (N mm/rad) or cN (N mm s/rad), N >= 1
+_NAME_RE = re.compile(r"(kappa|c)([1-9][0-9]*)")
 
 
 def parameter_names(n_joints: int) -> tuple[str, ...]:
@@ -66,7 +74,7 @@ def names_of(values) -> tuple[str, ...]:
 def _canonical_names(keys: tuple[str, ...]) -> tuple[str, ...] | str:
     """:func:`names_of` for the names ``keys`` (kept: a grid asks for the same few thousands
     of times): the canonical names, or what is wrong with ``keys``."""
-    n = sum(1 for k in keys if re.fullmatch(r"kappa[1-9][0-9]*", k))
+    n = sum(1 for k in keys if (m := _NAME_RE.fullmatch(k)) is not None and m.group(1) == "kappa")
     names = parameter_names(n)
     missing = [k for k in names if k not in keys]
     unknown = [k for k in keys if k not in names]
@@ -78,4 +86,4 @@ def _canonical_names(keys: tuple[str, ...]) -> tuple[str, ...] | str:
 
 def is_parameter_name(name: str) -> bool:
     """kappaN or cN (N >= 1): a name the torsion parameters of some mast use."""
-    return re.fullmatch(r"(kappa|c)[1-9][0-9]*", name) is not None
+    return _NAME_RE.fullmatch(name) is not None
