@@ -111,15 +111,12 @@ def run_cell(cell: Cell, band: float = 10.0, cap: float = SETTLING_CAP) -> dict:
     """One cell's figures (module docstring)."""
     import warnings
 
-    from mastsway.model.loader import load_model
-    from mastsway.model.parameters import resolve_parameters
-    from mastsway.model.system import build_system
+    from mastsway.case import Case
     from mastsway.simulation.checkpoint import SwayCheckpoint
     from mastsway.simulation.modes import LinearValidityWarning, natural_modes
 
-    model = load_model(None, [], mast=cell.build)
-    system = build_system(model, cell.height, cell.load)
-    params = resolve_parameters(model, None, cell.height, cell.load)
+    case = Case.from_files(None, height=cell.height, load=cell.load, mast=cell.build)
+    system, params = case.system(), case.resolved_parameters()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", LinearValidityWarning)
         f1 = float(natural_modes(system, params).frequencies[0])
